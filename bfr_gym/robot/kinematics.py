@@ -1,0 +1,114 @@
+"""Pinocchio kinematics of the LWR4+ at a named frame (the tool-centre point by default)."""
+
+from __future__ import annotations
+
+import os
+import tempfile
+
+import numpy as np
+import pinocchio as pin
+from numpy.typing import ArrayLike, NDArray
+
+from bfr_gym.errors import ConfigurationError
+from bfr_gym.robot import lwr4
+from bfr_gym.robot.mjcf import lwr4_mjcf
+from bfr_gym.validation import finite_array
+
+#: Frames of the model that :class:`Kinematics` can be attached to.
+FRAME_NAMES = ("tcp", "flange")
+
+
+def build_pinocchio_model(mjcf: str) -> pin.Model:
+    """Parse MJCF text into a pinocchio model whose velocity and effort limits come from the table.
+
+    pinocchio reads only file paths and returns ``inf`` velocity/effort limits for MJCF, so the text
+    is written to a temporary file and the limits are set explicitly.
+    """
+    fd, path = tempfile.mkstemp(suffix=".xml", prefix="bfr_gym_")
+    try:
+        with os.fdopen(fd, "w") as file:
+            file.write(mjcf)
+        model = pin.buildModelFromMJCF(path)
+    finally:
+        os.unlink(path)
+    if tuple(model.names)[1:] != lwr4.joint_names():
+        raise ConfigurationError(f"expected joints {lwr4.joint_names()}, model has {tuple(model.names)[1:]}")
+    model.velocityLimit = lwr4.velocity_limits()
+    model.effortLimit = lwr4.effort_limits()
+    return model
+
+
+class Kinematics:
+    """Owns a pinocchio ``Model``/``Data`` pair and the kinematics at one frame.
+
+    Call :meth:`update` with a configuration; it runs forward kinematics and the frame Jacobian once
+    (``pin.computeFrameJacobian``, which also updates ``data.oMf`` of the frame). The getters then read
+    from that cache without recomputing.
+
+    Args:
+        tool_length: Flange to TCP distance along the flange z axis [m].
+        frame: Name of the frame to track, one of :data:`FRAME_NAMES`.
+    """
+
+    def __init__(self, tool_length: float = lwr4.DEFAULT_TOOL_LENGTH, frame: str = "tcp") -> None:
+        if frame not in FRAME_NAMES:
+            raise ConfigurationError(f"unknown frame {frame!r}; accepted frames are {FRAME_NAMES}")
+        self.tool_length = float(tool_length)
+        self.model = build_pinocchio_model(lwr4_mjcf(tool_length))
+        self.data = self.model.createData()
+        self.frame = frame
+        self._frame_id = self.model.getFrameId(frame)
+        self._q = np.zeros(self.model.nq)
+        self._jacobian = np.zeros((6, self.model.nv))
+        self.update(self._q)
+
+    @property
+    def n_joints(self) -> int:
+        """Number of joints (7)."""
+        return int(self.model.nq)
+
+    def update(self, q: ArrayLike) -> None:
+        """Run forward kinematics and the frame Jacobian at ``q``.
+
+        Args:
+            q: Joint positions [rad], shape (7,), finite.
+
+        Raises:
+            InputError: if ``q`` has another shape or contains NaN/inf.
+        """
+        self._q = finite_array("q", q, (self.n_joints,))
+        self._jacobian = pin.computeFrameJacobian(
+            self.model, self.data, self._q, self._frame_id, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+        )
+
+    @property
+    def q(self) -> NDArray[np.float64]:
+        """Configuration of the last :meth:`update` [rad], shape (7,)."""
+        return self._q.copy()
+
+    def position(self) -> NDArray[np.float64]:
+        """Frame position in the world [m], shape (3,)."""
+        return np.array(self.data.oMf[self._frame_id].translation)
+
+    def rotation(self) -> NDArray[np.float64]:
+        """Frame orientation as a rotation matrix (world from frame), shape (3, 3)."""
+        return np.array(self.data.oMf[self._frame_id].rotation)
+
+    def quaternion(self) -> NDArray[np.float64]:
+        """Frame orientation as a unit quaternion in (w, x, y, z) order, shape (4,), with w >= 0."""
+        xyzw = pin.Quaternion(self.data.oMf[self._frame_id].rotation).coeffs()
+        wxyz = np.array([xyzw[3], xyzw[0], xyzw[1], xyzw[2]])
+        return wxyz if wxyz[0] >= 0.0 else -wxyz
+
+    def jacobian(self) -> NDArray[np.float64]:
+        """Geometric Jacobian at the frame, ``LOCAL_WORLD_ALIGNED``: rows (v_x, v_y, v_z, w_x, w_y, w_z)
+        in world axes [m/s or rad/s per rad/s], shape (6, 7)."""
+        return self._jacobian.copy()
+
+    def position_limits(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Lower and upper joint position limits [rad], each shape (7,)."""
+        return np.array(self.model.lowerPositionLimit), np.array(self.model.upperPositionLimit)
+
+    def velocity_limits(self) -> NDArray[np.float64]:
+        """Symmetric joint velocity limits [rad/s], shape (7,)."""
+        return np.array(self.model.velocityLimit)
