@@ -58,6 +58,7 @@ class Kinematics:
         self.data = self.model.createData()
         self.frame = frame
         self._frame_id = self.model.getFrameId(frame)
+        self._probe = self.model.createData()  # for pose_at(), so that it leaves the cache alone
         self._q = np.zeros(self.model.nq)
         self._jacobian = np.zeros((6, self.model.nv))
         self.update(self._q)
@@ -104,6 +105,15 @@ class Kinematics:
         """Geometric Jacobian at the frame, ``LOCAL_WORLD_ALIGNED``: rows (v_x, v_y, v_z, w_x, w_y, w_z)
         in world axes [m/s or rad/s per rad/s], shape (6, 7)."""
         return self._jacobian.copy()
+
+    def pose_at(self, q: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Frame position [m] (3,) and rotation (3, 3) at ``q`` (7,), without changing :meth:`update`'s cache.
+
+        ``q`` is trusted here (no validation): this is the controller's inner loop.
+        """
+        pin.forwardKinematics(self.model, self._probe, q)
+        placement = pin.updateFramePlacement(self.model, self._probe, self._frame_id)
+        return np.array(placement.translation), np.array(placement.rotation)
 
     def position_limits(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Lower and upper joint position limits [rad], each shape (7,)."""

@@ -1,0 +1,238 @@
+"""The bounded-functional-redundancy controller: eqs. (5)-(12) tied to a robot, a path and a region."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from bfr_gym.control import equations as eq
+from bfr_gym.control import safety
+from bfr_gym.control.linalg import damped_pseudo_inverse
+from bfr_gym.control.region import FreeRegion
+from bfr_gym.control.rotations import quat_from_matrix
+from bfr_gym.errors import ConfigurationError
+from bfr_gym.paths import PathTiming
+from bfr_gym.robot.kinematics import Kinematics
+from bfr_gym.validation import finite_array
+
+FloatArray = NDArray[np.float64]
+
+#: Slack of the bound check on the predicted next pose [m, rad]: round-off only.
+CHECK_SLACK = 1e-12
+#: Bisection steps when the self-motion must be scaled back: resolution 2^-10 of q̇_n.
+SCALE_BISECTION_STEPS = 10
+#: Newton corrections of the free-direction command when even the command without self-motion misses.
+NEWTON_CORRECTIONS = 3
+
+
+@dataclass(frozen=True)
+class ControlStep:
+    """One control step's command and what the controller knew when it chose it.
+
+    Attributes:
+        joint_velocity: ``qdot_c`` to apply for one period [rad/s], shape (7,).
+        progress: Path parameter ``s`` of the target.
+        error: ``e`` (eq. 7) in the task frame [m, rad], shape (6,); the deviation is ``-error``.
+        bound_lower, bound_upper: Deviation bounds [m, rad], shape (6,), 0 in non-free directions.
+        self_motion_scale: Fraction of ``qdot_n`` kept, in [0, 1]: < 1 when velocity limits or the bound
+            check required scaling it back.
+        task_velocity_limited: True when the task part alone exceeded a joint velocity limit and the whole
+            command was scaled down to respect it (the path is then followed more slowly).
+        predicted_violation: How far the predicted next deviation exceeds its bound even without any
+            self-motion [m, rad]; 0 whenever the guarantee's assumptions hold.
+        limit_reached: 0-based indices of joints that this command would take to or past a position limit.
+    """
+
+    joint_velocity: FloatArray
+    progress: float
+    error: FloatArray
+    bound_lower: FloatArray
+    bound_upper: FloatArray
+    self_motion_scale: float
+    task_velocity_limited: bool
+    predicted_violation: float
+    limit_reached: tuple[int, ...]
+
+
+class BoundedRedundancyController:
+    """Velocity-level controller that lets ``qdot_n`` use the free-motion region but never leave it.
+
+    Per step: eq. (7) error, rotated into the task frame; eq. (12) dead-zone edges, tightened by the
+    bounds' inward rate; eq. (8) dead-zone; eq. (9) self-motion; eq. (11) saturation; eq. (10) task
+    command, clamped so the linearised next error stays in the next bounds; eq. (5) joint command;
+    then a check of the exact next pose, scaling ``qdot_n`` back when needed.
+
+    **Guarantee.** For the kinematic plant ``q_{k+1} = q_k + dt qdot_c``, any finite ``qdot_n``, and a
+    start inside the bounds, every free-direction deviation at every step lies inside its bounds
+    (evaluated at that step) within :data:`CHECK_SLACK`, provided the command without self-motion
+    keeps it there. That proviso holds when the bounds move inwards slower than the joint velocity
+    limits allow the tool to follow and the robot is away from singularities; where it fails,
+    ``ControlStep.predicted_violation`` reports by how much. Tested tolerance: 1e-5 [m, rad].
+    Non-free directions track as eq. (6) does (``K_p`` pulls the error to zero).
+
+    Args:
+        kinematics: Robot kinematics at the tool-centre point.
+        timing: Path and speed along it.
+        region: Free axes, bounds and task frame.
+        kp: ``K_p`` [1/s], scalar or per axis (6,), each > 0 and ``kp * dt < 1``.
+        self_motion_limit: Saturation ``xbar`` of eq. (11) per axis [m/s, rad/s], scalar or (6,), > 0.
+        dt: Control period [s].
+    """
+
+    def __init__(
+        self,
+        kinematics: Kinematics,
+        timing: PathTiming,
+        region: FreeRegion,
+        kp: float | ArrayLike = 100.0,
+        self_motion_limit: float | ArrayLike = 1.0,
+        dt: float = 0.001,
+    ) -> None:
+        if not (np.isfinite(dt) and dt > 0.0):
+            raise ConfigurationError(f"dt must be a positive number of seconds, got {dt!r}")
+        self.kinematics = kinematics
+        self.timing = timing
+        self.region = region
+        self.dt = float(dt)
+        self.kp = finite_array("kp", np.broadcast_to(kp, (6,)), (6,))
+        self.self_motion_limit = finite_array("self_motion_limit", np.broadcast_to(self_motion_limit, (6,)), (6,))
+        if np.any(self.kp <= 0.0) or np.any(self.kp * self.dt >= 1.0):
+            raise ConfigurationError(f"kp must be > 0 and kp * dt < 1 (dt = {dt}); got {self.kp.tolist()}")
+        if np.any(self.self_motion_limit <= 0.0):
+            raise ConfigurationError(f"self_motion_limit must be > 0, got {self.self_motion_limit.tolist()}")
+        self.lower_limits, self.upper_limits = kinematics.position_limits()
+        self.velocity_limits = kinematics.velocity_limits()
+        self._free = region.indices
+        self._constrained = np.flatnonzero(~region.mask)
+
+    # -- helpers shared by the command and the measurement -------------------------------------------
+
+    def _error_bounds(self, s: float, t: float) -> tuple[FloatArray, FloatArray]:
+        """Free-direction bounds on ``e = -deviation`` [m, rad], (k,) each."""
+        lower, upper = self.region.bounds(s, t)
+        return -upper, -lower
+
+    def _task_error(self, position: FloatArray, rotation: FloatArray, t: float) -> tuple[float, FloatArray]:
+        """Path parameter and eq. (7) error in the task frame at time ``t`` [m, rad], (6,)."""
+        s, p_d, quat_d, _ = self.timing.target(t)
+        error = eq.pose_error(p_d, quat_d, position, quat_from_matrix(rotation))
+        frame_t = self.region.frame(s).T
+        return s, np.concatenate([frame_t @ error[:3], frame_t @ error[3:]])
+
+    def deviation(self, q: FloatArray, t: float) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Deviation from the path and its bounds at ``(q, t)``: ``(deviation, lower, upper)``, (6,) each
+        [m, rad] in the task frame, bounds 0 in non-free directions."""
+        position, rotation = self.kinematics.pose_at(q)
+        s, error = self._task_error(position, rotation, t)
+        lower, upper = np.zeros(6), np.zeros(6)
+        lower[self._free], upper[self._free] = self.region.bounds(s, t)
+        return -error, lower, upper
+
+    # -- the control law ------------------------------------------------------------------------------
+
+    def compute(self, q: ArrayLike, t: float, null_space_velocity: ArrayLike) -> ControlStep:
+        """Joint velocity command for configuration ``q`` (7,) [rad] at time ``t`` [s] with the
+        lower-priority joint velocity ``qdot_n`` (7,) [rad/s].
+
+        Raises:
+            InputError: for arrays of the wrong shape or with NaN/inf.
+        """
+        q_ = finite_array("q", q, (7,))
+        qdot_n = finite_array("null_space_velocity", null_space_velocity, (7,))
+        dt, free, kp_free = self.dt, self._free, self.kp[self._free]
+
+        kin = self.kinematics
+        kin.update(q_)
+        s, error = self._task_error(kin.position(), kin.rotation(), t)
+        _, _, _, v_world = self.timing.target(t)
+        frame_t = self.region.frame(s).T
+        v_d = np.concatenate([frame_t @ v_world[:3], frame_t @ v_world[3:]])
+        jacobian_world = kin.jacobian()
+        jacobian = np.vstack([frame_t @ jacobian_world[:3], frame_t @ jacobian_world[3:]])
+
+        s_next = self.timing.progress(t + dt)
+        e_lo, e_hi = self._error_bounds(s, t)
+        e_lo_next, e_hi_next = self._error_bounds(s_next, t + dt)
+
+        # Eq. (12), with the bounds' inward motion taken off and the saturation shrunk to fit.
+        rate_lo, rate_hi = safety.inward_rates(e_lo, e_hi, e_lo_next, e_hi_next, dt)
+        xbar = safety.self_motion_limit(e_lo, e_hi, self.self_motion_limit[free], kp_free, rate_lo, rate_hi)
+        lower_edge, upper_edge = eq.dead_zone_edges(
+            e_lo + rate_lo / kp_free, e_hi - rate_hi / kp_free, -xbar, xbar, kp_free
+        )
+        lower_edge, upper_edge = safety.collapse_inverted(lower_edge, upper_edge)
+
+        error_hat = error.copy()
+        error_hat[free] = eq.dead_zone(error[free], lower_edge, upper_edge)  # eq. (8)
+
+        constrained = jacobian[self._constrained]
+        self_motion = eq.free_self_motion(jacobian, constrained, damped_pseudo_inverse(constrained), qdot_n)  # (9)
+        saturated = np.zeros(6)
+        saturated[free] = eq.saturate(self_motion[free], xbar, -xbar)  # eq. (11)
+
+        jacobian_pinv = damped_pseudo_inverse(jacobian)
+        lowest, highest = safety.step_ahead_limits(error[free], v_d[free], e_lo_next, e_hi_next, dt)
+        t_next = t + dt
+
+        def command(scale: float, correction: FloatArray | None = None) -> FloatArray:
+            task = eq.combined_task_velocity(v_d, self.kp, error_hat, scale * saturated)  # eq. (10)
+            task[free] = np.clip(task[free], lowest, highest)
+            if correction is not None:
+                task[free] += correction
+            return eq.joint_velocity(jacobian_pinv, jacobian, task, scale * qdot_n)  # eq. (5)
+
+        def excess(qdot: FloatArray) -> FloatArray:
+            """Signed amount by which the exact next error leaves its bounds, (k,) [m, rad]."""
+            position, rotation = kin.pose_at(q_ + dt * qdot)
+            next_error = self._task_error(position, rotation, t_next)[1][free]
+            return next_error - np.clip(next_error, e_lo_next, e_hi_next)
+
+        def feasible(qdot: FloatArray) -> bool:
+            within_speed = bool(np.all(np.abs(qdot) <= self.velocity_limits))
+            return within_speed and float(np.abs(excess(qdot)).max(initial=0.0)) <= CHECK_SLACK
+
+        scale, qdot_c, task_limited = 1.0, command(1.0), False
+        if not feasible(qdot_c):
+            scale, qdot_c = 0.0, command(0.0)
+            speed_ratio = float(np.max(np.abs(qdot_c) / self.velocity_limits))
+            if speed_ratio > 1.0:  # the task part alone is too fast: slow the whole command, and say so
+                qdot_c, task_limited = qdot_c / speed_ratio, True
+            elif feasible(qdot_c):
+                low, high = 0.0, 1.0
+                for _ in range(SCALE_BISECTION_STEPS):
+                    middle = 0.5 * (low + high)
+                    if feasible(command(middle)):
+                        low = middle
+                    else:
+                        high = middle
+                scale, qdot_c = low, command(low)
+            else:
+                # The linearised step-ahead clamp missed by the kinematics' curvature: Newton-correct it.
+                correction = np.zeros(free.size)
+                for _ in range(NEWTON_CORRECTIONS):
+                    correction += excess(qdot_c) / dt
+                    candidate = command(0.0, correction)
+                    if not np.all(np.abs(candidate) <= self.velocity_limits):
+                        break
+                    qdot_c = candidate
+                    if feasible(qdot_c):
+                        break
+        predicted = 0.0 if scale == 1.0 else float(np.abs(excess(qdot_c)).max(initial=0.0))
+
+        q_next = q_ + dt * qdot_c
+        reached = np.flatnonzero((q_next >= self.upper_limits) | (q_next <= self.lower_limits))
+        bound_lower, bound_upper = np.zeros(6), np.zeros(6)
+        bound_lower[free], bound_upper[free] = -e_hi, -e_lo
+        return ControlStep(
+            joint_velocity=qdot_c,
+            progress=s,
+            error=error,
+            bound_lower=bound_lower,
+            bound_upper=bound_upper,
+            self_motion_scale=scale,
+            task_velocity_limited=task_limited,
+            predicted_violation=predicted,
+            limit_reached=tuple(int(i) for i in reached),
+        )

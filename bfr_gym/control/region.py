@@ -1,0 +1,167 @@
+"""The free-motion region ``A(s)`` (eq. 4): which directions ``xi`` may deviate, in which frame, how far."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from bfr_gym.errors import ConfigurationError
+from bfr_gym.paths import Path
+from bfr_gym.validation import finite_array
+
+FloatArray = NDArray[np.float64]
+
+#: Task-space directions, in the order of the 6-vectors used everywhere.
+AXIS_NAMES: tuple[str, ...] = ("x", "y", "z", "rx", "ry", "rz")
+#: The paper's three cases (Section 5).
+AXIS_PRESETS: dict[str, tuple[str, ...]] = {"none": (), "ry": ("ry",), "full": ("x", "z", "rx", "ry", "rz")}
+
+
+def parse_axes(axes: str | Sequence[str]) -> tuple[str, ...]:
+    """Free axes from a preset name (``"none"``, ``"ry"``, ``"full"``) or a sequence of axis names.
+
+    Returns:
+        The axis names in :data:`AXIS_NAMES` order, without duplicates.
+
+    Raises:
+        ConfigurationError: for an unknown preset or axis name, or a repeated axis.
+    """
+    if isinstance(axes, str):
+        if axes in AXIS_PRESETS:
+            return AXIS_PRESETS[axes]
+        if axes not in AXIS_NAMES:
+            raise ConfigurationError(
+                f"unknown free axes {axes!r}; accepted are a preset {tuple(AXIS_PRESETS)} "
+                f"or a sequence of axis names from {AXIS_NAMES}"
+            )
+        axes = (axes,)
+    names = tuple(axes)
+    unknown = [a for a in names if a not in AXIS_NAMES]
+    if unknown:
+        raise ConfigurationError(f"unknown axis names {unknown}; accepted axis names are {AXIS_NAMES}")
+    if len(set(names)) != len(names):
+        raise ConfigurationError(f"free axes {names} name an axis twice")
+    return tuple(a for a in AXIS_NAMES if a in names)
+
+
+class BoundSchedule(Protocol):
+    """Deviation bounds ``[xi_under(s, t), xibar(s, t)]`` of the free axes (eq. 4)."""
+
+    def __call__(self, s: float, t: float) -> tuple[FloatArray, FloatArray]:
+        """``(lower, upper)`` deviation bounds [m, rad], each shape (k,), ``lower <= 0 <= upper``."""
+        ...
+
+
+@dataclass(frozen=True)
+class ConstantBounds:
+    """Bounds that do not change along the path.
+
+    Args:
+        lower: Lowest allowed deviation per free axis [m, rad], shape (k,), ``<= 0``.
+        upper: Highest allowed deviation per free axis [m, rad], shape (k,), ``>= 0``.
+    """
+
+    lower: FloatArray
+    upper: FloatArray
+
+    def __call__(self, s: float, t: float) -> tuple[FloatArray, FloatArray]:
+        return self.lower, self.upper
+
+
+@dataclass(frozen=True)
+class GoalShrinkingBounds:
+    """The paper's bounds: ``min(gain * ||p(s) - p(1)||, cap)``, so no deviation is left at the goal.
+
+    Args:
+        path: The path whose end is the goal.
+        lower_cap: Most negative deviation far from the goal [m, rad], shape (k,), ``<= 0``.
+        upper_cap: Most positive deviation far from the goal [m, rad], shape (k,), ``>= 0``.
+        gain: Bound per metre of remaining distance [1 or rad/m] (paper: 2).
+    """
+
+    path: Path
+    lower_cap: FloatArray
+    upper_cap: FloatArray
+    gain: float = 2.0
+
+    def __call__(self, s: float, t: float) -> tuple[FloatArray, FloatArray]:
+        room = self.gain * float(np.linalg.norm(self.path.position(s) - self.path.position(1.0)))
+        return np.maximum(self.lower_cap, -room), np.minimum(self.upper_cap, room)
+
+
+def _rotation(value: ArrayLike) -> FloatArray:
+    rotation = finite_array("frame", value, (3, 3))
+    if not np.allclose(rotation @ rotation.T, np.eye(3), atol=1e-9) or np.linalg.det(rotation) < 0:
+        raise ConfigurationError("frame must be a rotation matrix (orthonormal, det +1), shape (3, 3)")
+    return rotation
+
+
+class FreeRegion:
+    """The region ``A(s)``: free axes, their bounds, and the task frame they are expressed in.
+
+    Args:
+        axes: Free axes: a preset (``"none"``, ``"ry"``, ``"full"``) or names from :data:`AXIS_NAMES`.
+        bounds: Deviation bounds of those axes; ``None`` only when there are no free axes.
+        frame: Task frame (world from task rotation), shape (3, 3), or a function of ``s`` returning
+            one (for path-aligned frames). Default: world axes.
+
+    Raises:
+        ConfigurationError: for unknown axes, bounds of the wrong length, NaN, or impossible bounds
+            (``lower > upper``, or a range that excludes the path itself: ``lower > 0`` or ``upper < 0``).
+    """
+
+    def __init__(
+        self,
+        axes: str | Sequence[str],
+        bounds: BoundSchedule | None = None,
+        frame: ArrayLike | Callable[[float], ArrayLike] | None = None,
+    ) -> None:
+        self.axes = parse_axes(axes)
+        self.mask = np.array([a in self.axes for a in AXIS_NAMES])
+        self.indices = np.flatnonzero(self.mask)
+        if bounds is None:
+            if self.axes:
+                raise ConfigurationError(f"free axes {self.axes} need bounds")
+            bounds = ConstantBounds(np.zeros(0), np.zeros(0))
+        self._bounds = bounds
+        if frame is None:
+            identity = np.eye(3)
+            self._frame: Callable[[float], FloatArray] = lambda s: identity
+        elif callable(frame):
+            user_frame = frame
+            self._frame = lambda s: _rotation(user_frame(s))
+        else:
+            constant = _rotation(frame)
+            self._frame = lambda s: constant
+        for s in np.linspace(0.0, 1.0, 11):
+            self.bounds(float(s), 0.0)
+            self.frame(float(s))
+
+    @property
+    def k(self) -> int:
+        """Number of free axes."""
+        return int(self.indices.size)
+
+    def frame(self, s: float) -> FloatArray:
+        """Task frame at ``s``: rotation world from task, shape (3, 3)."""
+        return self._frame(s)
+
+    def bounds(self, s: float, t: float) -> tuple[FloatArray, FloatArray]:
+        """Deviation bounds of the free axes at ``(s, t)`` [m, rad], each shape (k,).
+
+        Raises:
+            ConfigurationError: if the schedule returns impossible bounds.
+        """
+        lower, upper = self._bounds(s, t)
+        lower = finite_array("lower bound", lower, (self.k,))
+        upper = finite_array("upper bound", upper, (self.k,))
+        if np.any(lower > 0.0) or np.any(upper < 0.0):
+            raise ConfigurationError(
+                f"bounds at s={s:.3g} must satisfy lower <= 0 <= upper (the path itself must be allowed); "
+                f"got lower={lower.tolist()}, upper={upper.tolist()} for axes {self.axes}"
+            )
+        return lower, upper

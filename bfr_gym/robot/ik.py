@@ -1,0 +1,66 @@
+"""Inverse kinematics by damped Newton iterations: start configurations on a chosen null-space branch."""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from bfr_gym.control.linalg import damped_pseudo_inverse
+from bfr_gym.control.rotations import quat_from_matrix, quat_log
+from bfr_gym.errors import ConfigurationError
+from bfr_gym.robot.kinematics import Kinematics
+from bfr_gym.validation import finite_array
+
+FloatArray = NDArray[np.float64]
+
+
+def rotation_error(desired: FloatArray, actual: FloatArray) -> FloatArray:
+    """Rotation vector of ``desired @ actual.T`` [rad], shape (3,): ``2 log(Q_d Q^-1)`` for matrices."""
+    return 2.0 * quat_log(quat_from_matrix(desired @ actual.T))
+
+
+def solve_ik(
+    kinematics: Kinematics,
+    position: ArrayLike,
+    rotation: ArrayLike,
+    seed: ArrayLike,
+    tolerance: float = 1e-10,
+    max_iterations: int = 200,
+) -> FloatArray:
+    """Configuration whose frame pose is ``(position, rotation)``, found from ``seed``.
+
+    Newton steps ``dq = J^# e`` stay on the seed's null-space branch; the result is within the joint limits.
+
+    Args:
+        kinematics: Robot kinematics (its cache is left at the solution).
+        position: Target position [m], shape (3,).
+        rotation: Target rotation (world from frame), shape (3, 3).
+        seed: Start configuration [rad], shape (7,).
+        tolerance: Largest accepted pose error norm [m, rad].
+        max_iterations: Newton steps before giving up.
+
+    Returns:
+        ``q`` [rad], shape (7,).
+
+    Raises:
+        ConfigurationError: if no solution within the joint limits is found from this seed.
+    """
+    target_p = finite_array("position", position, (3,))
+    target_r = finite_array("rotation", rotation, (3, 3))
+    start = finite_array("seed", seed, (7,))
+    q = start.copy()
+    lower, upper = kinematics.position_limits()
+    error_norm = np.inf
+    for _ in range(max_iterations):
+        kinematics.update(q)
+        error = np.concatenate([target_p - kinematics.position(), rotation_error(target_r, kinematics.rotation())])
+        error_norm = float(np.linalg.norm(error))
+        if error_norm < tolerance:
+            if np.all(q > lower) and np.all(q < upper):
+                return q
+            break
+        q = q + damped_pseudo_inverse(kinematics.jacobian()) @ error
+    raise ConfigurationError(
+        f"no inverse-kinematics solution within the joint limits from seed {np.round(start, 3).tolist()} "
+        f"(pose error {error_norm:.2e}); the pose may be unreachable"
+    )
