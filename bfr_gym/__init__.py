@@ -1,10 +1,23 @@
 """bfr-gym: learning null-space policies for robots with bounded functional redundancy.
 
-Importing this package registers the Gymnasium environments; it does not import torch or rerun.
+Importing this package registers the Gymnasium environments listed in :data:`ENV_IDS`; it imports
+neither torch nor rerun (nor MuJoCo: environments load lazily on ``gymnasium.make``).
 """
+
+import gymnasium
 
 from bfr_gym.errors import BfrGymError, ConfigurationError, InputError
 
 __version__ = "0.1.0"
 
-__all__ = ["BfrGymError", "ConfigurationError", "InputError", "__version__"]
+#: Registered environment ids.
+ENV_IDS = ("bfr_gym/LineTracking-v0", "bfr_gym/RandomLine-v0")
+
+gymnasium.register(
+    id="bfr_gym/LineTracking-v0", entry_point="bfr_gym.envs.line_tracking:LineTrackingEnv", max_episode_steps=250
+)
+gymnasium.register(
+    id="bfr_gym/RandomLine-v0", entry_point="bfr_gym.envs.random_line:RandomLineEnv", max_episode_steps=300
+)
+
+__all__ = ["ENV_IDS", "BfrGymError", "ConfigurationError", "InputError", "__version__"]

@@ -64,3 +64,23 @@ def solve_ik(
         f"no inverse-kinematics solution within the joint limits from seed {np.round(start, 3).tolist()} "
         f"(pose error {error_norm:.2e}); the pose may be unreachable"
     )
+
+
+def solve_ik_from_any(
+    kinematics: Kinematics, position: ArrayLike, rotation: ArrayLike, seeds: ArrayLike, max_iterations: int = 60
+) -> FloatArray:
+    """First :func:`solve_ik` solution over ``seeds`` (n, 7) [rad], tried in order.
+
+    Raises:
+        ConfigurationError: if no seed leads to a solution within the joint limits.
+    """
+    seed_rows = np.atleast_2d(np.asarray(seeds, dtype=float))
+    for seed in seed_rows:
+        try:
+            return solve_ik(kinematics, position, rotation, seed, max_iterations=max_iterations)
+        except ConfigurationError:
+            continue
+    raise ConfigurationError(
+        f"pose at {np.round(np.asarray(position, dtype=float), 3).tolist()} is unreachable within the joint "
+        f"limits from {len(seed_rows)} seeds"
+    )

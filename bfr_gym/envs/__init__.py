@@ -1,0 +1,1 @@
+"""Gymnasium environments; registered by ``import bfr_gym`` and built with ``gymnasium.make``."""

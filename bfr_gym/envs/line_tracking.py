@@ -1,0 +1,108 @@
+"""``bfr_gym/LineTracking-v0``: the paper's case study as an environment."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any, Final
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from bfr_gym import case_study
+from bfr_gym.control.rotations import matrix_from_quat, quat_from_matrix
+from bfr_gym.envs.base import BoundedRedundancyEnv
+from bfr_gym.envs.task import BoundsSpec, Task, make_region
+from bfr_gym.errors import ConfigurationError
+from bfr_gym.paths import LinePath, PathTiming
+from bfr_gym.robot.ik import solve_ik, solve_ik_from_any
+from bfr_gym.validation import finite_array
+
+#: Bound caps per axis when none are given: the paper's values (y, not in the paper, like x).
+DEFAULT_CAPS: Final = {"x": 0.1, "y": 0.1, "z": 0.05, "rx": 0.2, "ry": 0.4, "rz": 0.6}
+#: Distance within which a given start configuration must put the TCP on the path start [m].
+START_TOLERANCE: Final = 1e-6
+#: Fixed IK seeds tried to show that the goal pose is reachable.
+REACH_SEEDS: Final = 32
+
+
+class LineTrackingEnv(BoundedRedundancyEnv):
+    """Follow a straight line with the tool while a policy chooses the null-space velocity.
+
+    ## Description
+    Section 5 of Žlajpah & Petrič (2019), *Bounded Self-Motion of Functional Redundant Robots*: a KUKA
+    LWR4+ moves its tool from P1 = (0.25, -0.5, 0.4) m to P2 = (0.25, 0.5, 0.4) m at 0.125 m/s, pointing
+    down. The task allows bounded deviations in the free axes (``free_axes``); the bounds shrink to zero
+    at the goal. The agent outputs the null-space velocity ``qdot_n``; the controller (eqs. 5-12)
+    executes it only as far as the bounds allow. With ``free_axes="none"`` and the eq. 13 policy, q4
+    reaches its limit (the paper's Fig. 1); with ``"ry"`` or ``"full"`` it completes (Figs. 2, 3).
+
+    ## Action Space
+    ``Box(-1, 1, (7,), float32)``: ``qdot_n = clip(action, -1, 1) * null_space_speed`` [rad/s], held for
+    one agent period. Default ``null_space_speed``: the joint velocity limits. A non-finite action or one
+    of another shape raises ``ValueError``.
+
+    ## Observation Space
+    ``Box(-1, 1, (62,), float32)``; the table is in :mod:`bfr_gym.envs.observation`: normalised joint
+    positions, velocities and margins, progress, deviations normalised by their bounds, bounds, bound
+    rates, free-axis flags, remaining path direction, TCP position, target orientation.
+
+    ## Rewards
+    Per step ``dt_a (margin * joint_margin - deviation * bound_usage - action * mean(a^2))``; +``success``
+    at a successful end, ``failure`` (< 0) on a joint limit, a collision or a missed goal
+    (:class:`bfr_gym.envs.base.RewardWeights`). The terms are in ``info`` (``reward_*``).
+
+    ## Starting State
+    ``q0`` if given (its TCP must lie on P1), else the inverse-kinematics solution at P1 nearest to
+    :data:`bfr_gym.case_study.START_SEED`. Deterministic: the task does not depend on the seed.
+
+    ## Episode End
+    Terminated with ``is_success=True`` once the path's time is over and the pose error is within
+    1 mm / 0.01 rad; with ``is_success=False`` when a joint reaches its position limit (as the paper
+    aborts), the robot touches itself or the floor, or the goal is missed 0.5 s after the path's end.
+    Truncated by ``max_episode_steps`` (250 at 25 Hz).
+
+    ## Arguments
+    ``free_axes`` (``"none"``, ``"ry"``, ``"full"`` or names from ``x, y, z, rx, ry, rz``; default
+    ``"ry"``), ``bounds`` (symmetric caps (k,) or (lower, upper) [m, rad]; default: the paper's),
+    ``shrink_to_goal`` (bounds ``min(2 ||p(s) - p(1)||, cap)``, default True), ``start``, ``end`` [m],
+    ``orientation`` (quaternion w, x, y, z), ``speed`` [m/s], ``q0`` [rad], ``tool_length`` [m], ``kp``
+    [1/s], ``self_motion_limit`` [m/s, rad/s], ``null_space_speed`` [rad/s], ``plant`` (``"kinematic"`` or
+    ``"dynamic"``), ``control_rate`` (>= 500 Hz, default 500), ``action_rate`` (default 25 Hz),
+    ``reward_weights``, ``render_mode`` (``"rgb_array"``).
+
+    ## Version History
+    * v0: initial release.
+    """
+
+    def __init__(
+        self,
+        free_axes: str | Sequence[str] = "ry",
+        bounds: BoundsSpec | None = None,
+        shrink_to_goal: bool = True,
+        start: ArrayLike = case_study.P1,
+        end: ArrayLike = case_study.P2,
+        orientation: ArrayLike | None = None,
+        speed: float = case_study.SPEED,
+        q0: ArrayLike | None = None,
+        **kwargs: Any,
+    ) -> None:
+        kwargs.setdefault("tool_length", case_study.TOOL_LENGTH)
+        super().__init__(**kwargs)
+        quat = quat_from_matrix(case_study.ORIENTATION) if orientation is None else orientation
+        timing = PathTiming(LinePath(start, end, quat), speed)
+        region = make_region(free_axes, bounds, timing, shrink_to_goal, default_caps=DEFAULT_CAPS)
+        rotation = matrix_from_quat(timing.path.quaternion(0.0))
+        if q0 is None:
+            start_q = solve_ik(self.kinematics, timing.path.position(0.0), rotation, case_study.START_SEED)
+        else:
+            start_q = finite_array("q0", q0, (7,))
+            position, _ = self.kinematics.pose_at(start_q)
+            if np.linalg.norm(position - timing.path.position(0.0)) > START_TOLERANCE:
+                raise ConfigurationError(f"q0 puts the TCP at {position.round(4).tolist()}, not on the path start")
+        lower, upper = self.kinematics.position_limits()
+        seeds = np.vstack([start_q, np.random.default_rng(0).uniform(lower, upper, size=(REACH_SEEDS, 7))])
+        solve_ik_from_any(self.kinematics, timing.path.position(1.0), rotation, seeds)  # goal reachable?
+        self._task = Task(timing, region, start_q)
+
+    def _make_task(self) -> Task:
+        return self._task

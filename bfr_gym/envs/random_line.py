@@ -1,0 +1,158 @@
+"""``bfr_gym/RandomLine-v0``: a new straight-line task every episode."""
+
+from __future__ import annotations
+
+from typing import Any, Final
+
+import mujoco
+import numpy as np
+from numpy.typing import NDArray
+
+from bfr_gym.control.region import AXIS_NAMES
+from bfr_gym.control.rotations import quat_from_matrix, rotation_about
+from bfr_gym.envs.base import BoundedRedundancyEnv
+from bfr_gym.envs.observation import joint_margins
+from bfr_gym.envs.task import Task, make_region
+from bfr_gym.errors import ConfigurationError
+from bfr_gym.paths import LinePath, PathTiming
+from bfr_gym.robot.ik import solve_ik, solve_ik_from_any
+
+FloatArray = NDArray[np.float64]
+
+#: Probability that each axis (x, y, z, rx, ry, rz of the tool frame) is free.
+FREE_PROBABILITY: Final = (0.4, 0.4, 0.2, 0.4, 0.4, 0.6)
+POSITION_CAP_RANGE: Final = (0.01, 0.1)  # [m]
+ROTATION_CAP_RANGE: Final = (0.05, 0.6)  # [rad]
+MAX_TILT: Final = np.radians(45.0)  # tool axis from straight down [rad]
+RADIUS_RANGE: Final = (0.3, 0.7)  # horizontal distance of P1 and P2 from the base axis [m]
+HEIGHT_RANGE: Final = (0.2, 0.7)  # [m]
+SWEEP_RANGE: Final = (np.radians(40.0), np.radians(150.0))  # azimuth from P1 to P2 about the base [rad]
+MIN_LENGTH: Final = 0.3  # [m]
+SPEED_RANGE: Final = (0.08, 0.16)  # [m/s]
+#: Closest the line may pass to the base axis [m].
+MIN_AXIS_CLEARANCE: Final = 0.2
+IK_SEEDS: Final = 12
+#: Start configurations closer than this (max abs joint difference) count as the same branch [rad].
+DISTINCT_BRANCH: Final = 0.2
+MIN_START_MARGIN: Final = 0.05
+MAX_ATTEMPTS: Final = 200
+
+
+def _segment_axis_distance(start: FloatArray, end: FloatArray) -> float:
+    """Closest horizontal distance of the segment to the vertical axis through the base [m]."""
+    a, b = start[:2], end[:2]
+    delta = b - a
+    t = float(np.clip(-a @ delta / max(float(delta @ delta), 1e-12), 0.0, 1.0))
+    return float(np.linalg.norm(a + t * delta))
+
+
+class RandomLineEnv(BoundedRedundancyEnv):
+    """Follow a random straight line with a random tool orientation and a random free region.
+
+    ## Description
+    As :class:`bfr_gym.envs.line_tracking.LineTrackingEnv`, but each ``reset`` draws a task from the
+    env's ``np_random``:
+
+    * Tool orientation: pointing down, tilted by up to 45 deg towards a uniform azimuth, spun uniformly
+      about its own axis. The task frame is this tool frame: ``x, y, z`` are the tool's axes (``z`` along
+      the tool), ``rx, ry`` tilt it, ``rz`` spins it.
+    * P1: horizontal distance 0.35-0.7 m from the base axis, uniform azimuth, height 0.2-0.7 m. Direction
+      uniform on the sphere, length 0.3-0.9 m; P2 must lie 0.3-0.75 m from the axis at 0.15-0.8 m height
+      and the line must pass at least 0.3 m from the base axis (rejection sampling).
+    * Speed 0.08-0.16 m/s.
+    * Free axes: each of x, y, z, rx, ry, rz independently with probability 0.4, 0.4, 0.2, 0.4, 0.4, 0.6
+      (so about 5 % of tasks have none). Symmetric caps uniform in 0.01-0.1 m and 0.05-0.6 rad, shrinking
+      to zero at the goal as ``min(2 ||p(s) - p(1)||, cap)``.
+    * Start configuration: inverse kinematics at P1 from 12 uniform seeds; one of the distinct solutions
+      (different null-space branches) within the limits, collision-free and with every joint margin
+      above 0.05, chosen uniformly. The goal pose must be reachable too.
+
+    Whether the task can be finished is not checked: some need the free region, some defeat the eq. 13
+    baseline; that is the headroom for learning.
+
+    ## Action Space, Observation Space, Rewards, Episode End
+    As ``LineTracking-v0``. ``max_episode_steps``: 300 at 25 Hz (the longest path lasts 11.25 s).
+
+    ## Starting State
+    Drawn as above; the same seed gives the same task.
+
+    ## Arguments
+    ``tool_length`` [m], ``kp``, ``self_motion_limit``, ``null_space_speed``, ``plant``, ``control_rate``,
+    ``action_rate``, ``reward_weights``, ``render_mode``, as for ``LineTracking-v0``.
+
+    ## Version History
+    * v0: initial release.
+    """
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(**kwargs)
+        self._probe_data = mujoco.MjData(self.model)
+
+    def _make_task(self) -> Task:
+        rng = self.np_random
+        for _ in range(MAX_ATTEMPTS):
+            task = self._draw(rng)
+            if task is not None:
+                return task
+        raise ConfigurationError(f"no feasible random task found in {MAX_ATTEMPTS} draws")
+
+    def _draw(self, rng: np.random.Generator) -> Task | None:
+        azimuth, tilt_direction, spin = rng.uniform(-np.pi, np.pi, size=3)
+        tilt = rng.uniform(0.0, MAX_TILT)
+        tilt_axis = np.array([np.cos(tilt_direction), np.sin(tilt_direction), 0.0])
+        rotation = _axis_angle(tilt_axis, tilt) @ rotation_about("y", np.pi) @ rotation_about("z", spin)
+
+        radii, heights = rng.uniform(*RADIUS_RANGE, size=2), rng.uniform(*HEIGHT_RANGE, size=2)
+        sweep = rng.uniform(*SWEEP_RANGE) * rng.choice([-1.0, 1.0])
+        angles = np.array([azimuth, azimuth + sweep])
+        start, end = (
+            np.array([r * np.cos(a), r * np.sin(a), z]) for r, a, z in zip(radii, angles, heights, strict=True)
+        )
+        if np.linalg.norm(end - start) < MIN_LENGTH or _segment_axis_distance(start, end) < MIN_AXIS_CLEARANCE:
+            return None
+        timing = PathTiming(LinePath(start, end, quat_from_matrix(rotation)), rng.uniform(*SPEED_RANGE))
+
+        free = rng.uniform(size=6) < np.array(FREE_PROBABILITY)
+        axes = tuple(name for name, is_free in zip(AXIS_NAMES, free, strict=True) if is_free)
+        caps = np.array(
+            [rng.uniform(*(POSITION_CAP_RANGE if a in ("x", "y", "z") else ROTATION_CAP_RANGE)) for a in axes]
+        )
+        region = make_region(axes, caps, timing, shrink_to_goal=True, frame=rotation)
+
+        starts = self._start_configurations(rng, start, rotation)
+        if not starts:
+            return None
+        q0 = starts[int(rng.integers(len(starts)))]
+        try:
+            solve_ik_from_any(self.kinematics, end, rotation, [q0, *starts])
+        except ConfigurationError:
+            return None
+        return Task(timing, region, q0)
+
+    def _start_configurations(
+        self, rng: np.random.Generator, position: FloatArray, rotation: FloatArray
+    ) -> list[FloatArray]:
+        """Distinct, collision-free IK solutions at the path start with margin to every limit."""
+        found: list[FloatArray] = []
+        for seed in rng.uniform(self.lower_limits, self.upper_limits, size=(IK_SEEDS, 7)):
+            try:
+                q = solve_ik(self.kinematics, position, rotation, seed, max_iterations=60)
+            except ConfigurationError:
+                continue
+            if joint_margins(q, self.lower_limits, self.upper_limits).min() < MIN_START_MARGIN:
+                continue
+            if any(np.abs(q - other).max() < DISTINCT_BRANCH for other in found):
+                continue
+            self._probe_data.qpos[:] = q
+            mujoco.mj_kinematics(self.model, self._probe_data)
+            mujoco.mj_collision(self.model, self._probe_data)
+            if self._probe_data.ncon == 0:
+                found.append(q)
+        return found
+
+
+def _axis_angle(axis: FloatArray, angle: float) -> FloatArray:
+    """Rotation by ``angle`` [rad] about the unit ``axis`` (3,), shape (3, 3) (Rodrigues)."""
+    skew = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
+    result: FloatArray = np.eye(3) + np.sin(angle) * skew + (1.0 - np.cos(angle)) * skew @ skew
+    return result

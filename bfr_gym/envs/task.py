@@ -1,0 +1,82 @@
+"""A task: path with timing, free-motion region, and start configuration."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from bfr_gym.control.region import ConstantBounds, FreeRegion, GoalShrinkingBounds, parse_axes
+from bfr_gym.errors import ConfigurationError
+from bfr_gym.paths import PathTiming
+
+FloatArray = NDArray[np.float64]
+#: Bounds a user may give: symmetric caps ``(k,)`` or ``(lower (k,), upper (k,))`` [m, rad].
+BoundsSpec = Sequence[float] | tuple[Sequence[float], Sequence[float]] | NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class Task:
+    """One episode's task.
+
+    Attributes:
+        timing: Path and speed.
+        region: Free axes, bounds and task frame.
+        q0: Start configuration [rad], (7,), with the TCP on the path start.
+    """
+
+    timing: PathTiming
+    region: FreeRegion
+    q0: FloatArray
+
+
+def make_region(
+    axes: str | Sequence[str],
+    bounds: BoundsSpec | None,
+    timing: PathTiming,
+    shrink_to_goal: bool,
+    frame: FloatArray | None = None,
+    default_caps: dict[str, float] | None = None,
+) -> FreeRegion:
+    """Free region from user-facing settings.
+
+    Args:
+        axes: Preset or axis names (see :func:`bfr_gym.control.region.parse_axes`).
+        bounds: Symmetric caps (k,), or ``(lower, upper)`` each (k,); ``None`` takes ``default_caps``.
+        timing: The path (the goal for shrinking bounds).
+        shrink_to_goal: Bounds ``min(2 ||p(s) - p(1)||, cap)`` (the paper's) instead of constant ones.
+        frame: Task frame (world from task), (3, 3); ``None`` for world axes.
+        default_caps: Cap per axis name, used when ``bounds`` is ``None``.
+
+    Raises:
+        ConfigurationError: for unknown axes, bounds of the wrong length, negative or inverted bounds.
+    """
+    names = parse_axes(axes)
+    k = len(names)
+    if bounds is None:
+        if default_caps is None or any(a not in default_caps for a in names):
+            raise ConfigurationError(f"free axes {names} need bounds: caps (k,) or (lower, upper)")
+        lower = -np.array([default_caps[a] for a in names])
+        upper = -lower
+    else:
+        try:
+            array = np.asarray(bounds, dtype=float)
+        except (TypeError, ValueError) as exc:
+            raise ConfigurationError(f"bounds must be numbers: caps ({k},) or (lower, upper), got {bounds!r}") from exc
+        if array.shape == (k,):
+            if np.any(array < 0.0):
+                raise ConfigurationError(f"symmetric bound caps must be >= 0, got {array.tolist()}")
+            lower, upper = -array, array
+        elif array.shape == (2, k):
+            lower, upper = array[0], array[1]
+        else:
+            raise ConfigurationError(
+                f"bounds for axes {names} must have shape ({k},) (symmetric caps) or (2, {k}) (lower, upper); "
+                f"got shape {array.shape}"
+            )
+    if not k:
+        return FreeRegion(names, None, frame)
+    schedule = GoalShrinkingBounds(timing.path, lower, upper) if shrink_to_goal else ConstantBounds(lower, upper)
+    return FreeRegion(names, schedule, frame)
