@@ -33,6 +33,8 @@ class Rollout:
         abort_time: when it did [s], or None.
         max_violation: largest amount by which a free-direction deviation exceeded its bound [m, rad].
         task_velocity_limited_steps: steps where the task part alone hit a joint velocity limit.
+        final_position_error, final_orientation_error: pose error of the last row against the goal
+            (the path's end) [m], [rad].
     """
 
     time: FloatArray
@@ -48,16 +50,8 @@ class Rollout:
     abort_time: float | None
     max_violation: float
     task_velocity_limited_steps: int
-
-    @property
-    def final_position_error(self) -> float:
-        """[m]"""
-        return float(np.linalg.norm(self.deviation[-1, :3]))
-
-    @property
-    def final_orientation_error(self) -> float:
-        """[rad]"""
-        return float(np.linalg.norm(self.deviation[-1, 3:]))
+    final_position_error: float
+    final_orientation_error: float
 
 
 def run_kinematic(
@@ -96,7 +90,9 @@ def run_kinematic(
         limited += step.task_velocity_limited
         if step.limit_reached:
             aborted_joint = step.limit_reached[0] + 1
-            q = np.clip(q + dt * step.joint_velocity, controller.lower_limits, controller.upper_limits)
+            stopped = np.clip(q + dt * step.joint_velocity, controller.lower_limits, controller.upper_limits)
+            record(q, t, (stopped - q) / dt)
+            q = stopped
             record(q, t + dt, np.zeros(7))
             break
         record(q, t, step.joint_velocity)
@@ -108,11 +104,14 @@ def run_kinematic(
     lower, upper = np.array(rows["lo"]), np.array(rows["hi"])
     excess = np.maximum(deviation - upper, lower - deviation)[:, controller.region.mask]
     max_violation = float(max(0.0, excess.max(initial=0.0)))
-    final = deviation[-1]
+    # Against the goal pose (the target at s = 1), so an aborted run reports how far it stopped short.
+    final = controller.deviation(q, max(times[-1], controller.timing.duration))[0]
+    final_position_error = float(np.linalg.norm(final[:3]))
+    final_orientation_error = float(np.linalg.norm(final[3:]))
     completed = (
         aborted_joint is None
-        and float(np.linalg.norm(final[:3])) <= GOAL_POSITION_TOLERANCE
-        and float(np.linalg.norm(final[3:])) <= GOAL_ORIENTATION_TOLERANCE
+        and final_position_error <= GOAL_POSITION_TOLERANCE
+        and final_orientation_error <= GOAL_ORIENTATION_TOLERANCE
     )
     return Rollout(
         time=np.array(times),
@@ -128,4 +127,6 @@ def run_kinematic(
         abort_time=times[-1] if aborted_joint is not None else None,
         max_violation=max_violation,
         task_velocity_limited_steps=int(limited),
+        final_position_error=final_position_error,
+        final_orientation_error=final_orientation_error,
     )

@@ -81,11 +81,11 @@ def test_same_seed_same_rollout(env_id):
 
 def test_different_seeds_give_different_random_tasks():
     env = gym.make("bfr_gym/RandomLine-v0").unwrapped
-    starts = set()
+    starts = []
     for seed in range(5):
         env.reset(seed=seed)
-        starts.add(tuple(np.round(env.task.timing.path.position(0.0), 6).tolist()))
-    assert len(starts) == 5
+        starts.append(env.task.timing.path.position(0.0))
+    assert len(np.unique(np.round(starts, 6), axis=0)) == 5
 
 
 @pytest.mark.parametrize("env_id", bfr_gym.ENV_IDS)
