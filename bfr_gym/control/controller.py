@@ -8,23 +8,22 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from bfr_gym.control import equations as eq
-from bfr_gym.control import safety
+from bfr_gym.control import fast, safety
 from bfr_gym.control.linalg import damped_pseudo_inverse
-from bfr_gym.control.region import FreeRegion
+from bfr_gym.control.region import ConstantBounds, FreeRegion, GoalShrinkingBounds
 from bfr_gym.control.rotations import quat_from_matrix
+from bfr_gym.control.safety import CHECK_SLACK, NEWTON_CORRECTIONS, SCALE_BISECTION_STEPS
 from bfr_gym.errors import ConfigurationError
-from bfr_gym.paths import PathTiming
+from bfr_gym.paths import LinePath, PathTiming
+from bfr_gym.robot import lwr4
 from bfr_gym.robot.kinematics import Kinematics
 from bfr_gym.validation import finite_array
 
 FloatArray = NDArray[np.float64]
-
-#: Slack of the bound check on the predicted next pose [m, rad]: round-off only.
-CHECK_SLACK = 1e-12
-#: Bisection steps when the self-motion must be scaled back: resolution 2^-10 of q̇_n.
-SCALE_BISECTION_STEPS = 10
-#: Newton corrections of the free-direction command when even the command without self-motion misses.
-NEWTON_CORRECTIONS = 3
+#: chain, limits, gains, task, frame_t, caps: see :mod:`bfr_gym.control.fast`.
+_Packed = tuple[
+    FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, NDArray[np.int64], NDArray[np.int64]
+]
 
 
 @dataclass(frozen=True)
@@ -79,6 +78,9 @@ class BoundedRedundancyController:
         kp: ``K_p`` [1/s], scalar or per axis (6,), each > 0 and ``kp * dt < 1``.
         self_motion_limit: Saturation ``xbar`` of eq. (11) per axis [m/s, rad/s], scalar or (6,), > 0.
         dt: Control period [s].
+        implementation: ``"auto"`` uses the compiled twin in :mod:`bfr_gym.control.fast` for tasks it
+            supports (line paths, constant or goal-shrinking bounds, constant task frame) and this
+            module's reference code otherwise; ``"reference"`` always uses the reference.
     """
 
     def __init__(
@@ -89,6 +91,7 @@ class BoundedRedundancyController:
         kp: float | ArrayLike = 100.0,
         self_motion_limit: float | ArrayLike = 1.0,
         dt: float = 0.001,
+        implementation: str = "auto",
     ) -> None:
         if not (np.isfinite(dt) and dt > 0.0):
             raise ConfigurationError(f"dt must be a positive number of seconds, got {dt!r}")
@@ -106,6 +109,38 @@ class BoundedRedundancyController:
         self.velocity_limits = kinematics.velocity_limits()
         self._free = region.indices
         self._constrained = np.flatnonzero(~region.mask)
+        if implementation not in ("auto", "reference"):
+            raise ConfigurationError(f"implementation must be 'auto' or 'reference', got {implementation!r}")
+        #: Arrays for :mod:`bfr_gym.control.fast` (chain, limits, gains, task, frame_t, caps, free,
+        #: constrained), or None when the reference implementation is used.
+        self.packed = self._pack_for_fast_path() if implementation == "auto" else None
+        #: ``"fast"`` (compiled, :mod:`bfr_gym.control.fast`) or ``"reference"`` (this module's numpy code).
+        self.implementation = "reference" if self.packed is None else "fast"
+
+    def _pack_for_fast_path(self) -> _Packed | None:
+        """Arrays for :mod:`bfr_gym.control.fast`, or None when the task is not one it handles."""
+        path, schedule, frame = self.timing.path, self.region.schedule, self.region.constant_frame
+        if not isinstance(path, LinePath) or frame is None:
+            return None
+        if isinstance(schedule, GoalShrinkingBounds):
+            same_path = isinstance(schedule.path, LinePath) and (
+                np.array_equal(schedule.path.start, path.start) and np.array_equal(schedule.path.end, path.end)
+            )
+            if not same_path:
+                return None
+            lower, upper, gain, shrink = schedule.lower_cap, schedule.upper_cap, schedule.gain, 1.0
+        elif isinstance(schedule, ConstantBounds):
+            lower, upper, gain, shrink = schedule.lower, schedule.upper, 0.0, 0.0
+        else:
+            return None
+        tcp = lwr4.FLANGE_OFFSET + (self.kinematics.tool_length if self.kinematics.frame == "tcp" else 0.0)
+        limits = np.vstack([self.velocity_limits, self.lower_limits, self.upper_limits])
+        gains = np.vstack([self.kp, self.self_motion_limit])
+        task = np.concatenate(
+            [path.start, path.end - path.start, path.quat, [self.timing.duration, gain, shrink, self.dt]]
+        )
+        caps = np.vstack([np.asarray(lower, dtype=float), np.asarray(upper, dtype=float)]).reshape(2, self.region.k)
+        return fast.chain(tcp), limits, gains, task, frame.T.copy(), caps, self._free, self._constrained
 
     # -- helpers shared by the command and the measurement -------------------------------------------
 
@@ -124,6 +159,9 @@ class BoundedRedundancyController:
     def deviation(self, q: FloatArray, t: float) -> tuple[FloatArray, FloatArray, FloatArray]:
         """Deviation from the path and its bounds at ``(q, t)``: ``(deviation, lower, upper)``, (6,) each
         [m, rad] in the task frame, bounds 0 in non-free directions."""
+        if self.packed is not None:
+            chain, _, _, task, frame_t, caps, free, _ = self.packed
+            return fast.deviation(np.asarray(q, dtype=float), float(t), chain, task, frame_t, caps, free)
         position, rotation = self.kinematics.pose_at(q)
         s, error = self._task_error(position, rotation, t)
         lower, upper = np.zeros(6), np.zeros(6)
@@ -141,6 +179,15 @@ class BoundedRedundancyController:
         """
         q_ = finite_array("q", q, (7,))
         qdot_n = finite_array("null_space_velocity", null_space_velocity, (7,))
+        if self.packed is not None:
+            qdot_c, s, error, lower, upper, scale, limited, predicted, at_limit = fast.compute(
+                q_, float(t), qdot_n, *self.packed
+            )
+            return ControlStep(qdot_c, s, error, lower, upper, scale, limited, predicted, _indices(at_limit))
+        return self._compute_reference(q_, t, qdot_n)
+
+    def _compute_reference(self, q_: FloatArray, t: float, qdot_n: FloatArray) -> ControlStep:
+        """The specification: eqs. (5)-(12) and the checks of :mod:`bfr_gym.control.safety` in numpy."""
         dt, free, kp_free = self.dt, self._free, self.kp[self._free]
 
         kin = self.kinematics
@@ -222,7 +269,7 @@ class BoundedRedundancyController:
         predicted = 0.0 if scale == 1.0 else float(np.abs(excess(qdot_c)).max(initial=0.0))
 
         q_next = q_ + dt * qdot_c
-        reached = np.flatnonzero((q_next >= self.upper_limits) | (q_next <= self.lower_limits))
+        at_limit = (q_next >= self.upper_limits) | (q_next <= self.lower_limits)
         bound_lower, bound_upper = np.zeros(6), np.zeros(6)
         bound_lower[free], bound_upper[free] = -e_hi, -e_lo
         return ControlStep(
@@ -234,5 +281,9 @@ class BoundedRedundancyController:
             self_motion_scale=scale,
             task_velocity_limited=task_limited,
             predicted_violation=predicted,
-            limit_reached=tuple(int(i) for i in reached),
+            limit_reached=_indices(at_limit),
         )
+
+
+def _indices(flags: NDArray[np.bool_]) -> tuple[int, ...]:
+    return tuple(int(i) for i in np.flatnonzero(flags))

@@ -127,15 +127,16 @@ class FreeRegion:
             if self.axes:
                 raise ConfigurationError(f"free axes {self.axes} need bounds")
             bounds = ConstantBounds(np.zeros(0), np.zeros(0))
-        self._bounds = bounds
-        if frame is None:
-            identity = np.eye(3)
-            self._frame: Callable[[float], FloatArray] = lambda s: identity
-        elif callable(frame):
+        #: The bound schedule as given.
+        self.schedule = bounds
+        #: The task frame when it does not depend on ``s``, else None.
+        self.constant_frame: FloatArray | None = None
+        if callable(frame):
             user_frame = frame
-            self._frame = lambda s: _rotation(user_frame(s))
+            self._frame: Callable[[float], FloatArray] = lambda s: _rotation(user_frame(s))
         else:
-            constant = _rotation(frame)
+            constant = np.eye(3) if frame is None else _rotation(frame)
+            self.constant_frame = constant
             self._frame = lambda s: constant
         for s in np.linspace(0.0, 1.0, 11):
             self.bounds(float(s), 0.0)
@@ -156,7 +157,7 @@ class FreeRegion:
         Raises:
             ConfigurationError: if the schedule returns impossible bounds.
         """
-        lower, upper = self._bounds(s, t)
+        lower, upper = self.schedule(s, t)
         lower = finite_array("lower bound", lower, (self.k,))
         upper = finite_array("upper bound", upper, (self.k,))
         if np.any(lower > 0.0) or np.any(upper < 0.0):

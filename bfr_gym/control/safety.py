@@ -18,6 +18,13 @@ from numpy.typing import NDArray
 
 FloatArray = NDArray[np.float64]
 
+#: Slack of the bound check on the predicted next pose [m, rad]: round-off only.
+CHECK_SLACK = 1e-12
+#: Bisection steps when the self-motion must be scaled back: resolution 2^-10 of q̇_n.
+SCALE_BISECTION_STEPS = 10
+#: Newton corrections of the free-direction command when even the command without self-motion misses.
+NEWTON_CORRECTIONS = 3
+
 
 def inward_rates(
     lower: FloatArray, upper: FloatArray, next_lower: FloatArray, next_upper: FloatArray, dt: float

@@ -73,6 +73,7 @@ class BoundedRedundancyEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         reward_weights: RewardWeights | None = None,
         render_mode: str | None = None,
         render_size: tuple[int, int] = (480, 640),
+        controller_implementation: str = "auto",
     ) -> None:
         if plant not in PLANT_NAMES:
             raise ConfigurationError(f"unknown plant {plant!r}; accepted are {PLANT_NAMES}")
@@ -94,6 +95,7 @@ class BoundedRedundancyEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self.control_steps_per_action = round(substeps)
         self.agent_dt = self.control_dt * self.control_steps_per_action
         self.kp, self.self_motion_limit = kp, self_motion_limit
+        self.controller_implementation = controller_implementation
         self.reward_weights = reward_weights or RewardWeights()
         self.render_mode = render_mode
         self._render_size = render_size
@@ -148,6 +150,7 @@ class BoundedRedundancyEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             kp=self.kp,
             self_motion_limit=self.self_motion_limit,
             dt=self.control_dt,
+            implementation=self.controller_implementation,
         )
         self.plant.reset(self.task.q0)
         self._control_step = 0
@@ -159,31 +162,17 @@ class BoundedRedundancyEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         if self.controller is None or self.task is None:
             raise gym.error.ResetNeeded("call reset() before step()")
         qdot_n = self._null_space_velocity(action)
-        free = self.task.region.mask
-        cost, collision, limit_joint = 0.0, False, None
-        scale_sum, task_limited = 0.0, False
-        for _ in range(self.control_steps_per_action):
-            command = self.controller.compute(self.plant.command_configuration(), self._time, qdot_n)
-            scale_sum += command.self_motion_scale
-            task_limited |= command.task_velocity_limited
-            if command.limit_reached:
-                limit_joint = command.limit_reached[0] + 1
-                break
-            self.plant.apply(command.joint_velocity, self.control_dt)
-            self._control_step += 1
-            deviation, lower, upper = self.controller.deviation(np.array(self.data.qpos), self._time)
-            outside = (deviation > upper + BOUND_TOLERANCE) | (deviation < lower - BOUND_TOLERANCE)
-            if np.any(outside[free]):
-                cost = 1.0
-            if self.data.ncon > 0:
-                collision = True
-                break
+        advance = self.plant.advance(
+            self.controller, qdot_n, self._control_step, self.control_steps_per_action, BOUND_TOLERANCE
+        )
+        self._control_step += advance.steps
+        cost, collision, limit_joint = float(advance.bound_exceeded), advance.collision, advance.limit_joint
         self._trace.append(np.array(self.data.site_xpos[self._site]))
 
         info = self._info(cost=cost, collision=collision)
         info["joint_limit_reached"] = limit_joint
-        info["self_motion_scale"] = scale_sum / self.control_steps_per_action
-        info["task_velocity_limited"] = task_limited
+        info["self_motion_scale"] = advance.mean_scale
+        info["task_velocity_limited"] = advance.task_velocity_limited
         duration = self.task.timing.duration
         at_goal = (
             self._time >= duration - 1e-9

@@ -12,18 +12,78 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Literal, Protocol
 
 import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
+from bfr_gym.control import fast
+from bfr_gym.control.controller import BoundedRedundancyController
 from bfr_gym.errors import ConfigurationError
 from bfr_gym.robot.mjcf import SERVO_KP, SERVO_KV
 
 FloatArray = NDArray[np.float64]
 PlantName = Literal["kinematic", "dynamic"]
 PLANT_NAMES: tuple[PlantName, ...] = ("kinematic", "dynamic")
+
+
+@dataclass(frozen=True)
+class Advance:
+    """What happened during one agent period.
+
+    Attributes:
+        steps: Control periods executed.
+        limit_joint: 1-based joint whose next command would reach its position limit (the motion stops
+            before it), or None.
+        bound_exceeded: A free-direction deviation left its bounds by more than the tolerance.
+        collision: The robot touches itself or the floor.
+        mean_scale: Mean fraction of ``qdot_n`` kept by the controller.
+        task_velocity_limited: The task part alone hit a joint velocity limit at some step.
+    """
+
+    steps: int
+    limit_joint: int | None
+    bound_exceeded: bool
+    collision: bool
+    mean_scale: float
+    task_velocity_limited: bool
+
+
+def _exceeds(controller: BoundedRedundancyController, q: FloatArray, t: float, tolerance: float) -> bool:
+    deviation, lower, upper = controller.deviation(q, t)
+    free = controller.region.mask
+    return bool(np.any((deviation[free] > upper[free] + tolerance) | (deviation[free] < lower[free] - tolerance)))
+
+
+def advance_stepwise(
+    plant: Plant,
+    controller: BoundedRedundancyController,
+    qdot_n: FloatArray,
+    first_step: int,
+    steps: int,
+    tolerance: float,
+    contacts_every_step: bool,
+) -> Advance:
+    """The reference agent-period loop: command, apply, measure, once per control period."""
+    dt = controller.dt
+    exceeded = collision = limited = False
+    scale_sum, limit_joint, done = 0.0, None, 0
+    for k in range(first_step, first_step + steps):
+        command = controller.compute(plant.command_configuration(), k * dt, qdot_n)
+        scale_sum += command.self_motion_scale
+        limited |= command.task_velocity_limited
+        if command.limit_reached:
+            limit_joint = command.limit_reached[0] + 1
+            break
+        plant.apply(command.joint_velocity, dt)
+        done += 1
+        exceeded |= _exceeds(controller, np.array(plant.data.qpos), (k + 1) * dt, tolerance)
+        if contacts_every_step and plant.data.ncon > 0:
+            collision = True
+            break
+    return Advance(done, limit_joint, exceeded, collision or plant.data.ncon > 0, scale_sum / steps, limited)
 
 
 class Plant(Protocol):
@@ -40,13 +100,23 @@ class Plant(Protocol):
         ...
 
     def apply(self, joint_velocity: FloatArray, dt: float) -> None:
-        """Execute ``qdot_c`` [rad/s] (7,) for ``dt`` [s]; ``data`` then holds the new state with
-        kinematics and contacts evaluated."""
+        """Execute ``qdot_c`` [rad/s] (7,) for ``dt`` [s]."""
+        ...
+
+    def advance(
+        self, controller: BoundedRedundancyController, qdot_n: FloatArray, first_step: int, steps: int, tolerance: float
+    ) -> Advance:
+        """Run ``steps`` control periods from control step ``first_step`` with ``qdot_n`` [rad/s] held;
+        afterwards ``data`` holds the new state with kinematics and contacts evaluated."""
         ...
 
 
 class KinematicPlant:
-    """Joints follow the command exactly (Euler step of the control period)."""
+    """Joints follow the command exactly (Euler step of the control period).
+
+    Contacts are evaluated at the end of each agent period (25 Hz by default), not every control step:
+    MuJoCo cannot be called from the compiled loop, and within 40 ms the links move a few millimetres.
+    """
 
     def __init__(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
         self.model, self.data = model, data
@@ -63,8 +133,33 @@ class KinematicPlant:
         self.data.qpos[:] += dt * joint_velocity
         self.data.qvel[:] = joint_velocity
         self.data.time += dt
+
+    def advance(
+        self, controller: BoundedRedundancyController, qdot_n: FloatArray, first_step: int, steps: int, tolerance: float
+    ) -> Advance:
+        packed = controller.packed
+        if packed is None:
+            result = advance_stepwise(self, controller, qdot_n, first_step, steps, tolerance, False)
+        else:
+            q, qdot_c, done, limit_joint, exceeded, scale_sum, limited = fast.advance_kinematic(
+                np.array(self.data.qpos), first_step, qdot_n, steps, tolerance, *packed
+            )
+            self.data.qpos[:] = q
+            self.data.qvel[:] = qdot_c
+            self.data.time += done * controller.dt
+            result = Advance(done, limit_joint or None, exceeded, False, scale_sum / steps, limited)
+        if result.limit_joint is not None:
+            self.data.qvel[:] = 0.0  # the motion is aborted: the arm stands still
         mujoco.mj_kinematics(self.model, self.data)
         mujoco.mj_collision(self.model, self.data)
+        return Advance(
+            result.steps,
+            result.limit_joint,
+            result.bound_exceeded,
+            self.data.ncon > 0,
+            result.mean_scale,
+            result.task_velocity_limited,
+        )
 
 
 class DynamicPlant:
@@ -95,6 +190,11 @@ class DynamicPlant:
         self.data.ctrl[:] = self._q_cmd + self._feedforward * joint_velocity
         mujoco.mj_step(self.model, self.data, nstep=substeps)
         mujoco.mj_forward(self.model, self.data)  # contacts and site poses at the new state
+
+    def advance(
+        self, controller: BoundedRedundancyController, qdot_n: FloatArray, first_step: int, steps: int, tolerance: float
+    ) -> Advance:
+        return advance_stepwise(self, controller, qdot_n, first_step, steps, tolerance, True)
 
 
 def make_plant(name: str, model: mujoco.MjModel, data: mujoco.MjData) -> Plant:

@@ -16,6 +16,7 @@ from bfr_gym.envs.task import Task, make_region
 from bfr_gym.errors import ConfigurationError
 from bfr_gym.paths import LinePath, PathTiming
 from bfr_gym.robot.ik import solve_ik, solve_ik_from_any
+from bfr_gym.robot.lwr4 import FLANGE_OFFSET
 
 FloatArray = NDArray[np.float64]
 
@@ -36,6 +37,9 @@ IK_SEEDS: Final = 12
 DISTINCT_BRANCH: Final = 0.2
 MIN_START_MARGIN: Final = 0.05
 MAX_ATTEMPTS: Final = 200
+#: Shoulder (a2) position [m] and the range of wrist distances from it the arm can reach [m].
+SHOULDER: Final = np.array([0.0, 0.0, 0.3105])
+WRIST_REACH: Final = (0.40, 0.78)
 
 
 def _segment_axis_distance(start: FloatArray, end: FloatArray) -> float:
@@ -110,6 +114,8 @@ class RandomLineEnv(BoundedRedundancyEnv):
         )
         if np.linalg.norm(end - start) < MIN_LENGTH or _segment_axis_distance(start, end) < MIN_AXIS_CLEARANCE:
             return None
+        if not all(self._wrist_reachable(point, rotation) for point in (start, end)):
+            return None
         timing = PathTiming(LinePath(start, end, quat_from_matrix(rotation)), rng.uniform(*SPEED_RANGE))
 
         free = rng.uniform(size=6) < np.array(FREE_PROBABILITY)
@@ -128,6 +134,13 @@ class RandomLineEnv(BoundedRedundancyEnv):
         except ConfigurationError:
             return None
         return Task(timing, region, q0)
+
+    def _wrist_reachable(self, position: FloatArray, rotation: FloatArray) -> bool:
+        """Cheap necessary test before any IK: the wrist centre must lie within the elbow's reach of the
+        shoulder (upper arm 0.4 m, forearm 0.39 m, elbow within +-120 deg)."""
+        wrist = position - rotation[:, 2] * (FLANGE_OFFSET + self.kinematics.tool_length)
+        distance = float(np.linalg.norm(wrist - SHOULDER))
+        return WRIST_REACH[0] <= distance <= WRIST_REACH[1]
 
     def _start_configurations(
         self, rng: np.random.Generator, position: FloatArray, rotation: FloatArray

@@ -2,13 +2,17 @@
 
 from __future__ import annotations
 
+from typing import NoReturn
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from bfr_gym.control import fast
 from bfr_gym.control.linalg import damped_pseudo_inverse
 from bfr_gym.control.rotations import quat_from_matrix, quat_log
 from bfr_gym.errors import ConfigurationError
 from bfr_gym.robot.kinematics import Kinematics
+from bfr_gym.robot.lwr4 import FLANGE_OFFSET
 from bfr_gym.validation import finite_array
 
 FloatArray = NDArray[np.float64]
@@ -26,6 +30,7 @@ def solve_ik(
     seed: ArrayLike,
     tolerance: float = 1e-10,
     max_iterations: int = 200,
+    fast_path: bool = True,
 ) -> FloatArray:
     """Configuration whose frame pose is ``(position, rotation)``, found from ``seed``.
 
@@ -38,6 +43,8 @@ def solve_ik(
         seed: Start configuration [rad], shape (7,).
         tolerance: Largest accepted pose error norm [m, rad].
         max_iterations: Newton steps before giving up.
+        fast_path: Run the iteration compiled (:func:`bfr_gym.control.fast.solve_ik`); False runs this
+            module's reference loop on pinocchio.
 
     Returns:
         ``q`` [rad], shape (7,).
@@ -50,6 +57,15 @@ def solve_ik(
     start = finite_array("seed", seed, (7,))
     q = start.copy()
     lower, upper = kinematics.position_limits()
+    if fast_path:  # the same iteration, compiled
+        offset = FLANGE_OFFSET + (kinematics.tool_length if kinematics.frame == "tcp" else 0.0)
+        found, q, error_norm = fast.solve_ik(
+            fast.chain(offset), target_p, quat_from_matrix(target_r), start, lower, upper, tolerance, max_iterations
+        )
+        if found:
+            kinematics.update(q)
+            return q
+        return _no_solution(start, error_norm)
     error_norm = np.inf
     for _ in range(max_iterations):
         kinematics.update(q)
@@ -60,8 +76,12 @@ def solve_ik(
                 return q
             break
         q = q + damped_pseudo_inverse(kinematics.jacobian()) @ error
+    return _no_solution(start, error_norm)
+
+
+def _no_solution(seed: FloatArray, error_norm: float) -> NoReturn:
     raise ConfigurationError(
-        f"no inverse-kinematics solution within the joint limits from seed {np.round(start, 3).tolist()} "
+        f"no inverse-kinematics solution within the joint limits from seed {np.round(seed, 3).tolist()} "
         f"(pose error {error_norm:.2e}); the pose may be unreachable"
     )
 
