@@ -7,9 +7,10 @@ and a constant task frame. Differences in *how*, not *what*:
 
 * forward kinematics and the TCP Jacobian from the parameter table (the same chain pinocchio builds
   from the generated MJCF; tested to 1e-12 against it);
-* ``J^# = J^T (J J^T + lambda^2 I)^-1`` by Cholesky instead of an SVD (the same matrix); the smallest
-  singular value, needed only to decide on damping, is bounded below by ``1 / trace((J J^T)^-1)`` and
-  computed exactly (Jacobi eigenvalues) only when that bound falls under the threshold;
+* ``J^#`` from a Householder QR of ``J^T`` instead of an SVD (the same matrix, as accurate); the smallest
+  singular value, needed only to decide on damping, is bounded below by ``1 / ||R^-1||_F`` and computed
+  exactly (Jacobi eigenvalues) only when that bound falls under the threshold; with damping,
+  ``J^T (J J^T + lambda^2 I)^-1`` as the QR pseudo-inverse of ``[J, lambda I]``;
 * small loops instead of BLAS (numba's matrix product would need SciPy, and these are 6 x 7).
 """
 
@@ -238,23 +239,69 @@ def _rotation_error(quat_d: FloatArray, quat: FloatArray) -> FloatArray:
 
 
 @_jit
-def _cholesky_inverse(a: FloatArray) -> tuple[bool, FloatArray]:
-    """Inverse of a symmetric positive-definite matrix, or ``(False, _)`` when it is not."""
-    n = a.shape[0]
-    low = np.zeros((n, n))
-    for j in range(n):
-        d = a[j, j] - _dot(low[j, :j], low[j, :j])
-        if d <= 0.0:
-            return False, low
-        low[j, j] = np.sqrt(d)
-        for i in range(j + 1, n):
-            low[i, j] = (a[i, j] - _dot(low[i, :j], low[j, :j])) / low[j, j]
-    inv_low = np.zeros((n, n))
+def _householder_pinv(jac: FloatArray) -> tuple[FloatArray, float]:
+    """Moore-Penrose inverse of a full-row-rank (m, n) ``jac`` from a thin QR of ``jac^T = Q R``:
+    ``J^+ = Q R^-T``; as accurate as an SVD (error ~ cond(J) eps). Also returns ``1 / ||R^-1||_F``, a lower
+    bound of the smallest singular value (0 when ``R`` is singular). Scalar loops: no temporaries."""
+    m, n = jac.shape
+    a = np.empty((n, m))  # jac^T, reduced in place to R
     for i in range(n):
-        inv_low[i, i] = 1.0 / low[i, i]
-        for j in range(i):
-            inv_low[i, j] = -_dot(low[i, j:i], inv_low[j:i, j]) / low[i, i]
-    return True, _mm(inv_low.T.copy(), inv_low)
+        for j in range(m):
+            a[i, j] = jac[j, i]
+    v = np.zeros((m, n))  # Householder vectors, row k acting on entries k..n-1
+    for k in range(m):
+        norm = 0.0
+        for i in range(k, n):
+            norm += a[i, k] * a[i, k]
+        norm = np.sqrt(norm)
+        if norm == 0.0:
+            continue
+        for i in range(k, n):
+            v[k, i] = a[i, k]
+        v[k, k] += norm if a[k, k] >= 0.0 else -norm
+        length = 0.0
+        for i in range(k, n):
+            length += v[k, i] * v[k, i]
+        length = np.sqrt(length)
+        for i in range(k, n):
+            v[k, i] /= length
+        for j in range(k, m):
+            projection = 0.0
+            for i in range(k, n):
+                projection += v[k, i] * a[i, j]
+            for i in range(k, n):
+                a[i, j] -= 2.0 * projection * v[k, i]
+    inv_r = np.zeros((m, m))  # R^-1 by back substitution
+    frobenius = 0.0
+    for i in range(m - 1, -1, -1):
+        if a[i, i] == 0.0:
+            return np.zeros((n, m)), 0.0
+        inv_r[i, i] = 1.0 / a[i, i]
+        for j in range(i + 1, m):
+            acc = 0.0
+            for r in range(i + 1, j + 1):
+                acc += a[i, r] * inv_r[r, j]
+            inv_r[i, j] = -acc / a[i, i]
+        for j in range(i, m):
+            frobenius += inv_r[i, j] * inv_r[i, j]
+    q = np.zeros((n, m))  # thin Q = H_0 ... H_{m-1} I[:, :m]
+    for i in range(m):
+        q[i, i] = 1.0
+    for k in range(m - 1, -1, -1):
+        for j in range(m):
+            projection = 0.0
+            for i in range(k, n):
+                projection += v[k, i] * q[i, j]
+            for i in range(k, n):
+                q[i, j] -= 2.0 * projection * v[k, i]
+    pinv = np.zeros((n, m))  # Q R^-T
+    for i in range(n):
+        for j in range(m):
+            acc = 0.0
+            for r in range(j, m):
+                acc += q[i, r] * inv_r[j, r]
+            pinv[i, j] = acc
+    return pinv, 1.0 / np.sqrt(frobenius)
 
 
 @_jit
@@ -263,17 +310,22 @@ def damped_pseudo_inverse(jac: FloatArray) -> FloatArray:
     m = jac.shape[0]
     if m == 0:
         return np.zeros((jac.shape[1], 0))
+    pinv, sigma_min_bound = _householder_pinv(jac)
+    if sigma_min_bound >= SINGULAR_VALUE_THRESHOLD:
+        return pinv  # sigma_min >= threshold: no damping, the exact Moore-Penrose inverse
     gram = _mm(jac, jac.T.copy())
     threshold_sq = SINGULAR_VALUE_THRESHOLD**2
-    ok, inverse = _cholesky_inverse(gram)
-    if ok and 1.0 / np.trace(inverse) >= threshold_sq:
-        return _mm(jac.T.copy(), inverse)  # sigma_min >= threshold: no damping
     sigma_min_sq = max(0.0, _smallest_eigenvalue(gram))
-    damping_sq = 0.0
-    if sigma_min_sq < threshold_sq:
-        damping_sq = MAX_DAMPING**2 * (1.0 - sigma_min_sq / threshold_sq)
-    ok, inverse = _cholesky_inverse(gram + damping_sq * np.eye(m))
-    return _mm(jac.T.copy(), inverse)
+    if sigma_min_sq >= threshold_sq:
+        return pinv
+    damping = MAX_DAMPING * np.sqrt(1.0 - sigma_min_sq / threshold_sq)
+    # J^T (J J^T + lambda^2 I)^-1 is the first n rows of the pseudo-inverse of [J, lambda I]: by QR, no
+    # squared condition number.
+    augmented = np.zeros((m, jac.shape[1] + m))
+    augmented[:, : jac.shape[1]] = jac
+    for i in range(m):
+        augmented[i, jac.shape[1] + i] = damping
+    return _householder_pinv(augmented)[0][: jac.shape[1]].copy()
 
 
 @_jit

@@ -1,0 +1,221 @@
+"""Measure the controller's and the environments' speed on this machine, against gymnasium's Pusher-v5.
+
+Every figure comes from one run of this script, so ratios between them are meaningful even on a shared,
+noisy machine; absolute numbers are not comparable across machines. Each figure is the median over
+repeated batches after a warm-up.
+
+    python scripts/bench.py --out runs/bench            # about 1.5 minutes
+    python scripts/bench.py --out /tmp/b --budget 0.2   # a quick smoke run
+
+Writes ``summary.json`` with the keys controller_step_us, kinematics_floor_us, env_steps_per_s ({id: value}),
+pusher_v5_steps_per_s, vec_scaling_2, ppo_steps_per_s and ratio_vs_pusher ({id: value}).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import statistics
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import pinocchio as pin
+
+import bfr_gym
+from bfr_gym import case_study
+
+#: Gymnasium's 7-DoF MuJoCo arm, the yardstick.
+PUSHER_ID = "Pusher-v5"
+
+
+def median_call_us(function: Callable[[], object], budget_s: float, batch: int = 200) -> float:
+    """Median time of one call [us] over batches of ``batch`` calls filling ``budget_s`` seconds."""
+    for _ in range(batch):  # warm-up (and numba compilation on a first run)
+        function()
+    samples: list[float] = []
+    end = time.perf_counter() + budget_s
+    while time.perf_counter() < end or len(samples) < 3:
+        start = time.perf_counter()
+        for _ in range(batch):
+            function()
+        samples.append((time.perf_counter() - start) / batch * 1e6)
+    return statistics.median(samples)
+
+
+def controller_step_us(budget_s: float) -> tuple[float, float]:
+    """One ``compute`` call, mid-path in the paper's ry case: (fast, reference) [us]."""
+    setup = case_study.build("ry")
+    controller = setup.controller
+    q, t, qdot_n = setup.q0, 1.0, np.full(7, 0.5)
+    reference = type(controller)(
+        controller.kinematics, controller.timing, controller.region, kp=controller.kp, implementation="reference"
+    )
+    fast = median_call_us(lambda: controller.compute(q, t, qdot_n), budget_s)
+    slow = median_call_us(lambda: reference.compute(q, t, qdot_n), budget_s / 4, batch=20)
+    return fast, slow
+
+
+def kinematics_floor_us(budget_s: float) -> float:
+    """pinocchio forward kinematics and the TCP Jacobian, one call, reading the pose [us]."""
+    kinematics = case_study.build("ry").controller.kinematics
+    model, data = kinematics.model, kinematics.data
+    frame = model.getFrameId("tcp")
+    q = np.random.default_rng(0).uniform(-1.0, 1.0, 7)
+    local_world = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+
+    def floor() -> object:
+        jacobian = pin.computeFrameJacobian(model, data, q, frame, local_world)
+        placement = data.oMf[frame]
+        return jacobian, placement.translation, placement.rotation
+
+    return median_call_us(floor, budget_s, batch=500)
+
+
+def env_steps_per_s(env_id: str, budget_s: float, seed: int = 0) -> float:
+    """Steps per second through ``gym.make`` with random actions, resets included."""
+    env = gym.make(env_id)
+    env.reset(seed=seed)
+    env.action_space.seed(seed)
+    samples: list[float] = []
+    end = time.perf_counter() + budget_s
+    for _ in range(50):  # warm-up
+        _, _, terminated, truncated, _ = env.step(env.action_space.sample())
+        if terminated or truncated:
+            env.reset()
+    while time.perf_counter() < end or len(samples) < 3:
+        start, steps = time.perf_counter(), 0
+        while steps < 200:
+            _, _, terminated, truncated, _ = env.step(env.action_space.sample())
+            steps += 1
+            if terminated or truncated:
+                env.reset()
+        samples.append(steps / (time.perf_counter() - start))
+    env.close()
+    return statistics.median(samples)
+
+
+def _make_random_line() -> gym.Env[Any, Any]:
+    import bfr_gym  # noqa: F401  (worker processes register the ids on import)
+
+    return gym.make("bfr_gym/RandomLine-v0")
+
+
+def vec_steps_per_s(workers: int, budget_s: float) -> float:
+    """Total steps per second of ``workers`` SubprocVecEnv processes on RandomLine-v0."""
+    from stable_baselines3.common.vec_env import SubprocVecEnv
+
+    envs = SubprocVecEnv([_make_random_line for _ in range(workers)])
+    envs.seed(0)
+    envs.reset()
+    actions = np.zeros((workers, 7), dtype=np.float32)
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        envs.step(actions)
+    samples: list[float] = []
+    end = time.perf_counter() + budget_s
+    while time.perf_counter() < end or len(samples) < 3:
+        start = time.perf_counter()
+        for _ in range(50):
+            envs.step(rng.uniform(-1, 1, size=(workers, 7)).astype(np.float32))
+        samples.append(50 * workers / (time.perf_counter() - start))
+    envs.close()
+    return statistics.median(samples)
+
+
+def ppo_steps_per_s(budget_s: float) -> float:
+    """stable-baselines3 PPO (the training script's defaults, one env) learning steps per second."""
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from agents.ppo import PPOConfig, make_model
+
+    config = PPOConfig(n_steps=256, batch_size=64)
+    model = make_model(DummyVecEnv([_make_random_line]), config, seed=0, device="cpu")
+    model.learn(256)  # warm-up: first rollout and update
+    steps = max(256, int(budget_s * 400) // 256 * 256)
+    start = time.perf_counter()
+    model.learn(steps, reset_num_timesteps=False)
+    return steps / (time.perf_counter() - start)
+
+
+def write_json(path: Path, content: dict[str, Any]) -> None:
+    temporary = path.with_suffix(".tmp")
+    temporary.write_text(json.dumps(content, indent=2) + "\n")
+    os.replace(temporary, path)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--out", type=Path, default=Path("runs/bench"), help="folder for summary.json")
+    parser.add_argument(
+        "--budget", type=float, default=8.0, help="seconds of measurement per figure (default 8; whole run ~10x)"
+    )
+    args = parser.parse_args(argv)
+    if args.budget <= 0:
+        parser.error("--budget must be positive")
+    args.out.mkdir(parents=True, exist_ok=True)
+    budget = args.budget
+    print(
+        f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, Python {sys.version.split()[0]}"
+    )
+
+    def progress(name: str) -> None:
+        print(f"  measuring {name} ...", flush=True)
+
+    progress("controller step")
+    step_us, reference_us = controller_step_us(budget / 4)
+    progress("kinematics floor")
+    floor_us = kinematics_floor_us(budget / 4)
+    env_rates = {}
+    for env_id in bfr_gym.ENV_IDS:
+        progress(env_id)
+        env_rates[env_id] = env_steps_per_s(env_id, budget)
+    progress(PUSHER_ID)
+    pusher = env_steps_per_s(PUSHER_ID, budget)
+    progress("1 and 2 worker processes")
+    one, two = vec_steps_per_s(1, budget), vec_steps_per_s(2, budget)
+    progress("PPO training")
+    ppo = ppo_steps_per_s(2 * budget)
+
+    summary = {
+        "controller_step_us": step_us,
+        "kinematics_floor_us": floor_us,
+        "env_steps_per_s": env_rates,
+        "pusher_v5_steps_per_s": pusher,
+        "vec_scaling_2": two / one,
+        "ppo_steps_per_s": ppo,
+        "ratio_vs_pusher": {env_id: rate / pusher for env_id, rate in env_rates.items()},
+    }
+    write_json(args.out / "summary.json", summary)
+
+    rows = [
+        (
+            "controller_step_us",
+            f"{step_us:.1f}",
+            f"target <= 3 x floor = {3 * floor_us:.1f}; reference {reference_us:.0f}",
+        ),
+        ("kinematics_floor_us", f"{floor_us:.2f}", "pinocchio FK + TCP Jacobian"),
+        *[
+            (f"env_steps_per_s {i}", f"{r:.0f}", f"ratio vs Pusher {r / pusher:.2f} (target >= 1.0)")
+            for i, r in env_rates.items()
+        ],
+        ("pusher_v5_steps_per_s", f"{pusher:.0f}", "gymnasium Pusher-v5, the yardstick"),
+        ("vec_scaling_2", f"{two / one:.2f}", f"{one:.0f} -> {two:.0f} steps/s (target >= 1.7)"),
+        ("ppo_steps_per_s", f"{ppo:.0f}", "SB3 PPO on RandomLine-v0, 1 env"),
+    ]
+    width = max(len(r[0]) for r in rows)
+    print()
+    for name, value, note in rows:
+        print(f"{name:<{width}}  {value:>9}  {note}")
+    print(f"\nwrote {args.out / 'summary.json'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
