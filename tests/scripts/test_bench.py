@@ -1,0 +1,44 @@
+"""scripts/bench.py on a tiny budget: it runs and writes exactly the documented schema (no timing asserts)."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import bfr_gym
+
+SCRIPT = Path(__file__).resolve().parents[2] / "scripts" / "bench.py"
+KEYS = {
+    "controller_step_us",
+    "kinematics_floor_us",
+    "env_steps_per_s",
+    "pusher_v5_steps_per_s",
+    "vec_scaling_2",
+    "ppo_steps_per_s",
+    "ratio_vs_pusher",
+}
+
+
+def test_bench_writes_the_schema(tmp_path):
+    result = subprocess.run(
+        [sys.executable, str(SCRIPT), "--out", str(tmp_path), "--budget", "0.05"],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert result.returncode == 0, result.stderr
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert set(summary) == KEYS
+    assert set(summary["env_steps_per_s"]) == set(bfr_gym.ENV_IDS) == set(summary["ratio_vs_pusher"])
+    for env_id in bfr_gym.ENV_IDS:
+        ratio = summary["env_steps_per_s"][env_id] / summary["pusher_v5_steps_per_s"]
+        assert abs(summary["ratio_vs_pusher"][env_id] - ratio) < 1e-9
+    for key in KEYS - {"env_steps_per_s", "ratio_vs_pusher"}:
+        assert summary[key] > 0, key
+    assert "controller_step_us" in result.stdout and "vec_scaling_2" in result.stdout
+
+
+def test_bench_help_explains_the_options():
+    result = subprocess.run([sys.executable, str(SCRIPT), "--help"], capture_output=True, text=True, timeout=60)
+    assert result.returncode == 0
+    assert "--budget" in result.stdout and "--out" in result.stdout and "Pusher-v5" in result.stdout
