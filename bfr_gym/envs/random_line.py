@@ -60,9 +60,10 @@ class RandomLineEnv(BoundedRedundancyEnv):
     * Tool orientation: pointing down, tilted by up to 45 deg towards a uniform azimuth, spun uniformly
       about its own axis. The task frame is this tool frame: ``x, y, z`` are the tool's axes (``z`` along
       the tool), ``rx, ry`` tilt it, ``rz`` spins it.
-    * P1: horizontal distance 0.35-0.7 m from the base axis, uniform azimuth, height 0.2-0.7 m. Direction
-      uniform on the sphere, length 0.3-0.9 m; P2 must lie 0.3-0.75 m from the axis at 0.15-0.8 m height
-      and the line must pass at least 0.3 m from the base axis (rejection sampling).
+    * P1 and P2: horizontal distances 0.3-0.7 m from the base axis and heights 0.2-0.7 m, each uniform;
+      P1 at a uniform azimuth, P2 40-150 deg further round the base, either way (the paper's line sweeps
+      about 127 deg). Rejected: lines shorter than 0.3 m, passing closer than 0.2 m to the base axis, or
+      with an end whose wrist centre is out of the arm's reach (rejection sampling).
     * Speed 0.08-0.16 m/s.
     * Free axes: each of x, y, z, rx, ry, rz independently with probability 0.4, 0.4, 0.2, 0.4, 0.4, 0.6
       (so about 5 % of tasks have none). Symmetric caps uniform in 0.01-0.1 m and 0.05-0.6 rad, shrinking
@@ -74,8 +75,18 @@ class RandomLineEnv(BoundedRedundancyEnv):
     Whether the task can be finished is not checked: some need the free region, some defeat the eq. 13
     baseline; that is the headroom for learning.
 
-    ## Action Space, Observation Space, Rewards, Episode End
-    As ``LineTracking-v0``. ``max_episode_steps``: 300 at 25 Hz (the longest path lasts 11.25 s).
+    ## Action Space
+    As ``LineTracking-v0``: ``Box(-1, 1, (7,), float32)``, ``qdot_n = clip(action, -1, 1) * null_space_speed``.
+
+    ## Observation Space
+    As ``LineTracking-v0``: ``Box(-1, 1, (62,), float32)`` (table in :mod:`bfr_gym.envs.observation`);
+    deviations and bounds are in the tool frame described above.
+
+    ## Rewards
+    As ``LineTracking-v0`` (:class:`bfr_gym.envs.base.RewardWeights`).
+
+    ## Episode End
+    As ``LineTracking-v0``; ``max_episode_steps`` is 300 at 25 Hz (the longest path lasts 11.25 s).
 
     ## Starting State
     Drawn as above; the same seed gives the same task.

@@ -173,13 +173,13 @@ def test_out_of_range_action_is_clipped_not_refused():
 ACTION_PATTERNS = st.sampled_from(["random", "bang-bang", "max", "min", "alternating"])
 
 
-@settings(max_examples=6, deadline=None)
+@settings(max_examples=15, deadline=None)
 @given(seed=st.integers(0, 10_000), pattern=ACTION_PATTERNS)
 def test_no_action_sequence_leaves_the_bounds(seed, pattern):
     env = gym.make("bfr_gym/RandomLine-v0")
     rng = np.random.default_rng(seed)
     env.reset(seed=seed)
-    for step in range(60):
+    for step in range(100):
         if pattern == "random":
             action = rng.uniform(-1, 1, 7)
         elif pattern == "bang-bang":
