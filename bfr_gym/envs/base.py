@@ -22,7 +22,6 @@ from gymnasium import spaces
 from numpy.typing import NDArray
 
 from bfr_gym.control.controller import BoundedRedundancyController
-from bfr_gym.control.region import AXIS_NAMES
 from bfr_gym.envs import observation
 from bfr_gym.envs.plant import PLANT_NAMES, make_plant
 from bfr_gym.envs.task import Task
@@ -316,4 +315,4 @@ class BoundedRedundancyEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             scene.ngeom += 1
 
 
-__all__ = ["AXIS_NAMES", "BOUND_TOLERANCE", "BoundedRedundancyEnv", "RewardWeights"]
+__all__ = ["BOUND_TOLERANCE", "BoundedRedundancyEnv", "RewardWeights"]
