@@ -367,6 +367,23 @@ def log_trajectory(
     _log_frames(prefix, trajectory, kinematics, free, frame, frames, recording)
 
 
+def trajectory_view(prefix: str, title: str) -> rrb.Horizontal:
+    """The views of one run logged by :func:`log_trajectory`: the 3-D scene beside the joint and deviation
+    plots, as one container named ``title`` (a tab of :func:`blueprint`, or part of a larger layout)."""
+    return rrb.Horizontal(
+        rrb.Spatial3DView(origin=f"{prefix}/world", name=f"{title}: 3-D"),
+        rrb.Vertical(
+            rrb.TimeSeriesView(
+                origin=f"{prefix}/joints", name="q_i / q_max_i", axis_y=rrb.ScalarAxis(range=(-1.05, 1.05))
+            ),
+            rrb.TimeSeriesView(origin=f"{prefix}/deviation/position", name="position deviation [m]"),
+            rrb.TimeSeriesView(origin=f"{prefix}/deviation/rotation", name="rotation deviation [rad]"),
+        ),
+        column_shares=[3, 2],
+        name=title,
+    )
+
+
 def blueprint(prefixes: Sequence[str], names: Sequence[str] | None = None) -> rrb.Blueprint:
     """Viewer layout: one tab per prefix with the 3-D scene beside the joint and deviation plots.
 
@@ -379,21 +396,7 @@ def blueprint(prefixes: Sequence[str], names: Sequence[str] | None = None) -> rr
     titles = list(prefixes) if names is None else list(names)
     if len(titles) != len(prefixes):
         raise ConfigurationError(f"got {len(titles)} names for {len(prefixes)} prefixes")
-    tabs = [
-        rrb.Horizontal(
-            rrb.Spatial3DView(origin=f"{p}/world", name=f"{title}: 3-D"),
-            rrb.Vertical(
-                rrb.TimeSeriesView(
-                    origin=f"{p}/joints", name="q_i / q_max_i", axis_y=rrb.ScalarAxis(range=(-1.05, 1.05))
-                ),
-                rrb.TimeSeriesView(origin=f"{p}/deviation/position", name="position deviation [m]"),
-                rrb.TimeSeriesView(origin=f"{p}/deviation/rotation", name="rotation deviation [rad]"),
-            ),
-            column_shares=[3, 2],
-            name=title,
-        )
-        for p, title in zip(prefixes, titles, strict=True)
-    ]
+    tabs = [trajectory_view(p, title) for p, title in zip(prefixes, titles, strict=True)]
     return rrb.Blueprint(
         rrb.Tabs(*tabs),
         rrb.BlueprintPanel(state="collapsed"),

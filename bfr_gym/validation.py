@@ -9,12 +9,12 @@ from bfr_gym.errors import InputError
 
 
 def finite_array(name: str, value: ArrayLike, shape: tuple[int, ...]) -> NDArray[np.float64]:
-    """Return ``value`` as a float64 array of exactly ``shape``, or raise :class:`InputError`.
+    """Return ``value`` as a new float64 array of exactly ``shape``, or raise :class:`InputError`.
 
     Nothing is reshaped, broadcast or clipped: a wrong shape or a NaN/inf entry is an error.
     """
     try:
-        array = np.asarray(value, dtype=np.float64)
+        array = np.array(value, dtype=np.float64)  # a copy: later changes to the caller's array stay theirs
     except (TypeError, ValueError) as exc:
         raise InputError(f"{name} must be a numeric array of shape {shape}, got {value!r}") from exc
     if array.shape != shape:

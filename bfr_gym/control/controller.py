@@ -13,7 +13,7 @@ from bfr_gym.control.linalg import damped_pseudo_inverse
 from bfr_gym.control.region import ConstantBounds, FreeRegion, GoalShrinkingBounds
 from bfr_gym.control.rotations import quat_from_matrix
 from bfr_gym.control.safety import CHECK_SLACK, NEWTON_CORRECTIONS, SCALE_BISECTION_STEPS
-from bfr_gym.errors import ConfigurationError
+from bfr_gym.errors import ConfigurationError, InputError
 from bfr_gym.paths import LinePath, PathTiming
 from bfr_gym.robot import lwr4
 from bfr_gym.robot.kinematics import Kinematics
@@ -37,8 +37,9 @@ class ControlStep:
         bound_lower, bound_upper: Deviation bounds [m, rad], shape (6,), 0 in non-free directions.
         self_motion_scale: Fraction of ``qdot_n`` kept, in [0, 1]: < 1 when velocity limits or the bound
             check required scaling it back.
-        task_velocity_limited: True when the task part alone exceeded a joint velocity limit and the whole
-            command was scaled down to respect it (the path is then followed more slowly).
+        task_velocity_limited: True when the task part alone exceeded a joint velocity limit: the dead-zone
+            pull-back of the free directions was reduced first and, if that was not enough, the whole
+            command was scaled down (the path is then followed more slowly).
         predicted_violation: How far the predicted next deviation exceeds its bound even without any
             self-motion [m, rad]; 0 whenever the guarantee's assumptions hold.
         limit_reached: 0-based indices of joints that this command would take to or past a position limit.
@@ -93,14 +94,14 @@ class BoundedRedundancyController:
         dt: float = 0.001,
         implementation: str = "auto",
     ) -> None:
-        if not (np.isfinite(dt) and dt > 0.0):
+        if not (isinstance(dt, (int, float)) and np.isfinite(dt) and dt > 0.0):
             raise ConfigurationError(f"dt must be a positive number of seconds, got {dt!r}")
         self.kinematics = kinematics
         self.timing = timing
         self.region = region
         self.dt = float(dt)
-        self.kp = finite_array("kp", np.broadcast_to(kp, (6,)), (6,))
-        self.self_motion_limit = finite_array("self_motion_limit", np.broadcast_to(self_motion_limit, (6,)), (6,))
+        self.kp = _per_axis("kp", kp)
+        self.self_motion_limit = _per_axis("self_motion_limit", self_motion_limit)
         if np.any(self.kp <= 0.0) or np.any(self.kp * self.dt >= 1.0):
             raise ConfigurationError(f"kp must be > 0 and kp * dt < 1 (dt = {dt}); got {self.kp.tolist()}")
         if np.any(self.self_motion_limit <= 0.0):
@@ -179,6 +180,8 @@ class BoundedRedundancyController:
         """
         q_ = finite_array("q", q, (7,))
         qdot_n = finite_array("null_space_velocity", null_space_velocity, (7,))
+        if not np.isfinite(t):
+            raise InputError(f"t must be a finite time [s], got {t!r}")
         if self.packed is not None:
             qdot_c, s, error, lower, upper, scale, limited, predicted, at_limit = fast.compute(
                 q_, float(t), qdot_n, *self.packed
@@ -223,8 +226,10 @@ class BoundedRedundancyController:
         lowest, highest = safety.step_ahead_limits(error[free], v_d[free], e_lo_next, e_hi_next, dt)
         t_next = t + dt
 
-        def command(scale: float, correction: FloatArray | None = None) -> FloatArray:
-            task = eq.combined_task_velocity(v_d, self.kp, error_hat, scale * saturated)  # eq. (10)
+        def command(scale: float, pullback: float = 1.0, correction: FloatArray | None = None) -> FloatArray:
+            scaled_error = error_hat.copy()
+            scaled_error[free] *= pullback
+            task = eq.combined_task_velocity(v_d, self.kp, scaled_error, scale * saturated)  # eq. (10)
             task[free] = np.clip(task[free], lowest, highest)
             if correction is not None:
                 task[free] += correction
@@ -236,16 +241,33 @@ class BoundedRedundancyController:
             next_error = self._task_error(position, rotation, t_next)[1][free]
             return next_error - np.clip(next_error, e_lo_next, e_hi_next)
 
+        def within_speed(qdot: FloatArray) -> bool:
+            return bool(np.all(np.abs(qdot) <= self.velocity_limits))
+
         def feasible(qdot: FloatArray) -> bool:
-            within_speed = bool(np.all(np.abs(qdot) <= self.velocity_limits))
-            return within_speed and float(np.abs(excess(qdot)).max(initial=0.0)) <= CHECK_SLACK
+            return within_speed(qdot) and float(np.abs(excess(qdot)).max(initial=0.0)) <= CHECK_SLACK
 
         scale, qdot_c, task_limited = 1.0, command(1.0), False
         if not feasible(qdot_c):
             scale, qdot_c = 0.0, command(0.0)
             speed_ratio = float(np.max(np.abs(qdot_c) / self.velocity_limits))
-            if speed_ratio > 1.0:  # the task part alone is too fast: slow the whole command, and say so
-                qdot_c, task_limited = qdot_c / speed_ratio, True
+            if speed_ratio > 1.0:
+                # The task part alone is too fast. The dead-zone pull-back of the free directions is not
+                # needed for the bounds (the step-ahead clamp keeps them): give it up first, and only then
+                # slow the whole command. Either way, say so.
+                task_limited = True
+                if within_speed(command(0.0, 0.0)):
+                    low, high = 0.0, 1.0
+                    for _ in range(SCALE_BISECTION_STEPS):
+                        middle = 0.5 * (low + high)
+                        if within_speed(command(0.0, middle)):
+                            low = middle
+                        else:
+                            high = middle
+                    qdot_c = command(0.0, low)
+                else:
+                    qdot_c = command(0.0, 0.0)
+                    qdot_c = qdot_c / float(np.max(np.abs(qdot_c) / self.velocity_limits))
             elif feasible(qdot_c):
                 low, high = 0.0, 1.0
                 for _ in range(SCALE_BISECTION_STEPS):
@@ -260,8 +282,8 @@ class BoundedRedundancyController:
                 correction = np.zeros(free.size)
                 for _ in range(NEWTON_CORRECTIONS):
                     correction += excess(qdot_c) / dt
-                    candidate = command(0.0, correction)
-                    if not np.all(np.abs(candidate) <= self.velocity_limits):
+                    candidate = command(0.0, 1.0, correction)
+                    if not within_speed(candidate):
                         break
                     qdot_c = candidate
                     if feasible(qdot_c):
@@ -283,6 +305,14 @@ class BoundedRedundancyController:
             predicted_violation=predicted,
             limit_reached=_indices(at_limit),
         )
+
+
+def _per_axis(name: str, value: float | ArrayLike) -> FloatArray:
+    """A gain given as a scalar or one value per task axis, as a finite (6,) array."""
+    array = np.asarray(value, dtype=float)
+    if array.shape not in ((), (6,)):
+        raise ConfigurationError(f"{name} must be a scalar or have shape (6,) (x, y, z, rx, ry, rz), got {array.shape}")
+    return finite_array(name, np.broadcast_to(array, (6,)), (6,))
 
 
 def _indices(flags: NDArray[np.bool_]) -> tuple[int, ...]:

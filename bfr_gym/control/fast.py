@@ -485,11 +485,12 @@ def compute(
     pinv = damped_pseudo_inverse(jac)
     lowest = v_d[free] + (e_free - e_hi_next) / dt
     highest = v_d[free] + (e_free - e_lo_next) / dt
-    base_task = v_d + kp * error_hat
     null_projected = qdot_n - _mv(pinv, _mv(jac, qdot_n))
 
-    def command(scale: float, correction: FloatArray) -> FloatArray:  # eqs. (10) and (5)
-        task_velocity = base_task + scale * saturated
+    def command(scale: float, pullback: float, correction: FloatArray) -> FloatArray:  # eqs. (10) and (5)
+        scaled_error = error_hat.copy()
+        scaled_error[free] *= pullback
+        task_velocity = v_d + kp * scaled_error + scale * saturated
         task_velocity[free] = _clip(task_velocity[free], lowest, highest) + correction
         return _mv(pinv, task_velocity) + scale * null_projected
 
@@ -505,29 +506,40 @@ def compute(
 
     zero_correction = np.zeros(free.shape[0])
     scale, task_limited = 1.0, False
-    qdot_c = command(1.0, zero_correction)
+    qdot_c = command(1.0, 1.0, zero_correction)
     if not feasible(qdot_c):
         scale = 0.0
-        qdot_c = command(0.0, zero_correction)
+        qdot_c = command(0.0, 1.0, zero_correction)
         speed_ratio = np.max(np.abs(qdot_c) / velocity_limits)
-        if speed_ratio > 1.0:
-            qdot_c = qdot_c / speed_ratio
+        if speed_ratio > 1.0:  # give up the free directions' pull-back first, then slow everything
             task_limited = True
+            if not np.any(np.abs(command(0.0, 0.0, zero_correction)) > velocity_limits):
+                low, high = 0.0, 1.0
+                for _ in range(SCALE_BISECTION_STEPS):
+                    mid = 0.5 * (low + high)
+                    if np.any(np.abs(command(0.0, mid, zero_correction)) > velocity_limits):
+                        high = mid
+                    else:
+                        low = mid
+                qdot_c = command(0.0, low, zero_correction)
+            else:
+                qdot_c = command(0.0, 0.0, zero_correction)
+                qdot_c = qdot_c / np.max(np.abs(qdot_c) / velocity_limits)
         elif feasible(qdot_c):
             low, high = 0.0, 1.0
             for _ in range(SCALE_BISECTION_STEPS):
                 mid = 0.5 * (low + high)
-                if feasible(command(mid, zero_correction)):
+                if feasible(command(mid, 1.0, zero_correction)):
                     low = mid
                 else:
                     high = mid
             scale = low
-            qdot_c = command(low, zero_correction)
+            qdot_c = command(low, 1.0, zero_correction)
         else:
             correction = np.zeros(free.shape[0])
             for _ in range(NEWTON_CORRECTIONS):
                 correction = correction + excess(qdot_c) / dt
-                candidate = command(0.0, correction)
+                candidate = command(0.0, 1.0, correction)
                 if np.any(np.abs(candidate) > velocity_limits):
                     break
                 qdot_c = candidate

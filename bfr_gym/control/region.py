@@ -9,7 +9,7 @@ from typing import Protocol
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from bfr_gym.errors import ConfigurationError
+from bfr_gym.errors import ConfigurationError, InputError
 from bfr_gym.paths import Path
 from bfr_gym.validation import finite_array
 
@@ -158,8 +158,11 @@ class FreeRegion:
             ConfigurationError: if the schedule returns impossible bounds.
         """
         lower, upper = self.schedule(s, t)
-        lower = finite_array("lower bound", lower, (self.k,))
-        upper = finite_array("upper bound", upper, (self.k,))
+        try:
+            lower = finite_array("lower bound", lower, (self.k,))
+            upper = finite_array("upper bound", upper, (self.k,))
+        except InputError as exc:
+            raise ConfigurationError(f"bounds for axes {self.axes}: {exc}") from exc
         if np.any(lower > 0.0) or np.any(upper < 0.0):
             raise ConfigurationError(
                 f"bounds at s={s:.3g} must satisfy lower <= 0 <= upper (the path itself must be allowed); "
