@@ -161,9 +161,8 @@ def main(argv: list[str] | None = None) -> int:
         parser.error("--budget must be positive")
     args.out.mkdir(parents=True, exist_ok=True)
     budget = args.budget
-    print(
-        f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, Python {sys.version.split()[0]}"
-    )
+    machine = platform.processor() or platform.machine()
+    print(f"machine: {machine}, {os.cpu_count()} cores, Python {sys.version.split()[0]}")
 
     def progress(name: str) -> None:
         print(f"  measuring {name} ...", flush=True)

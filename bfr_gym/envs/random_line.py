@@ -36,7 +36,7 @@ IK_SEEDS: Final = 12
 #: Start configurations closer than this (max abs joint difference) count as the same branch [rad].
 DISTINCT_BRANCH: Final = 0.2
 MIN_START_MARGIN: Final = 0.05
-MAX_ATTEMPTS: Final = 200
+MAX_ATTEMPTS: Final = 2000  # about 4 % of draws are accepted: 2000 failures in a row is ~1e-37
 #: Shoulder (a2) position [m] and the range of wrist distances from it the arm can reach [m].
 SHOULDER: Final = np.array([0.0, 0.0, 0.3105])
 WRIST_REACH: Final = (0.40, 0.78)

@@ -1,0 +1,253 @@
+"""Episode rollouts of any policy with stable-baselines3's ``predict`` signature, and their metrics.
+
+Imports neither torch nor rerun, so evaluation workers and tests can use it without either.
+
+Metrics of one episode (:class:`Episode`), as ``scripts/evaluate.py`` and ``scripts/train.py`` report them:
+
+* ``success``: ``info["is_success"]`` of the last step (False when the episode was truncated).
+* ``joint_margin``: the mean over the episode's steps of ``info["joint_margin"]`` (the normalised distance
+  of the joint nearest to its limit: 1 at mid-range, 0 at a limit); ``min_joint_margin`` is the smallest
+  single-step value.
+* ``max_bound_usage``: the largest ``info["bound_usage"]`` (deviation / bound in the free axes; 1 at a bound).
+* ``violations``: steps with ``info["cost"] > 0`` (a free-direction deviation outside its bound).
+* ``final_position_error`` [m], ``final_orientation_error`` [rad]: pose of the last step against the goal
+  (the target at the path's end), so an aborted episode reports how far it stopped short.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
+from typing import Any, Final, Protocol
+
+import gymnasium as gym
+import numpy as np
+from numpy.typing import NDArray
+
+from bfr_gym.envs.observation import SLICES
+
+FloatArray = NDArray[np.float64]
+
+
+class Policy(Protocol):
+    """Anything with stable-baselines3's ``predict``: PPO models and :mod:`agents.baselines` alike."""
+
+    def predict(
+        self,
+        observation: NDArray[np.float32],
+        state: Any = None,
+        episode_start: Any = None,
+        deterministic: bool = True,
+    ) -> tuple[Any, Any]: ...
+
+
+@dataclass(frozen=True)
+class EpisodeTrajectory:
+    """One row per observation (reset and every step): what :func:`bfr_gym.recording.log_trajectory` reads.
+
+    Attributes: time [s] (N,); q [rad] (N, 7); deviation, bound_lower, bound_upper, task frame [m, rad]
+    (N, 6); tcp_position, target_position, world [m] (N, 3).
+    """
+
+    time: FloatArray
+    q: FloatArray
+    deviation: FloatArray
+    bound_lower: FloatArray
+    bound_upper: FloatArray
+    tcp_position: FloatArray
+    target_position: FloatArray
+
+
+@dataclass(frozen=True)
+class Episode:
+    """Outcome and metrics of one episode (see the module docstring for the definitions)."""
+
+    seed: int
+    success: bool
+    end_reason: str
+    steps: int
+    episode_return: float
+    joint_margin: float
+    min_joint_margin: float
+    max_bound_usage: float
+    violations: int
+    final_position_error: float
+    final_orientation_error: float
+    free_axes: tuple[str, ...]
+    #: Path start and end, world [m], (2, 3).
+    path_points: FloatArray
+    #: Task frame (world from task), (3, 3).
+    task_frame: FloatArray
+    #: Per step: ``info["joint_margin"]``, (steps,).
+    margins: FloatArray
+    trajectory: EpisodeTrajectory | None = None
+
+
+def _end_reason(info: dict[str, Any], terminated: bool) -> str:
+    if info.get("is_success"):
+        return "success"
+    if info.get("joint_limit_reached") is not None:
+        return f"q{info['joint_limit_reached']} at its limit"
+    if info.get("collision"):
+        return "collision"
+    return "goal missed" if terminated else "time limit"
+
+
+def _quaternion_angle(a: FloatArray, b: FloatArray) -> float:
+    """Rotation angle between unit quaternions ``a`` and ``b`` (w, x, y, z) [rad]."""
+    dot = min(1.0, abs(float(np.dot(a, b)) / float(np.linalg.norm(a) * np.linalg.norm(b))))
+    return float(2.0 * np.arccos(dot))
+
+
+def run_episode(env: gym.Env[Any, Any], policy: Policy, seed: int, record: bool = False) -> Episode:
+    """Run ``policy`` (deterministic) on ``env`` from ``reset(seed=seed)`` until the episode ends.
+
+    Args:
+        env: A ``bfr_gym`` environment (from ``gymnasium.make``, so that the time limit applies).
+        policy: Anything with ``predict(observation, deterministic=True)``.
+        seed: Seed of the task.
+        record: Keep the per-step arrays for :func:`bfr_gym.recording.log_trajectory`.
+    """
+    base = env.unwrapped
+    q_max = base.kinematics.position_limits()[1]  # type: ignore[attr-defined]
+    obs, info = env.reset(seed=seed)
+    task = base.task  # type: ignore[attr-defined]
+    timing = task.timing
+    path_points = np.array([timing.path.position(0.0), timing.path.position(1.0)])
+    _, goal_position, goal_quaternion, _ = timing.target(timing.duration)
+    rows: list[tuple[NDArray[np.float32], dict[str, Any]]] = [(obs, info)]
+    total, terminated, truncated = 0.0, False, False
+    while not (terminated or truncated):
+        action, _ = policy.predict(obs, deterministic=True)
+        obs, reward, terminated, truncated, info = env.step(np.asarray(action, dtype=np.float32))
+        total += float(reward)
+        rows.append((obs, info))
+    steps = [i for _, i in rows[1:]]
+    margins = np.array([i["joint_margin"] for i in steps], dtype=float)
+    last = steps[-1]
+    trajectory = None
+    if record:
+        infos = [i for _, i in rows]
+        trajectory = EpisodeTrajectory(
+            time=np.array([i["time"] for i in infos], dtype=float),
+            q=np.array([o[SLICES["joint_position"]] for o, _ in rows], dtype=float) * q_max,
+            deviation=np.array([i["deviation"] for i in infos], dtype=float),
+            bound_lower=np.array([i["bound_lower"] for i in infos], dtype=float),
+            bound_upper=np.array([i["bound_upper"] for i in infos], dtype=float),
+            tcp_position=np.array([i["ee_pos"] for i in infos], dtype=float),
+            target_position=np.array([i["target_pos"] for i in infos], dtype=float),
+        )
+    return Episode(
+        seed=seed,
+        success=bool(last.get("is_success", False)),
+        end_reason=_end_reason(last, terminated),
+        steps=len(steps),
+        episode_return=total,
+        joint_margin=float(margins.mean()),
+        min_joint_margin=float(margins.min()),
+        max_bound_usage=float(max(i["bound_usage"] for i in steps)),
+        violations=sum(1 for i in steps if i["cost"] > 0.0),
+        final_position_error=float(np.linalg.norm(np.asarray(last["ee_pos"]) - goal_position)),
+        final_orientation_error=_quaternion_angle(np.asarray(last["ee_quat"]), np.asarray(goal_quaternion)),
+        free_axes=tuple(base.task_axes()),  # type: ignore[attr-defined]
+        path_points=path_points,
+        task_frame=np.array(task.region.frame(0.0), dtype=float),
+        margins=margins,
+        trajectory=trajectory,
+    )
+
+
+def summarise(episodes: Sequence[Episode]) -> dict[str, float | int]:
+    """The per-policy entry of ``evaluate.py``'s ``summary.json`` (definitions in the module docstring)."""
+    if not episodes:
+        raise ValueError("no episodes to summarise")
+    return {
+        "success_rate": float(np.mean([e.success for e in episodes])),
+        "mean_joint_margin": float(np.mean([e.joint_margin for e in episodes])),
+        "min_joint_margin": float(min(e.min_joint_margin for e in episodes)),
+        "max_bound_usage": float(max(e.max_bound_usage for e in episodes)),
+        "violations": int(sum(e.violations for e in episodes)),
+        "mean_final_position_error": float(np.mean([e.final_position_error for e in episodes])),
+        "mean_final_orientation_error": float(np.mean([e.final_orientation_error for e in episodes])),
+        "mean_return": float(np.mean([e.episode_return for e in episodes])),
+    }
+
+
+# -- evaluating several policies on the same tasks, optionally in worker processes ------------------------
+
+#: Names of the policies ``scripts/evaluate.py`` compares, in report order.
+POLICY_NAMES: Final = ("zero", "baseline", "ppo")
+
+
+@dataclass(frozen=True)
+class EvaluationSetup:
+    """What every worker needs: the env and the learned policy's file (``None``: no learned policy)."""
+
+    env_id: str
+    env_kwargs: dict[str, Any]
+    model_path: str | None
+
+
+@dataclass(frozen=True)
+class Job:
+    """One episode: a policy name from :data:`POLICY_NAMES`, a task seed, whether to keep the trajectory."""
+
+    policy: str
+    seed: int
+    record: bool
+
+
+class Evaluator:
+    """An env and the policies on it; :meth:`run` plays one :class:`Job`."""
+
+    def __init__(self, setup: EvaluationSetup) -> None:
+        import bfr_gym  # noqa: F401  (worker processes register the ids themselves)
+        from agents.baselines import JointLimitAvoidancePolicy, ZeroPolicy
+
+        self.env = gym.make(setup.env_id, **setup.env_kwargs)
+        self.policies: dict[str, Policy] = {
+            "zero": ZeroPolicy(),
+            "baseline": JointLimitAvoidancePolicy.for_env(self.env),
+        }
+        if setup.model_path is not None:
+            from stable_baselines3 import PPO  # torch only where a learned policy runs
+
+            self.policies["ppo"] = PPO.load(setup.model_path, device="cpu")
+
+    def run(self, job: Job) -> tuple[Job, Episode]:
+        return job, run_episode(self.env, self.policies[job.policy], job.seed, record=job.record)
+
+
+_WORKER: Evaluator | None = None
+
+
+def _init_worker(setup: EvaluationSetup) -> None:
+    global _WORKER
+    import signal
+
+    import torch
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C goes to the main process, which stops the pool
+    torch.set_num_threads(1)
+    _WORKER = Evaluator(setup)
+
+
+def _run_job(job: Job) -> tuple[Job, Episode]:
+    assert _WORKER is not None, "worker not initialised"
+    return _WORKER.run(job)
+
+
+def run_jobs(setup: EvaluationSetup, jobs: Sequence[Job], workers: int) -> Iterator[tuple[Job, Episode]]:
+    """Play ``jobs``, yielding each result as it completes (in order); ``workers`` > 1 uses a process pool."""
+    if workers <= 1:
+        evaluator = Evaluator(setup)
+        try:
+            for job in jobs:
+                yield evaluator.run(job)
+        finally:
+            evaluator.env.close()
+        return
+    context = multiprocessing.get_context("forkserver")
+    with context.Pool(workers, initializer=_init_worker, initargs=(setup,)) as pool:
+        yield from pool.imap(_run_job, jobs, chunksize=1)

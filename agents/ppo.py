@@ -1,0 +1,371 @@
+"""PPO (stable-baselines3, torch) for the bfr_gym environments: the hyper-parameters in one place
+(:class:`PPOConfig`), model construction, the residual policy, the training envs, and loading a saved
+policy with a check that it fits the environment.
+
+Why these defaults (RandomLine-v0: episodes of 100-300 agent steps at 25 Hz, reward about +10 on success
+and -10 on failure plus small per-step shaping, observations of 62 entries in [-1, 1], actions of 7
+entries in [-1, 1] scaled to the joint velocity limits). Measured on this 2-core machine, see
+``agents/policies/README.md`` for the runs:
+
+* ``policy = "residual"``: the action mean is ``network(obs) + eq. 13 (obs)``, so training starts from the
+  baseline instead of from the zero policy. A plain MLP policy (``"mlp"``, log std -1.5) did not improve
+  on the zero policy in 170k steps; its validation success fell from 0.80 to 0.65.
+* ``log_std_init = -2`` (std 0.14): the null-space velocity is ``action * qdot_max``; Gaussian noise of
+  std 1 (SB3's default) or even 0.37 drives joints into their limits and fails many tasks the zero policy
+  solves (30 tasks: zero policy 80 %, noise std 0.14: 80 %, std 0.37: 63 %).
+* ``margin_reward = 25`` (training only): with the env's weight 1 the joint-margin reward (0.04 * margin
+  per step, about 0.6 per episode) is lost in the +-10 of the outcome; a hand-made centring term added to
+  eq. 13 shows the head-room (validation margin 0.149 -> 0.173 at the same success rate).
+* ``n_steps = 4096`` per env, ``batch_size = 512``, ``learning_rate = 2e-4``: rollouts of 8192 steps (about
+  80 episodes) average out the outcome noise; with 2048-step rollouts and 3e-4 the policy drifted and
+  validation success fell below the baseline's.
+* ``gamma = 0.99``: a horizon of about 100 steps (4 s), long enough to see a joint limit coming.
+* A small tanh MLP (64, 64) for actor and critic: the inputs are already normalised, no VecNormalize is
+  needed, so a saved ``.zip`` is the whole policy.
+"""
+
+from __future__ import annotations
+
+import ast
+import dataclasses
+import inspect
+import itertools
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Final, SupportsFloat
+
+import gymnasium as gym
+import numpy as np
+import torch
+from stable_baselines3 import PPO
+from stable_baselines3.common.distributions import Distribution
+from stable_baselines3.common.monitor import Monitor
+from stable_baselines3.common.policies import ActorCriticPolicy
+from stable_baselines3.common.type_aliases import PyTorchObs
+from stable_baselines3.common.vec_env import VecEnv
+
+from bfr_gym.envs.observation import SLICES
+from bfr_gym.errors import ConfigurationError
+from bfr_gym.robot.lwr4 import position_limits, velocity_limits
+
+#: Policies shipped with the package, by env id (trained by scripts/train.py; see agents/policies/README.md).
+SHIPPED_POLICIES: Final = {
+    "bfr_gym/RandomLine-v0": Path(__file__).resolve().parent / "policies" / "random_line_ppo.zip"
+}
+
+
+class PolicyMismatchError(ConfigurationError):
+    """A saved policy's observation or action space differs from the environment's."""
+
+
+@dataclass(frozen=True)
+class PPOConfig:
+    """Hyper-parameters of PPO and of its policy network (each field's docstring is its ``--help`` text)."""
+
+    learning_rate: float = 2e-4
+    """Adam step size (constant)."""
+    n_steps: int = 4096
+    """Steps collected per env between updates (the rollout is ``n_steps * n_envs`` long)."""
+    batch_size: int = 512
+    """Minibatch size of each gradient step."""
+    n_epochs: int = 10
+    """Passes over each rollout."""
+    gamma: float = 0.99
+    """Discount factor per agent step (0.04 s)."""
+    gae_lambda: float = 0.95
+    """GAE bias-variance trade-off."""
+    clip_range: float = 0.2
+    """PPO's ratio clipping."""
+    ent_coef: float = 0.0
+    """Entropy bonus weight (0: the state-independent std is learned from the reward alone)."""
+    vf_coef: float = 0.5
+    """Value-loss weight."""
+    max_grad_norm: float = 0.5
+    """Gradient-norm clipping."""
+    target_kl: float | None = 0.05
+    """Stop an update's epochs early when the approximate KL divergence exceeds this (None: never)."""
+    net_arch: tuple[int, ...] = (64, 64)
+    """Hidden layer sizes, the same for the actor and the critic (separate networks)."""
+    activation: str = "tanh"
+    """Hidden activation: 'tanh' or 'relu'."""
+    log_std_init: float = -2.0
+    """Initial log standard deviation of the Gaussian actions (-2: std 0.14)."""
+    policy: str = "residual"
+    """'mlp': the network's output is the action mean; 'residual': it is added to the eq. (13) joint-limit
+    avoidance computed from the observation (the output layer starts near 0, so training starts from the
+    baseline)."""
+    margin_reward: float | None = 25.0
+    """Training only: weight of the per-step joint-margin reward (the env's RewardWeights.margin, default 1);
+    None keeps the env's. Evaluations use the env's own reward."""
+    cost_penalty: float = 0.0
+    """Training only: subtracted from the reward for every step with info['cost'] > 0 (a deviation outside
+    its bound, possible only when the task alone saturates a joint velocity)."""
+
+    def __post_init__(self) -> None:
+        if self.policy not in POLICY_CLASSES:
+            raise ConfigurationError(f"policy must be one of {sorted(POLICY_CLASSES)}, got {self.policy!r}")
+        if self.activation not in ACTIVATIONS:
+            raise ConfigurationError(f"activation must be one of {sorted(ACTIVATIONS)}, got {self.activation!r}")
+        for name in ("n_steps", "batch_size", "n_epochs"):
+            if int(getattr(self, name)) < 1:
+                raise ConfigurationError(f"{name} must be >= 1, got {getattr(self, name)!r}")
+        if not 0.0 < self.gamma <= 1.0 or not 0.0 <= self.gae_lambda <= 1.0:
+            raise ConfigurationError(
+                f"need 0 < gamma <= 1 and 0 <= gae_lambda <= 1, got {self.gamma} and {self.gae_lambda}"
+            )
+
+    def with_overrides(self, overrides: dict[str, Any]) -> PPOConfig:
+        """A copy with ``overrides`` (field name -> value) applied; unknown names raise."""
+        names = {f.name for f in dataclasses.fields(self)}
+        unknown = sorted(set(overrides) - names)
+        if unknown:
+            raise ConfigurationError(f"unknown hyper-parameters {unknown}; accepted are {sorted(names)}")
+        values = dict(overrides)
+        if "net_arch" in values:
+            values["net_arch"] = tuple(int(v) for v in values["net_arch"])
+        return dataclasses.replace(self, **values)
+
+    def as_dict(self) -> dict[str, Any]:
+        """JSON-friendly field values."""
+        values = dataclasses.asdict(self)
+        values["net_arch"] = list(self.net_arch)
+        return values
+
+
+ACTIVATIONS: dict[str, type[torch.nn.Module]] = {"tanh": torch.nn.Tanh, "relu": torch.nn.ReLU}
+
+
+class ResidualPolicy(ActorCriticPolicy):
+    """Actor-critic whose Gaussian mean is ``network(obs) + eq. 13 (obs)``.
+
+    The prior is :class:`agents.baselines.JointLimitAvoidancePolicy` in torch: ``K (a q_lim,i - q_i) /
+    qdot_n,max`` for joints beyond ``a`` of their range, from the observation's ``q / q_max``, clipped to
+    [-1, 1]. Its constants are constructor arguments, so a saved model rebuilds the same prior.
+
+    Args:
+        critical_fraction: ``a`` of eq. (13).
+        gain: ``K_n`` [1/s].
+        null_space_speed: The env's ``qdot_n`` per unit action [rad/s], (7,); default the velocity limits.
+    """
+
+    _upper: torch.Tensor
+    _high: torch.Tensor
+    _low: torch.Tensor
+    _speed: torch.Tensor
+
+    def __init__(
+        self,
+        *args: Any,
+        critical_fraction: float = 0.9,
+        gain: float = 10.0,
+        null_space_speed: list[float] | None = None,
+        **kwargs: Any,
+    ) -> None:
+        super().__init__(*args, **kwargs)
+        lower, upper = position_limits()
+        speed = velocity_limits() if null_space_speed is None else np.asarray(null_space_speed, dtype=float)
+        self.critical_fraction, self.gain = critical_fraction, gain
+        self.null_space_speed = [float(v) for v in speed]
+        self.register_buffer("_upper", torch.as_tensor(upper, dtype=torch.float32))
+        self.register_buffer("_high", torch.as_tensor(critical_fraction * upper, dtype=torch.float32))
+        self.register_buffer("_low", torch.as_tensor(critical_fraction * lower, dtype=torch.float32))
+        self.register_buffer("_speed", torch.as_tensor(speed, dtype=torch.float32))
+        self._prior = torch.zeros(1)
+
+    def _get_constructor_parameters(self) -> dict[str, Any]:
+        data: dict[str, Any] = super()._get_constructor_parameters()
+        data.update(critical_fraction=self.critical_fraction, gain=self.gain, null_space_speed=self.null_space_speed)
+        return data
+
+    def prior(self, obs: PyTorchObs) -> torch.Tensor:
+        """Eq. (13) as actions, (batch, 7)."""
+        assert isinstance(obs, torch.Tensor), "Box observations only"
+        q = obs[..., SLICES["joint_position"]].float() * self._upper
+        zero = torch.zeros_like(q)
+        push = torch.where(q > self._high, self._high - q, torch.where(q < self._low, self._low - q, zero))
+        return torch.clamp(self.gain * push / self._speed, -1.0, 1.0)
+
+    def forward(
+        self, obs: torch.Tensor, deterministic: bool = False
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        self._prior = self.prior(obs)
+        return super().forward(obs, deterministic)  # type: ignore[no-any-return]
+
+    def evaluate_actions(
+        self, obs: PyTorchObs, actions: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor | None]:
+        self._prior = self.prior(obs)
+        return super().evaluate_actions(obs, actions)  # type: ignore[no-any-return]
+
+    def get_distribution(self, obs: PyTorchObs) -> Distribution:
+        self._prior = self.prior(obs)
+        return super().get_distribution(obs)
+
+    def _get_action_dist_from_latent(self, latent_pi: torch.Tensor) -> Distribution:
+        mean = self.action_net(latent_pi) + self._prior
+        return self.action_dist.proba_distribution(mean, self.log_std)
+
+
+#: Fields that only shape the training envs' reward: these may change when a run is resumed.
+TRAINING_REWARD_FIELDS: Final = ("margin_reward", "cost_penalty")
+
+#: ``PPOConfig.policy`` -> policy class.
+POLICY_CLASSES: dict[str, type[ActorCriticPolicy]] = {"mlp": ActorCriticPolicy, "residual": ResidualPolicy}
+
+
+def field_docs() -> dict[str, str]:
+    """Each :class:`PPOConfig` field's docstring, read from the source (for ``--help``)."""
+    tree = ast.parse(inspect.getsource(PPOConfig))
+    body = tree.body[0].body  # type: ignore[attr-defined]
+    docs: dict[str, str] = {}
+    for node, following in itertools.pairwise(body):
+        if (
+            isinstance(node, ast.AnnAssign)
+            and isinstance(node.target, ast.Name)
+            and isinstance(following, ast.Expr)
+            and isinstance(following.value, ast.Constant)
+            and isinstance(following.value.value, str)
+        ):
+            docs[node.target.id] = following.value.value
+    return docs
+
+
+def describe_config(config: PPOConfig) -> str:
+    """One line per hyper-parameter: name, value, docstring."""
+    docs = field_docs()
+    return "\n".join(f"  {name} = {value!r}: {docs.get(name, '')}" for name, value in config.as_dict().items())
+
+
+def make_model(env: VecEnv, config: PPOConfig, seed: int, device: str = "auto", verbose: int = 0) -> PPO:
+    """A fresh PPO on ``env`` with ``config``."""
+    policy_kwargs = {
+        "net_arch": {"pi": list(config.net_arch), "vf": list(config.net_arch)},
+        "activation_fn": ACTIVATIONS[config.activation],
+        "log_std_init": config.log_std_init,
+    }
+    model = PPO(
+        POLICY_CLASSES[config.policy],
+        env,
+        learning_rate=config.learning_rate,
+        n_steps=config.n_steps,
+        batch_size=config.batch_size,
+        n_epochs=config.n_epochs,
+        gamma=config.gamma,
+        gae_lambda=config.gae_lambda,
+        clip_range=config.clip_range,
+        ent_coef=config.ent_coef,
+        vf_coef=config.vf_coef,
+        max_grad_norm=config.max_grad_norm,
+        target_kl=config.target_kl,
+        policy_kwargs=policy_kwargs,
+        seed=seed,
+        device=device,
+        verbose=verbose,
+    )
+    model.__dict__["bfr_config"] = config.as_dict()  # saved with the model: a resumed run knows its settings
+    return model
+
+
+def config_of(model: PPO) -> PPOConfig | None:
+    """The :class:`PPOConfig` a model was made with (``None`` for a model not made by :func:`make_model`)."""
+    values = getattr(model, "bfr_config", None)
+    if not isinstance(values, dict):
+        return None
+    return PPOConfig().with_overrides(values)
+
+
+def check_spaces(model: PPO, env: gym.Env[Any, Any] | VecEnv, source: str, env_id: str) -> None:
+    """Raise :class:`PolicyMismatchError` unless ``model``'s spaces equal ``env``'s."""
+    problems = []
+    if model.observation_space != env.observation_space:
+        problems.append(f"observations {model.observation_space} (the env gives {env.observation_space})")
+    if model.action_space != env.action_space:
+        problems.append(f"actions {model.action_space} (the env takes {env.action_space})")
+    if problems:
+        raise PolicyMismatchError(
+            f"the policy in {source} does not fit {env_id}: it was trained for " + " and ".join(problems)
+        )
+
+
+def load_policy(path: Path, env: gym.Env[Any, Any] | VecEnv, env_id: str, device: str = "cpu") -> PPO:
+    """Load a PPO ``.zip`` and check that its spaces are ``env``'s.
+
+    Raises:
+        ConfigurationError: if the file is missing or not a stable-baselines3 PPO archive.
+        PolicyMismatchError: if the observation or action space differs from ``env``'s.
+    """
+    if not path.is_file():
+        raise ConfigurationError(f"no policy file at {path}")
+    try:
+        model = PPO.load(path, device=device)
+    except Exception as exc:  # SB3 raises many kinds for a foreign or broken archive
+        raise ConfigurationError(f"{path} is not a stable-baselines3 PPO archive: {exc}") from exc
+    check_spaces(model, env, str(path), env_id)
+    return model
+
+
+class CostPenalty(gym.Wrapper[Any, Any, Any, Any]):
+    """Training only: ``reward - penalty`` on every step with ``info["cost"] > 0``."""
+
+    def __init__(self, env: gym.Env[Any, Any], penalty: float) -> None:
+        super().__init__(env)
+        self.penalty = penalty
+
+    def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        if info.get("cost", 0.0) > 0.0:
+            reward = float(reward) - self.penalty
+        return obs, reward, terminated, truncated, info
+
+
+class RetryReset(gym.Wrapper[Any, Any, Any, Any]):
+    """Draw again when an unseeded ``reset`` finds no feasible task (RandomLine-v0 gives up after a fixed
+    number of draws and raises ``ConfigurationError``; its RNG has moved on, so the next try draws anew).
+
+    A seeded reset is not retried: the same seed would fail the same way.
+    """
+
+    def __init__(self, env: gym.Env[Any, Any], attempts: int = 10) -> None:
+        super().__init__(env)
+        self.attempts = attempts
+        #: Resets that needed another try.
+        self.retries = 0
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Any, dict[str, Any]]:
+        for attempt in range(self.attempts):
+            try:
+                return self.env.reset(seed=seed, options=options)
+            except ConfigurationError:
+                if seed is not None or attempt == self.attempts - 1:
+                    raise
+                self.retries += 1
+        raise AssertionError("unreachable")
+
+
+def make_training_env(
+    env_id: str, env_kwargs: dict[str, Any], margin_reward: float | None = None, cost_penalty: float = 0.0
+) -> gym.Env[Any, Any]:
+    """One training env (``gymnasium.make`` + :class:`RetryReset` + :class:`CostPenalty` + SB3's
+    ``Monitor``), for ``DummyVecEnv`` or ``SubprocVecEnv``; ``margin_reward`` overrides
+    ``RewardWeights.margin``.
+
+    In a worker process it registers the envs itself (``import bfr_gym``) and ignores SIGINT: on Ctrl-C the
+    main process saves its work and closes the workers.
+    """
+    import multiprocessing
+    import signal
+
+    import bfr_gym  # noqa: F401  (a fresh worker process has not registered the ids yet)
+
+    if multiprocessing.parent_process() is not None:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+    kwargs = dict(env_kwargs)
+    if margin_reward is not None:
+        from bfr_gym.envs.base import RewardWeights
+
+        weights = kwargs.get("reward_weights") or RewardWeights()
+        kwargs["reward_weights"] = dataclasses.replace(weights, margin=margin_reward)
+    env: gym.Env[Any, Any] = RetryReset(gym.make(env_id, **kwargs))
+    if cost_penalty:
+        env = CostPenalty(env, cost_penalty)
+    return Monitor(env)

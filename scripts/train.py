@@ -1,0 +1,393 @@
+"""Train a null-space policy with PPO (stable-baselines3, torch) on a bfr_gym environment.
+
+The agent outputs the null-space joint velocity; the bounded-functional-redundancy controller keeps the
+path deviations inside their bounds whatever it does. Outputs in ``--out``:
+
+* ``model.zip``: the trained policy (``PPO.load``; ``scripts/evaluate.py --model``).
+* ``summary.json``: ``env_id``, ``timesteps``, ``wall_time_s``, ``final_eval_success_rate``, ``seed``,
+  ``interrupted``, and the settings (``n_envs``, ``env_kwargs``, ``hyperparameters``, ``resumed_from``).
+* ``train.rrd``: rerun recording of the training curves and of the periodic evaluation rollouts in 3-D
+  (entities: :mod:`agents.training_log`). ``rerun train.rrd`` to look at it.
+* ``checkpoints/ppo_<steps>.zip`` every ``--checkpoint-every`` steps.
+
+Ctrl-C (or SIGTERM) saves ``checkpoints/ppo_<steps>_interrupted.zip``, ``model.zip``, ``summary.json`` (``interrupted``
+true) and a closed ``train.rrd``, then exits with status 130; ``--resume`` continues from any checkpoint.
+Every file is written under a temporary name and renamed into place.
+
+    .venv/bin/python scripts/train.py --out runs/ppo --n-envs 2    # 1M steps: about 25 min on 2 cores
+"""
+
+from __future__ import annotations
+
+import torch._dynamo  # first: before any mujoco.Renderer exists (see NOTES.md §3); also binds `torch`
+
+# isort: split
+import argparse
+import json
+import os
+import signal
+import sys
+import time
+from collections.abc import Callable, Sequence
+from functools import partial
+from pathlib import Path
+from typing import Any, Final
+
+import gymnasium as gym
+from stable_baselines3 import PPO
+from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv
+
+import bfr_gym
+from agents import seeds
+from agents.files import write_atomically, write_json
+from agents.ppo import (
+    TRAINING_REWARD_FIELDS,
+    PPOConfig,
+    config_of,
+    describe_config,
+    load_policy,
+    make_model,
+    make_training_env,
+)
+from agents.training_log import TrainingCallback, TrainingRecorder
+from bfr_gym.errors import BfrGymError
+
+APP_ID: Final = "bfr_gym_train"
+#: Exit status after Ctrl-C (128 + SIGINT), as shells report it.
+INTERRUPTED_STATUS: Final = 130
+#: How long to wait for a worker's step result that may be in flight when closing after Ctrl-C [s].
+STEP_RESULT_WAIT: Final = 2.0
+
+
+def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(
+        prog="train.py",
+        description=(
+            "Train a PPO policy (stable-baselines3, torch) that chooses the null-space joint velocity of the KUKA "
+            "LWR4+ while the bounded-functional-redundancy controller keeps the path deviations inside their bounds. "
+            "Writes model.zip, summary.json, train.rrd (rerun: training curves, evaluation rollouts in 3-D) and "
+            "checkpoints/ into --out. Ctrl-C (or SIGTERM) saves a checkpoint, model.zip and a closed train.rrd (exit "
+            "status 130)."
+        ),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog=(
+            "PPO hyper-parameters (agents/ppo.py: PPOConfig; override with --hyperparams):\n"
+            + describe_config(PPOConfig())
+            + f"\n\nSeeds: training envs use --seed + i (below {seeds.TRAIN_SEED_END:,}); the periodic evaluation "
+            f"uses the fixed validation seeds from {seeds.VALIDATION_SEED_START:,}; scripts/evaluate.py's held-out "
+            f"tasks start at {seeds.TEST_SEED_START:,} (agents/seeds.py).\n"
+            "Evaluation metrics: success rate (info['is_success'] at the episode's end) and mean joint margin (per "
+            "episode, the mean over its steps of info['joint_margin']: 1 at mid-range, 0 at a limit).\n"
+            "Exit status: 0 on completion, 130 after Ctrl-C, 2 for bad arguments."
+        ),
+    )
+    parser.add_argument(
+        "--env", default="bfr_gym/RandomLine-v0", choices=bfr_gym.ENV_IDS, help="environment id (default: %(default)s)"
+    )
+    parser.add_argument(
+        "--env-kwargs",
+        type=json.loads,
+        default={},
+        metavar="JSON",
+        help='keyword arguments of gymnasium.make as a JSON object, e.g. \'{"free_axes": "ry"}\' for '
+        "LineTracking-v0 (default: none)",
+    )
+    parser.add_argument(
+        "--n-envs",
+        type=int,
+        default=2,
+        metavar="N",
+        help="parallel environments: N > 1 runs each in its own process (SubprocVecEnv), 1 in this process "
+        "(DummyVecEnv) (default: %(default)s)",
+    )
+    parser.add_argument(
+        "--seed",
+        type=int,
+        default=0,
+        help="seed of PPO and of the training envs (env i gets seed + i); with --resume, seeds the resumed envs "
+        "(default: %(default)s)",
+    )
+    parser.add_argument(
+        "--timesteps",
+        type=int,
+        default=1_000_000,
+        metavar="N",
+        help="total environment steps (all envs together) to train to; with --resume the count continues from the "
+        "checkpoint's, so training stops at N in all (SB3 rounds up to whole rollouts) (default: %(default)s)",
+    )
+    parser.add_argument(
+        "--out",
+        type=Path,
+        default=Path("runs/ppo"),
+        metavar="DIR",
+        help="output directory, created if missing; model.zip, summary.json and train.rrd there are replaced (on "
+        "--resume an existing train.rrd is kept as train_until_<steps>.rrd) (default: %(default)s)",
+    )
+    parser.add_argument(
+        "--resume",
+        type=Path,
+        default=None,
+        metavar="CHECKPOINT.zip",
+        help="continue training this model (a checkpoint or model.zip) with its hyper-parameters; the step count "
+        "continues (reset_num_timesteps=False)",
+    )
+    parser.add_argument(
+        "--hyperparams",
+        type=json.loads,
+        default={},
+        metavar="JSON",
+        help="PPOConfig fields to override, as a JSON object, e.g. '{\"n_steps\": 512}' (see below; with --resume "
+        "only the training-reward fields margin_reward and cost_penalty)",
+    )
+    parser.add_argument(
+        "--eval-every",
+        type=int,
+        default=20_000,
+        metavar="N",
+        help="evaluate the deterministic policy on the validation tasks after every N steps; 0: only at the end "
+        "(default: %(default)s)",
+    )
+    parser.add_argument(
+        "--eval-episodes",
+        type=int,
+        default=10,
+        metavar="K",
+        help="validation tasks per evaluation, fixed seeds; the first one is also recorded in 3-D "
+        "(default: %(default)s)",
+    )
+    parser.add_argument(
+        "--checkpoint-every",
+        type=int,
+        default=50_000,
+        metavar="N",
+        help="write checkpoints/ppo_<steps>.zip after every N steps; 0: none (default: %(default)s)",
+    )
+    parser.add_argument(
+        "--device",
+        default="auto",
+        help="torch device: 'auto' (a GPU when present, else the CPU), 'cpu', 'cuda' (default: %(default)s)",
+    )
+    parser.add_argument(
+        "--spawn", action="store_true", help="also stream the recording live to a rerun viewer started here"
+    )
+    parser.add_argument("--no-progress-bar", action="store_true", help="hide the progress bar")
+    args = parser.parse_args(argv)
+    if not isinstance(args.env_kwargs, dict) or not isinstance(args.hyperparams, dict):
+        parser.error("--env-kwargs and --hyperparams take JSON objects, e.g. '{}'")
+    fixed = sorted(set(args.hyperparams) - set(TRAINING_REWARD_FIELDS))
+    if args.resume is not None and fixed:
+        parser.error(
+            f"a resumed run keeps the checkpoint's hyper-parameters; with --resume, --hyperparams may only change "
+            f"{', '.join(TRAINING_REWARD_FIELDS)} (got {', '.join(fixed)})"
+        )
+    for name in ("n_envs", "eval_episodes"):
+        if getattr(args, name) < (1 if name == "n_envs" else 0):
+            parser.error(f"--{name.replace('_', '-')} must be >= {1 if name == 'n_envs' else 0}")
+    if args.timesteps < 1 or args.eval_every < 0 or args.checkpoint_every < 0:
+        parser.error("--timesteps must be >= 1, --eval-every and --checkpoint-every >= 0")
+    return args
+
+
+def make_vec_env(env_id: str, env_kwargs: dict[str, Any], n_envs: int, config: PPOConfig | None) -> VecEnv:
+    """``n_envs`` training envs with ``config``'s training-only reward terms; seeded later by PPO (``seed + i``)."""
+    margin = None if config is None else config.margin_reward
+    penalty = 0.0 if config is None else config.cost_penalty
+    factories: list[Callable[[], gym.Env[Any, Any]]] = [
+        partial(make_training_env, env_id, env_kwargs, margin, penalty) for _ in range(n_envs)
+    ]
+    return SubprocVecEnv(factories) if n_envs > 1 else DummyVecEnv(factories)
+
+
+def close_vec_env(venv: VecEnv) -> None:
+    """Close ``venv``, also after a Ctrl-C that came while a step was in flight, or after a worker died.
+
+    ``SubprocVecEnv.close`` would wait for a step result from every worker, but an interrupted
+    ``step_wait`` may already have received some of them: that wait never ends. Collect only what is there,
+    and stop workers that can no longer answer.
+    """
+    if isinstance(venv, SubprocVecEnv) and not venv.closed:
+        if venv.waiting:
+            for remote in venv.remotes:
+                try:
+                    if remote.poll(STEP_RESULT_WAIT):
+                        remote.recv()
+                except (EOFError, OSError):
+                    pass
+            venv.waiting = False
+        if not all(process.is_alive() for process in venv.processes):
+            for process in venv.processes:
+                process.terminate()
+                process.join()
+            for remote in venv.remotes:
+                remote.close()
+            venv.closed = True
+            return
+    venv.close()
+
+
+def about_text(args: argparse.Namespace, config: PPOConfig | None) -> str:
+    settings = {
+        "env": args.env,
+        "env_kwargs": args.env_kwargs,
+        "n_envs": args.n_envs,
+        "seed": args.seed,
+        "timesteps": args.timesteps,
+        "resume": None if args.resume is None else str(args.resume),
+    }
+    hyper = "(from the checkpoint)" if config is None else f"\n```\n{describe_config(config)}\n```"
+    return (
+        "# PPO training run\n\n"
+        f"Command: `{' '.join(sys.argv)}`\n\n```\n{json.dumps(settings, indent=2)}\n```\n\n"
+        f"Hyper-parameters: {hyper}\n\n"
+        "## Reading this recording\n\n"
+        "* **training curves** (timeline `timesteps`): means over the training episodes that ended in each rollout "
+        "(with exploration noise) and the deterministic policy on the fixed validation tasks (`eval`).\n"
+        "  Joint margin: mean over an episode's steps of the margin of the joint nearest to its limit "
+        "(1 mid-range, 0 at the limit). Bound usage: deviation / bound in the free axes (1 at the bound).\n"
+        "* **eval after N steps** tabs: the first validation task, replayed in 3-D. Switch the timeline to "
+        "`sim_time` to play it; on `timesteps` the scene shows its final pose and the whole TCP trace.\n"
+    )
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
+    out: Path = args.out
+    try:
+        seeds.check_training_seed(args.seed, args.n_envs)
+        eval_env = gym.make(args.env, **args.env_kwargs)  # bad kwargs fail here, before any process starts
+    except (BfrGymError, TypeError) as exc:
+        print(f"train.py: error: {exc}", file=sys.stderr)
+        return 2
+    try:
+        if args.resume is not None:
+            # A clear message for a foreign or mismatched file; the settings travel inside the model.
+            config = config_of(load_policy(args.resume, eval_env, args.env))
+            if args.hyperparams:
+                config = (config or PPOConfig()).with_overrides(args.hyperparams)
+        else:
+            config = PPOConfig().with_overrides(args.hyperparams)
+    except BfrGymError as exc:
+        print(f"train.py: error: {exc}", file=sys.stderr)
+        eval_env.close()
+        return 2
+    (out / "checkpoints").mkdir(parents=True, exist_ok=True)
+    torch.set_num_threads(max(1, (os.cpu_count() or 1) - args.n_envs))
+    start = time.perf_counter()
+
+    venv = make_vec_env(args.env, args.env_kwargs, args.n_envs, config)
+    try:
+        if args.resume is not None:
+            model = PPO.load(args.resume, env=venv, device=args.device)
+            model.set_random_seed(args.seed)
+            if config is not None:
+                model.__dict__["bfr_config"] = config.as_dict()  # with the reward fields as changed
+            print(f"resumed {args.resume} at {model.num_timesteps:,} steps", flush=True)
+        else:
+            assert config is not None
+            model = make_model(venv, config, seed=args.seed, device=args.device)
+        steps_at_start = int(model.num_timesteps)
+        print(
+            f"training PPO on {args.env} with {args.n_envs} env(s) on {model.device} from {steps_at_start:,} to "
+            f"{args.timesteps:,} steps; writing to {out}",
+            flush=True,
+        )
+        return train(args, model, eval_env, steps_at_start, config, start)
+    finally:
+        eval_env.close()
+        close_vec_env(venv)
+
+
+def _interrupt(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt
+
+
+def train(
+    args: argparse.Namespace,
+    model: PPO,
+    eval_env: gym.Env[Any, Any],
+    steps_at_start: int,
+    config: PPOConfig | None,
+    start: float,
+) -> int:
+    out: Path = args.out
+    recorder = TrainingRecorder(out / "train.rrd", APP_ID, about_text(args, config), spawn=args.spawn)
+
+    def save_model(path: Path) -> None:
+        write_atomically(path, lambda tmp: model.save(tmp))
+
+    def save_checkpoint(step: int, suffix: str = "") -> Path:
+        path = out / "checkpoints" / f"ppo_{step:09d}{suffix}.zip"
+        save_model(path)
+        print(f"[checkpoint @ {step:,} steps] {path}", flush=True)
+        return path
+
+    callback = TrainingCallback(
+        recorder,
+        eval_env,
+        seeds.validation_seeds(args.eval_episodes),
+        eval_every=args.eval_every if args.eval_episodes else 0,
+        checkpoint_every=args.checkpoint_every,
+        save_checkpoint=save_checkpoint,
+        report=lambda line: print(line, flush=True),
+    )
+    interrupted = False
+    final_rate: float | None = None
+    signal.signal(signal.SIGTERM, _interrupt)  # `kill PID` (a scheduler's stop) saves like Ctrl-C
+    keep = out / f"train_until_{steps_at_start:09d}.rrd" if args.resume is not None else None
+    try:
+        remaining = args.timesteps - steps_at_start
+        if remaining > 0:
+            model.learn(
+                total_timesteps=remaining,
+                callback=callback,
+                reset_num_timesteps=args.resume is None,
+                progress_bar=not args.no_progress_bar,
+            )
+        else:
+            print(f"the model already has {steps_at_start:,} >= --timesteps steps; nothing to train", flush=True)
+        if args.eval_episodes:
+            if callback.last_eval_success_rate is not None and callback.last_eval_step == model.num_timesteps:
+                final_rate = callback.last_eval_success_rate  # the last rollout ended with this very evaluation
+            else:
+                callback.num_timesteps = model.num_timesteps
+                final_rate = callback.evaluate()
+    except KeyboardInterrupt:
+        interrupted = True
+    except BaseException:
+        recorder.close(keep_previous_as=keep)  # what was recorded stays readable
+        raise
+    # From here on a second Ctrl-C must not cut the saving short.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    step = int(model.num_timesteps)
+    recorder.close(keep_previous_as=keep)
+    if interrupted:
+        print(f"\ninterrupted at {step:,} steps", flush=True)
+        save_checkpoint(step, "_interrupted")
+    save_model(out / "model.zip")
+    wall = time.perf_counter() - start
+    summary = {
+        "env_id": args.env,
+        "timesteps": step,
+        "wall_time_s": round(wall, 3),
+        "final_eval_success_rate": final_rate,
+        "seed": args.seed,
+        "interrupted": interrupted,
+        "n_envs": args.n_envs,
+        "env_kwargs": args.env_kwargs,
+        "hyperparameters": None if config is None else config.as_dict(),
+        "resumed_from": None if args.resume is None else str(args.resume),
+    }
+    write_json(out / "summary.json", summary)
+    trained = step - steps_at_start
+    print(
+        f"{'stopped' if interrupted else 'done'}: {step:,} steps ({trained:,} in this run, "
+        f"{trained / max(wall, 1e-9):.0f} steps/s over {wall:.0f} s); final evaluation success rate "
+        f"{'-' if final_rate is None else f'{final_rate:.2f}'}; wrote model.zip, summary.json, train.rrd to {out}",
+        flush=True,
+    )
+    return INTERRUPTED_STATUS if interrupted else 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

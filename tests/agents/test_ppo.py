@@ -1,0 +1,149 @@
+"""agents/ppo.py, agents/seeds.py and agents/evaluation.py: the hyper-parameters, space checks, metrics."""
+
+import dataclasses
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from stable_baselines3 import PPO
+from stable_baselines3.common.vec_env import DummyVecEnv
+
+import bfr_gym
+from agents import seeds
+from agents.baselines import JointLimitAvoidancePolicy, ZeroPolicy
+from agents.evaluation import run_episode, summarise
+from agents.ppo import (
+    SHIPPED_POLICIES,
+    PolicyMismatchError,
+    PPOConfig,
+    RetryReset,
+    check_spaces,
+    config_of,
+    field_docs,
+    load_policy,
+    make_model,
+    make_training_env,
+)
+from bfr_gym.errors import ConfigurationError
+
+
+def test_every_hyperparameter_has_a_docstring():
+    docs = field_docs()
+    assert set(docs) == {f.name for f in dataclasses.fields(PPOConfig)}
+    assert all(len(text) > 10 for text in docs.values())
+
+
+def test_config_is_frozen_and_overrides_are_checked():
+    config = PPOConfig()
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        config.gamma = 0.5  # type: ignore[misc]
+    changed = config.with_overrides({"n_steps": 64, "net_arch": [32]})
+    assert changed.n_steps == 64 and changed.net_arch == (32,) and config.n_steps == 4096
+    with pytest.raises(ConfigurationError, match="accepted are"):
+        config.with_overrides({"gama": 0.9})
+    with pytest.raises(ConfigurationError, match="activation"):
+        config.with_overrides({"activation": "sigmoid"})
+
+
+def test_model_follows_the_config():
+    venv = DummyVecEnv([lambda: make_training_env("bfr_gym/RandomLine-v0", {})])
+    config = PPOConfig(n_steps=16, batch_size=16, net_arch=(8, 8), log_std_init=-2.0, policy="mlp")
+    model = make_model(venv, config, seed=0, device="cpu")
+    assert type(model.policy).__name__ == "ActorCriticPolicy"
+    assert model.n_steps == 16 and model.gamma == config.gamma
+    assert float(model.policy.log_std.detach().mean()) == pytest.approx(-2.0)
+    assert [m.out_features for m in model.policy.mlp_extractor.policy_net if hasattr(m, "out_features")] == [8, 8]
+    venv.close()
+
+
+def test_mismatched_spaces_are_refused(tmp_path):
+    env = gym.make("bfr_gym/RandomLine-v0")
+    foreign = PPO("MlpPolicy", gym.make("Pendulum-v1"), n_steps=16, batch_size=16, device="cpu")
+    with pytest.raises(PolicyMismatchError, match=r"observations Box.*\(3,\).*\(62,\)"):
+        check_spaces(foreign, env, "pendulum.zip", "bfr_gym/RandomLine-v0")
+    with pytest.raises(ConfigurationError, match="no policy file"):
+        load_policy(tmp_path / "missing.zip", env, "bfr_gym/RandomLine-v0")
+    (tmp_path / "junk.zip").write_text("not a zip")
+    with pytest.raises(ConfigurationError, match="not a stable-baselines3 PPO archive"):
+        load_policy(tmp_path / "junk.zip", env, "bfr_gym/RandomLine-v0")
+    env.close()
+
+
+def test_shipped_policy_fits_both_envs():
+    for env_id in bfr_gym.ENV_IDS:
+        env = gym.make(env_id)
+        model = load_policy(SHIPPED_POLICIES["bfr_gym/RandomLine-v0"], env, env_id)
+        assert model.observation_space == env.observation_space
+        env.close()
+
+
+def test_seed_ranges_are_disjoint():
+    assert seeds.TRAIN_SEED_END <= seeds.VALIDATION_SEED_START < seeds.TEST_SEED_START
+    assert seeds.validation_seeds(1000)[-1] < seeds.TEST_SEED_START
+    assert seeds.held_out_seeds(3) == [seeds.TEST_SEED_START + k for k in range(3)]
+    seeds.check_training_seed(0, 2)
+    with pytest.raises(ConfigurationError):
+        seeds.check_training_seed(seeds.TRAIN_SEED_END - 1, 2)
+
+
+def test_episode_metrics_follow_their_definitions():
+    env = gym.make("bfr_gym/RandomLine-v0")
+    episode = run_episode(env, ZeroPolicy(), seeds.TEST_SEED_START, record=True)
+    assert episode.steps == episode.margins.size
+    assert episode.joint_margin == pytest.approx(float(episode.margins.mean()))  # mean over steps
+    assert episode.min_joint_margin == pytest.approx(float(episode.margins.min()))
+    assert episode.violations == 0
+    trajectory = episode.trajectory
+    assert trajectory is not None and trajectory.q.shape == (episode.steps + 1, 7)
+    if episode.success:
+        assert episode.final_position_error <= 1e-3 and episode.final_orientation_error <= 1e-2
+    # The joint positions recovered from the observation match the kinematics' TCP.
+    tcp, _ = env.unwrapped.kinematics.pose_at(trajectory.q[-1])
+    assert np.linalg.norm(tcp - trajectory.tcp_position[-1]) < 1e-4
+    summary = summarise([episode, episode])
+    assert summary["violations"] == 0 and summary["mean_joint_margin"] == pytest.approx(episode.joint_margin)
+    env.close()
+
+
+def test_residual_policy_starts_from_the_baseline_and_survives_saving(tmp_path):
+    import torch
+
+    venv = DummyVecEnv([lambda: make_training_env("bfr_gym/RandomLine-v0", {}, margin_reward=3.0)])
+    assert venv.envs[0].unwrapped.reward_weights.margin == 3.0
+    model = make_model(venv, PPOConfig(policy="residual", n_steps=16, batch_size=16), seed=0, device="cpu")
+    with torch.no_grad():
+        for parameter in model.policy.action_net.parameters():
+            parameter.zero_()
+    env = gym.make("bfr_gym/RandomLine-v0")
+    baseline = JointLimitAvoidancePolicy.for_env(env)
+    rng = np.random.default_rng(0)
+    observations = rng.uniform(-1.0, 1.0, size=(256, 62)).astype(np.float32)  # many joints beyond 0.9
+    expected, _ = baseline.predict(observations)
+    assert np.abs(expected).max() > 0.5
+    actions, _ = model.predict(observations, deterministic=True)
+    np.testing.assert_allclose(actions, expected, atol=1e-5)
+    model.save(tmp_path / "residual.zip")
+    loaded = PPO.load(tmp_path / "residual.zip", device="cpu")
+    np.testing.assert_allclose(loaded.predict(observations, deterministic=True)[0], expected, atol=1e-5)
+    assert config_of(loaded) == PPOConfig(policy="residual", n_steps=16, batch_size=16)
+    venv.close()
+    env.close()
+
+
+def test_retry_reset_draws_again_only_without_a_seed():
+    class Flaky(gym.Env):
+        observation_space = gym.spaces.Box(-1, 1, (1,))
+        action_space = gym.spaces.Box(-1, 1, (1,))
+        calls = 0
+
+        def reset(self, *, seed=None, options=None):
+            self.calls += 1
+            if self.calls < 3:
+                raise ConfigurationError("no feasible random task found")
+            return np.zeros(1, dtype=np.float32), {}
+
+    wrapped = RetryReset(Flaky())
+    wrapped.reset()
+    assert wrapped.retries == 2
+    with pytest.raises(ConfigurationError):
+        RetryReset(Flaky()).reset(seed=1)

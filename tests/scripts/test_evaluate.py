@@ -1,0 +1,143 @@
+"""scripts/evaluate.py end to end: the three policies on held-out tasks, the reports, refusing a misfit policy."""
+
+import importlib.util
+import json
+import os
+import struct
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from rerun.chunk import RrdReader
+
+from agents import seeds
+from agents.ppo import SHIPPED_POLICIES
+
+REPO = Path(__file__).resolve().parents[2]
+SCRIPT = REPO / "scripts" / "evaluate.py"
+POLICIES = ("zero", "baseline", "ppo")
+METRICS = {
+    "success_rate",
+    "mean_joint_margin",
+    "min_joint_margin",
+    "max_bound_usage",
+    "violations",
+    "mean_final_position_error",
+    "mean_final_orientation_error",
+    "mean_return",
+}
+
+
+def load_module():
+    spec = importlib.util.spec_from_file_location("evaluate_script", SCRIPT)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("evaluate")
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")]))
+    completed = subprocess.run(
+        [sys.executable, str(SCRIPT), "--episodes", "3", "--record", "1", "--workers", "2", "--out", str(out)],
+        cwd=REPO,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    return completed, out
+
+
+def test_the_shipped_policy_exists_and_is_small():
+    path = SHIPPED_POLICIES["bfr_gym/RandomLine-v0"]
+    assert path.is_file()
+    assert path.stat().st_size < 1_000_000
+    note = path.with_suffix(".json")
+    assert note.is_file()
+    assert {"command", "seed", "timesteps"} <= set(json.loads(note.read_text()))
+
+
+def test_summary_schema(run):
+    completed, out = run
+    assert completed.returncode == 0, completed.stdout + completed.stderr
+    assert {p.name for p in out.iterdir()} == {"summary.json", "comparison.md", "evaluation.png", "eval.rrd"}
+    summary = json.loads((out / "summary.json").read_text())
+    assert {"env_id", "episodes", "seed", "policies"} <= set(summary)
+    assert summary["env_id"] == "bfr_gym/RandomLine-v0"
+    assert summary["episodes"] == 3 and summary["seed"] == seeds.TEST_SEED_START
+    assert set(summary["policies"]) == set(POLICIES)
+    for metrics in summary["policies"].values():
+        assert set(metrics) == METRICS
+        assert isinstance(metrics["violations"], int) and metrics["violations"] == 0  # the controller's guarantee
+        assert 0.0 <= metrics["success_rate"] <= 1.0
+        assert 0.0 <= metrics["min_joint_margin"] <= metrics["mean_joint_margin"] <= 1.0
+        assert metrics["mean_final_position_error"] >= 0.0 and metrics["mean_final_orientation_error"] >= 0.0
+    assert "[   9/9]" in completed.stdout  # progress lines
+
+
+def test_comparison_table(run):
+    _, out = run
+    text = (out / "comparison.md").read_text()
+    assert "| policy | success rate | mean joint margin |" in text
+    for label in ("zero", "eq. 13 baseline", "learned (PPO)"):
+        assert f"| {label}" in text
+
+
+def test_plot_is_a_png(run):
+    data = (run[1] / "evaluation.png").read_bytes()
+    assert data[:8] == b"\x89PNG\r\n\x1a\n"
+    width, height = struct.unpack(">II", data[16:24])
+    assert width >= 800 and height >= 500
+
+
+def test_recording(run):
+    _, out = run
+    reader = RrdReader(out / "eval.rrd")
+    assert len(reader.recordings()) == 1 and len(reader.blueprints()) == 1
+    paths = {chunk.entity_path for chunk in reader.stream()}
+    assert "/comparison" in paths
+    first = seeds.TEST_SEED_START
+    for name in POLICIES:
+        assert f"/episodes/joint_margin/{name}" in paths
+        for entity in ("world/robot/links", "world/tcp_trace", "world/path", "joints/q_normalised"):
+            assert f"/rollouts/task_{first}/{name}/{entity}" in paths
+    assert not any(p.startswith(f"/rollouts/task_{first + 1}") for p in paths)  # --record 1
+
+
+def test_a_policy_for_other_spaces_is_refused(tmp_path, capsys):
+    import gymnasium as gym
+    from stable_baselines3 import PPO
+
+    foreign = tmp_path / "pendulum.zip"
+    PPO("MlpPolicy", gym.make("Pendulum-v1"), n_steps=16, batch_size=16, device="cpu").save(foreign)
+    module = load_module()
+    assert module.main(["--model", str(foreign), "--episodes", "1", "--out", str(tmp_path / "out")]) == 2
+    error = capsys.readouterr().err
+    assert "does not fit bfr_gym/RandomLine-v0" in error
+    assert "(3,)" in error and "(62,)" in error  # both observation sizes named
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_training_seed_is_refused(capsys):
+    module = load_module()
+    with pytest.raises(SystemExit) as exit_info:
+        module.main(["--seed", "5"])
+    assert exit_info.value.code == 2
+    assert "lower seeds are used for training" in capsys.readouterr().err
+
+
+def test_help_explains_every_option(capsys):
+    module = load_module()
+    with pytest.raises(SystemExit) as exit_info:
+        module.main(["--help"])
+    assert exit_info.value.code == 0
+    text = " ".join(capsys.readouterr().out.split())  # argparse re-wraps lines
+    for option in (
+        "--env", "--env-kwargs", "--model", "--episodes", "--seed", "--workers", "--record", "--out", "--spawn",
+        "random_line_ppo.zip", "mean_joint_margin", "MEAN over its steps", "violations", "10,000,000",
+    ):  # fmt: skip
+        assert option in text, option

@@ -1,0 +1,180 @@
+"""scripts/train.py end to end: outputs, summary schema, the rerun recording, resuming, Ctrl-C."""
+
+import importlib.util
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from rerun.chunk import RrdReader
+
+REPO = Path(__file__).resolve().parents[2]
+SCRIPT = REPO / "scripts" / "train.py"
+#: Tiny PPO settings so that a run takes seconds: rollouts of 32 steps per env.
+TINY = ["--hyperparams", '{"n_steps": 32, "batch_size": 32, "n_epochs": 1}']
+SUMMARY_KEYS = {"env_id", "timesteps", "wall_time_s", "final_eval_success_rate", "seed"}
+CURVES = {
+    "/training/episode/return",
+    "/training/episode/success_rate",
+    "/training/episode/joint_margin",
+    "/training/episode/max_bound_usage",
+    "/training/eval/success_rate",
+    "/training/ppo/value_loss",
+    "/training/ppo/policy_gradient_loss",
+    "/training/ppo/entropy_loss",
+    "/about",
+}
+ROLLOUT = {"world/path", "world/robot/links", "world/tcp", "world/tcp_trace", "joints/q_normalised"}
+
+
+def environment() -> dict[str, str]:
+    return dict(os.environ, PYTHONPATH=os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")]))
+
+
+def run_script(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, str(SCRIPT), *args], cwd=REPO, env=environment(), capture_output=True, text=True, timeout=300
+    )
+
+
+def load_module():
+    spec = importlib.util.spec_from_file_location("train_script", SCRIPT)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def entity_paths(path: Path) -> set[str]:
+    return {chunk.entity_path for chunk in RrdReader(path).stream()}
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    """Two envs in subprocesses, 128 steps, an evaluation and a checkpoint every 64."""
+    out = tmp_path_factory.mktemp("train")
+    completed = run_script(
+        "--out", str(out), "--timesteps", "128", "--n-envs", "2", "--seed", "3", "--eval-every", "64",
+        "--eval-episodes", "1", "--checkpoint-every", "64", *TINY,
+    )  # fmt: skip
+    return completed, out
+
+
+def test_outputs_and_summary(run):
+    completed, out = run
+    assert completed.returncode == 0, completed.stdout + completed.stderr
+    assert {p.name for p in out.iterdir()} == {"model.zip", "summary.json", "train.rrd", "checkpoints"}
+    assert sorted(p.name for p in (out / "checkpoints").iterdir()) == ["ppo_000000064.zip", "ppo_000000128.zip"]
+    summary = json.loads((out / "summary.json").read_text())
+    assert set(summary) >= SUMMARY_KEYS
+    assert summary["env_id"] == "bfr_gym/RandomLine-v0"
+    assert summary["timesteps"] == 128 and summary["seed"] == 3 and summary["interrupted"] is False
+    assert isinstance(summary["wall_time_s"], float) and summary["wall_time_s"] > 0
+    assert 0.0 <= summary["final_eval_success_rate"] <= 1.0
+    assert summary["hyperparameters"]["n_steps"] == 32
+    assert "[eval @ 64 steps] success rate" in completed.stdout
+
+
+def test_recording_has_curves_and_evaluation_rollouts(run):
+    _, out = run
+    paths = entity_paths(out / "train.rrd")
+    assert paths >= CURVES
+    for step in (64, 128):
+        prefix = f"/eval/step_{step:09d}/"
+        assert {p.removeprefix(prefix) for p in paths if p.startswith(prefix)} >= ROLLOUT
+    reader = RrdReader(out / "train.rrd")
+    assert len(reader.recordings()) == 1 and len(reader.blueprints()) >= 1
+
+
+def test_model_loads_and_predicts(run):
+    from stable_baselines3 import PPO
+
+    _, out = run
+    model = PPO.load(out / "model.zip", device="cpu")
+    assert model.num_timesteps == 128
+    action, _ = model.predict(model.observation_space.sample(), deterministic=True)
+    assert action.shape == (7,)
+
+
+def test_resume_continues_the_step_count(run, tmp_path):
+    _, out = run
+    completed = run_script(
+        "--out", str(tmp_path), "--resume", str(out / "model.zip"), "--timesteps", "192", "--n-envs", "1",
+        "--eval-episodes", "0", "--checkpoint-every", "0", "--no-progress-bar",
+    )  # fmt: skip
+    assert completed.returncode == 0, completed.stdout + completed.stderr
+    assert "resumed" in completed.stdout and "from 128 to 192 steps" in completed.stdout
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["timesteps"] == 192
+    assert summary["resumed_from"] == str(out / "model.zip")
+    assert summary["final_eval_success_rate"] is None
+    assert "/training/ppo/value_loss" in entity_paths(tmp_path / "train.rrd")
+
+
+def test_ctrl_c_leaves_a_checkpoint_and_a_readable_recording(tmp_path):
+    args = [
+        "--out", str(tmp_path), "--timesteps", "1000000", "--n-envs", "2", "--eval-every", "64",
+        "--eval-episodes", "1", "--checkpoint-every", "0", "--no-progress-bar", *TINY,
+    ]  # fmt: skip
+    process = subprocess.Popen(
+        [sys.executable, str(SCRIPT), *args],
+        cwd=REPO,
+        env=environment(),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
+    assert process.stdout is not None
+    lines = []
+    deadline = time.monotonic() + 240
+    for line in process.stdout:  # wait until training is under way
+        lines.append(line)
+        if line.startswith("[eval @") or time.monotonic() > deadline:
+            break
+    process.send_signal(signal.SIGINT)
+    rest, _ = process.communicate(timeout=120)
+    output = "".join(lines) + rest
+    assert process.returncode == 130, output
+    assert "interrupted at" in output
+    checkpoints = list((tmp_path / "checkpoints").glob("ppo_*_interrupted.zip"))
+    assert len(checkpoints) == 1, output
+    assert {"model.zip", "summary.json", "train.rrd"} <= {p.name for p in tmp_path.iterdir()}
+    assert not list(tmp_path.glob(".*tmp*")), "temporary files left behind"
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["interrupted"] is True and summary["final_eval_success_rate"] is None
+    assert summary["timesteps"] >= 64
+    paths = entity_paths(tmp_path / "train.rrd")
+    assert {"/training/eval/success_rate", "/eval/step_000000064/world/robot/links"} <= paths
+
+
+def test_help_explains_every_option(capsys):
+    module = load_module()
+    with pytest.raises(SystemExit) as exit_info:
+        module.main(["--help"])
+    assert exit_info.value.code == 0
+    text = " ".join(capsys.readouterr().out.split())  # argparse re-wraps lines
+    for option in (
+        "--env", "--env-kwargs", "--n-envs", "--seed", "--timesteps", "--out", "--resume", "--hyperparams",
+        "--eval-every", "--eval-episodes", "--checkpoint-every", "--device", "--spawn", "SubprocVecEnv",
+        "learning_rate", "log_std_init", "model.zip", "summary.json", "train.rrd", "joint margin",
+    ):  # fmt: skip
+        assert option in text, option
+
+
+def test_bad_hyperparameter_is_refused(tmp_path, capsys):
+    module = load_module()
+    assert module.main(["--out", str(tmp_path), "--hyperparams", '{"learning_rat": 1}']) == 2
+    assert "accepted are" in capsys.readouterr().err
+    assert not (tmp_path / "model.zip").exists()
+
+
+def test_resume_may_change_only_the_training_reward(tmp_path, capsys):
+    module = load_module()
+    with pytest.raises(SystemExit) as exit_info:
+        module.main(["--resume", str(tmp_path / "x.zip"), "--hyperparams", '{"n_steps": 64}'])
+    assert exit_info.value.code == 2
+    assert "may only change margin_reward, cost_penalty" in capsys.readouterr().err
