@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -19,7 +21,9 @@ def finite_array(name: str, value: ArrayLike, shape: tuple[int, ...]) -> NDArray
         raise InputError(f"{name} must be a numeric array of shape {shape}, got {value!r}") from exc
     if array.shape != shape:
         raise InputError(f"{name} must have shape {shape}, got shape {array.shape}")
-    bad = ~np.isfinite(array)
+    if math.isfinite(float(array.sum())):  # quick: a finite sum means finite entries (this is the hot path)
+        return array
+    bad = ~np.isfinite(array)  # or a sum that overflowed
     if bad.any():
         raise InputError(
             f"{name} must be finite; entries {np.argwhere(bad).ravel().tolist()} are {array[bad].tolist()}"

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -180,7 +181,7 @@ class BoundedRedundancyController:
         """
         q_ = finite_array("q", q, (7,))
         qdot_n = finite_array("null_space_velocity", null_space_velocity, (7,))
-        if not np.isfinite(t):
+        if not math.isfinite(t):
             raise InputError(f"t must be a finite time [s], got {t!r}")
         if self.packed is not None:
             qdot_c, s, error, lower, upper, scale, limited, predicted, at_limit = fast.compute(
@@ -316,4 +317,4 @@ def _per_axis(name: str, value: float | ArrayLike) -> FloatArray:
 
 
 def _indices(flags: NDArray[np.bool_]) -> tuple[int, ...]:
-    return tuple(int(i) for i in np.flatnonzero(flags))
+    return tuple(int(i) for i in np.flatnonzero(flags)) if flags.any() else ()
