@@ -14,7 +14,6 @@ pusher_v5_steps_per_s, vec_scaling_2, ppo_steps_per_s and ratio_vs_pusher ({id: 
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import platform
 import statistics
@@ -29,6 +28,7 @@ import numpy as np
 import pinocchio as pin
 
 import bfr_gym
+from agents.files import write_json
 from bfr_gym import case_study
 
 #: Gymnasium's 7-DoF MuJoCo arm, the yardstick.
@@ -142,12 +142,6 @@ def ppo_steps_per_s(budget_s: float) -> float:
     start = time.perf_counter()
     model.learn(steps, reset_num_timesteps=False)
     return steps / (time.perf_counter() - start)
-
-
-def write_json(path: Path, content: dict[str, Any]) -> None:
-    temporary = path.with_suffix(".tmp")
-    temporary.write_text(json.dumps(content, indent=2) + "\n")
-    os.replace(temporary, path)
 
 
 def main(argv: list[str] | None = None) -> int:

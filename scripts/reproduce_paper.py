@@ -20,10 +20,8 @@ scenario has the paper's outcome and 1 otherwise.
 from __future__ import annotations
 
 import argparse
-import json
-import os
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Final
@@ -35,6 +33,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.gridspec import SubplotSpec
 
+from agents.files import write_atomically, write_json
 from bfr_gym import case_study, recording
 from bfr_gym.control.region import AXIS_NAMES
 from bfr_gym.control.rollout import Rollout, run_kinematic
@@ -130,28 +129,13 @@ def scenario_summary(result: Result) -> dict[str, Any]:
 # -- writing files atomically -----------------------------------------------------------------------------
 
 
-def write_atomically(path: Path, write: Callable[[Path], None]) -> None:
-    """Call ``write(tmp)`` on a temporary file beside ``path``, then rename it to ``path``."""
-    tmp = path.with_name(f".{path.stem}.{os.getpid()}.tmp{path.suffix}")
-    try:
-        write(tmp)
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
-
-
 def write_summary(path: Path, results: dict[str, Result]) -> None:
     summary = {
         "tool_length": float(case_study.TOOL_LENGTH),
         "q0": [float(v) for v in results["none"].case.q0],
         "scenarios": {name: scenario_summary(result) for name, result in results.items()},
     }
-    text = json.dumps(summary, indent=2) + "\n"
-
-    def write(tmp: Path) -> None:
-        tmp.write_text(text)
-
-    write_atomically(path, write)
+    write_json(path, summary)
 
 
 def write_recording(path: Path, results: dict[str, Result]) -> None:

@@ -1,6 +1,5 @@
 """scripts/reproduce_paper.py end to end: outputs, the paper's outcomes, the rerun recording."""
 
-import importlib.util
 import json
 import os
 import struct
@@ -11,6 +10,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 from rerun.chunk import RrdReader
+
+from agents.files import write_atomically
 
 REPO = Path(__file__).resolve().parents[2]
 SCRIPT = REPO / "scripts" / "reproduce_paper.py"
@@ -164,12 +165,7 @@ def test_recording_series_and_blueprint(run):
     assert rows[:, 3].max() == pytest.approx(1.0)  # q4 ends at its limit
 
 
-def test_interrupted_write_leaves_the_old_file(tmp_path, monkeypatch):
-    spec = importlib.util.spec_from_file_location("reproduce_paper", SCRIPT)
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    monkeypatch.setitem(sys.modules, "reproduce_paper", module)  # dataclasses look their module up there
-    spec.loader.exec_module(module)
+def test_interrupted_write_leaves_the_old_file(tmp_path):
     target = tmp_path / "summary.json"
     target.write_text('{"old": true}')
 
@@ -178,7 +174,7 @@ def test_interrupted_write_leaves_the_old_file(tmp_path, monkeypatch):
         raise KeyboardInterrupt
 
     with pytest.raises(KeyboardInterrupt):
-        module.write_atomically(target, crash)
+        write_atomically(target, crash)  # what the script writes its outputs with
     assert json.loads(target.read_text()) == {"old": True}
     assert [p.name for p in tmp_path.iterdir()] == ["summary.json"]
 
