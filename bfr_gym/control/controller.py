@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -248,47 +249,50 @@ class BoundedRedundancyController:
         def feasible(qdot: FloatArray) -> bool:
             return within_speed(qdot) and float(np.abs(excess(qdot)).max(initial=0.0)) <= CHECK_SLACK
 
+        def largest(fits: Callable[[float], bool]) -> float:
+            """Largest value in [0, 1], to 2^-10, for which ``fits`` holds (it holds at 0)."""
+            low, high = 0.0, 1.0
+            for _ in range(SCALE_BISECTION_STEPS):
+                middle = 0.5 * (low + high)
+                if fits(middle):
+                    low = middle
+                else:
+                    high = middle
+            return low
+
+        def newton_corrected(qdot: FloatArray, pullback: float) -> FloatArray:
+            """The linearised step-ahead clamp missed by the kinematics' curvature: Newton-correct it."""
+            correction = np.zeros(free.size)
+            for _ in range(NEWTON_CORRECTIONS):
+                correction += excess(qdot) / dt
+                candidate = command(0.0, pullback, correction)
+                if not within_speed(candidate):
+                    break
+                qdot = candidate
+                if feasible(qdot):
+                    break
+            return qdot
+
         scale, qdot_c, task_limited = 1.0, command(1.0), False
         if not feasible(qdot_c):
             scale, qdot_c = 0.0, command(0.0)
-            speed_ratio = float(np.max(np.abs(qdot_c) / self.velocity_limits))
-            if speed_ratio > 1.0:
+            if not within_speed(qdot_c):
                 # The task part alone is too fast. The dead-zone pull-back of the free directions is not
                 # needed for the bounds (the step-ahead clamp keeps them): give it up first, and only then
                 # slow the whole command. Either way, say so.
                 task_limited = True
-                if within_speed(command(0.0, 0.0)):
-                    low, high = 0.0, 1.0
-                    for _ in range(SCALE_BISECTION_STEPS):
-                        middle = 0.5 * (low + high)
-                        if within_speed(command(0.0, middle)):
-                            low = middle
-                        else:
-                            high = middle
-                    qdot_c = command(0.0, low)
-                else:
-                    qdot_c = command(0.0, 0.0)
+                qdot_c = command(0.0, 0.0)
+                if not within_speed(qdot_c):
                     qdot_c = qdot_c / float(np.max(np.abs(qdot_c) / self.velocity_limits))
+                elif feasible(qdot_c):
+                    qdot_c = command(0.0, largest(lambda pullback: feasible(command(0.0, pullback))))
+                else:
+                    qdot_c = newton_corrected(qdot_c, 0.0)
             elif feasible(qdot_c):
-                low, high = 0.0, 1.0
-                for _ in range(SCALE_BISECTION_STEPS):
-                    middle = 0.5 * (low + high)
-                    if feasible(command(middle)):
-                        low = middle
-                    else:
-                        high = middle
-                scale, qdot_c = low, command(low)
+                scale = largest(lambda fraction: feasible(command(fraction)))
+                qdot_c = command(scale)
             else:
-                # The linearised step-ahead clamp missed by the kinematics' curvature: Newton-correct it.
-                correction = np.zeros(free.size)
-                for _ in range(NEWTON_CORRECTIONS):
-                    correction += excess(qdot_c) / dt
-                    candidate = command(0.0, 1.0, correction)
-                    if not within_speed(candidate):
-                        break
-                    qdot_c = candidate
-                    if feasible(qdot_c):
-                        break
+                qdot_c = newton_corrected(qdot_c, 1.0)
         predicted = 0.0 if scale == 1.0 else float(np.abs(excess(qdot_c)).max(initial=0.0))
 
         q_next = q_ + dt * qdot_c

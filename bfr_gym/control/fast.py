@@ -510,22 +510,26 @@ def compute(
     if not feasible(qdot_c):
         scale = 0.0
         qdot_c = command(0.0, 1.0, zero_correction)
-        speed_ratio = np.max(np.abs(qdot_c) / velocity_limits)
-        if speed_ratio > 1.0:  # give up the free directions' pull-back first, then slow everything
+        newton_pullback = 1.0
+        if np.any(np.abs(qdot_c) > velocity_limits):  # give up the free directions' pull-back first
             task_limited = True
-            if not np.any(np.abs(command(0.0, 0.0, zero_correction)) > velocity_limits):
+            newton_pullback = 0.0
+            qdot_c = command(0.0, 0.0, zero_correction)
+            if np.any(np.abs(qdot_c) > velocity_limits):
+                newton_pullback = -1.0  # then slow everything
+                qdot_c = qdot_c / np.max(np.abs(qdot_c) / velocity_limits)
+            elif feasible(qdot_c):
+                newton_pullback = -1.0
                 low, high = 0.0, 1.0
                 for _ in range(SCALE_BISECTION_STEPS):
                     mid = 0.5 * (low + high)
-                    if np.any(np.abs(command(0.0, mid, zero_correction)) > velocity_limits):
-                        high = mid
-                    else:
+                    if feasible(command(0.0, mid, zero_correction)):
                         low = mid
+                    else:
+                        high = mid
                 qdot_c = command(0.0, low, zero_correction)
-            else:
-                qdot_c = command(0.0, 0.0, zero_correction)
-                qdot_c = qdot_c / np.max(np.abs(qdot_c) / velocity_limits)
         elif feasible(qdot_c):
+            newton_pullback = -1.0
             low, high = 0.0, 1.0
             for _ in range(SCALE_BISECTION_STEPS):
                 mid = 0.5 * (low + high)
@@ -535,11 +539,11 @@ def compute(
                     high = mid
             scale = low
             qdot_c = command(low, 1.0, zero_correction)
-        else:
+        if newton_pullback >= 0.0:  # curvature: Newton-correct the linearised step-ahead clamp
             correction = np.zeros(free.shape[0])
             for _ in range(NEWTON_CORRECTIONS):
                 correction = correction + excess(qdot_c) / dt
-                candidate = command(0.0, 1.0, correction)
+                candidate = command(0.0, newton_pullback, correction)
                 if np.any(np.abs(candidate) > velocity_limits):
                     break
                 qdot_c = candidate

@@ -67,9 +67,12 @@ def configurations(draw, min_singular_value: float = START_SINGULAR_VALUE):
 
 directions = st.lists(st.floats(-1.0, 1.0), min_size=3, max_size=3).filter(lambda v: np.linalg.norm(v) > 0.1)
 free_axes = st.lists(st.sampled_from(AXIS_NAMES), min_size=1, max_size=6, unique=True)
-#: One side of a bound [m, rad], zero (one-sided regions) and tiny ones included: a start near a bound is pulled
-#: inwards at up to xbar, and the controller must give that pull-back up before it slows the path.
-bound_sides = st.one_of(st.just(0.0), st.just(1e-4), st.floats(0.0, 0.3))
+#: One side of a bound [m, rad], wide enough for the path to lie inside eq. (12)'s dead-zone (at least
+#: xbar / K_p <= 0.033 from each bound), so that the non-free directions track as eq. (6) does.
+bound_sides = st.floats(0.04, 0.3)
+#: Narrow sides, zero (one-sided regions) included: the start is then pulled inwards at up to xbar, which the
+#: controller must give up before it slows the path; the bounds still hold (the tracking need not).
+narrow_bound_sides = st.one_of(st.just(0.0), st.just(1e-4), st.floats(0.0, 0.04))
 #: Any side, zero (one-sided regions) and tiny ones included: for checks that hold without the proviso.
 any_bound_sides = st.one_of(st.just(0.0), st.just(1e-4), st.floats(0.0, 0.3))
 
@@ -152,7 +155,7 @@ def check_commands(controller: BoundedRedundancyController, record: LoopRecord) 
     assert np.all(np.abs(qdot) <= controller.velocity_limits + SPEED_TOLERANCE), np.abs(qdot).max(axis=0)
 
 
-def check_guarantee(controller: BoundedRedundancyController, record: LoopRecord) -> None:
+def check_bounds(controller: BoundedRedundancyController, record: LoopRecord) -> None:
     check_commands(controller, record)
     violation = record.violation
     worst = int(np.argmax(violation)) if violation.size else 0
@@ -160,6 +163,10 @@ def check_guarantee(controller: BoundedRedundancyController, record: LoopRecord)
         f"step {worst}: deviation {record.deviation[worst].round(6).tolist()} outside "
         f"[{record.bound_lower[worst].tolist()}, {record.bound_upper[worst].tolist()}]"
     )
+
+
+def check_guarantee(controller: BoundedRedundancyController, record: LoopRecord) -> None:
+    check_bounds(controller, record)
     assert record.non_free_deviation <= TRACKING_TOLERANCE, record.non_free_deviation
 
 
@@ -203,6 +210,28 @@ def test_constant_asymmetric_bounds_are_never_left(q0, direction, length, speed,
     assume(not stop(0, q0))
     record = run_loop(controller, q0, null_space.build(), 250, stop=stop)
     check_guarantee(controller, record)
+
+
+@examples(50)
+@given(
+    q0=configurations(),
+    direction=directions,
+    length=st.floats(0.02, 0.3),
+    speed=st.floats(0.02, 0.2),
+    axes=free_axes,
+    data=st.data(),
+    gain=gains,
+    null_space=null_spaces,
+)
+def test_narrow_and_one_sided_bounds_are_never_left(q0, direction, length, speed, axes, data, gain, null_space):
+    k = len(axes)
+    lower = -np.array(data.draw(st.lists(narrow_bound_sides, min_size=k, max_size=k), label="lower"))
+    upper = np.array(data.draw(st.lists(narrow_bound_sides, min_size=k, max_size=k), label="upper"))
+    controller = make_controller(q0, direction, length, speed, axes, ConstantBounds(lower, upper), gain)
+    stop = outside_the_proviso(controller, 0.0)
+    assume(not stop(0, q0))
+    record = run_loop(controller, q0, null_space.build(), 250, stop=stop)
+    check_bounds(controller, record)
 
 
 @dataclass(frozen=True)

@@ -91,7 +91,9 @@ def test_compute_and_deviation_equal_the_reference(seed, axes, shrink, magnitude
         a, b = reference.compute(q, t, qdot_n), compiled.compute(q, t, qdot_n)
         reference.kinematics.update(q)
         damped = np.linalg.svd(reference.kinematics.jacobian(), compute_uv=False)[-1] < SINGULAR_VALUE_THRESHOLD
-        tolerance = DAMPED_EQUIVALENCE if damped else EQUIVALENCE
+        # Relative to the command's size: near the velocity limits a Newton-corrected step divides round-off
+        # in the predicted pose (~1e-15 m) by dt, which reaches 1e-12 at speeds of ~2 rad/s.
+        tolerance = (DAMPED_EQUIVALENCE if damped else EQUIVALENCE) * max(1.0, np.abs(a.joint_velocity).max())
         np.testing.assert_allclose(b.joint_velocity, a.joint_velocity, atol=tolerance, rtol=0)
         for field in ("error", "bound_lower", "bound_upper"):
             np.testing.assert_allclose(getattr(b, field), getattr(a, field), atol=EQUIVALENCE, rtol=0)
