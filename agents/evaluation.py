@@ -89,6 +89,8 @@ def _end_reason(info: dict[str, Any], terminated: bool) -> str:
         return "success"
     if info.get("joint_limit_reached") is not None:
         return f"q{info['joint_limit_reached']} at its limit"
+    if info.get("bound_stop"):
+        return "stopped at a bound"
     if info.get("collision"):
         return "collision"
     return "goal missed" if terminated else "time limit"

@@ -235,6 +235,8 @@ class TrainingCallback(BaseCallback):
         checkpoint_every: Likewise for checkpoints (0: never).
         save_checkpoint: Called with the step count; writes a checkpoint.
         report: Where progress lines go (``print``).
+        save_best: Called with the step count after an evaluation that beats every earlier one of this run
+            (higher success rate, or the same with a higher mean joint margin); writes the best model.
     """
 
     def __init__(
@@ -246,11 +248,14 @@ class TrainingCallback(BaseCallback):
         checkpoint_every: int,
         save_checkpoint: Callable[[int], object],
         report: Callable[[str], None] = print,
+        save_best: Callable[[int], object] | None = None,
     ) -> None:
         super().__init__()
         self.recorder, self.eval_env, self.eval_seeds = recorder, eval_env, list(eval_seeds)
         self.eval_every, self.checkpoint_every = eval_every, checkpoint_every
-        self.save_checkpoint, self.report = save_checkpoint, report
+        self.save_checkpoint, self.report, self.save_best = save_checkpoint, report, save_best
+        #: (success rate, mean joint margin, step) of the best evaluation so far, or None.
+        self.best: tuple[float, float, int] | None = None
         self.finished = _Finished()
         self.current: list[_EpisodeStats] = []
         self.last_eval_step = self.last_checkpoint_step = 0
@@ -328,4 +333,8 @@ class TrainingCallback(BaseCallback):
         )
         self.last_eval_step = step
         self.last_eval_success_rate = rate
+        if self.best is None or (rate, margin) > self.best[:2]:
+            self.best = (rate, margin, step)
+            if self.save_best is not None:
+                self.save_best(step)
         return rate

@@ -8,6 +8,8 @@ path deviations inside their bounds whatever it does. Outputs in ``--out``:
   ``interrupted``, and the settings (``n_envs``, ``env_kwargs``, ``hyperparameters``, ``resumed_from``).
 * ``train.rrd``: rerun recording of the training curves and of the periodic evaluation rollouts in 3-D
   (entities: :mod:`agents.training_log`). ``rerun train.rrd`` to look at it.
+* ``best_model.zip``: the policy at the periodic evaluation with the highest validation success rate (ties:
+  the higher mean joint margin); ``summary.json`` says which step (``best_eval``).
 * ``checkpoints/ppo_<steps>.zip`` every ``--checkpoint-every`` steps.
 
 Ctrl-C (or SIGTERM) saves ``checkpoints/ppo_<steps>_interrupted.zip``, ``model.zip``, ``summary.json`` (``interrupted``
@@ -142,7 +144,7 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     parser.add_argument(
         "--eval-every",
         type=int,
-        default=20_000,
+        default=50_000,
         metavar="N",
         help="evaluate the deterministic policy on the validation tasks after every N steps; 0: only at the end "
         "(default: %(default)s)",
@@ -150,9 +152,10 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     parser.add_argument(
         "--eval-episodes",
         type=int,
-        default=10,
+        default=50,
         metavar="K",
-        help="validation tasks per evaluation, fixed seeds; the first one is also recorded in 3-D "
+        help="validation tasks per evaluation, fixed seeds; the first one is also recorded in 3-D; the best "
+        "evaluation's policy is kept as best_model.zip "
         "(default: %(default)s)",
     )
     parser.add_argument(
@@ -329,6 +332,7 @@ def train(
         checkpoint_every=args.checkpoint_every,
         save_checkpoint=save_checkpoint,
         report=lambda line: print(line, flush=True),
+        save_best=lambda step: save_model(out / "best_model.zip"),
     )
     interrupted = False
     final_rate: float | None = None
@@ -377,6 +381,9 @@ def train(
         "env_kwargs": args.env_kwargs,
         "hyperparameters": None if config is None else config.as_dict(),
         "resumed_from": None if args.resume is None else str(args.resume),
+        "best_eval": None
+        if callback.best is None
+        else dict(zip(("success_rate", "mean_joint_margin", "timesteps"), callback.best, strict=True)),
     }
     write_json(out / "summary.json", summary)
     trained = step - steps_at_start

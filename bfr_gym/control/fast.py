@@ -575,28 +575,31 @@ def advance_kinematic(
     caps: FloatArray,
     free: IntArray,
     constrained: IntArray,
-) -> tuple[FloatArray, FloatArray, int, int, bool, float, bool]:
+) -> tuple[FloatArray, FloatArray, int, int, bool, bool, float, bool]:
     """Up to ``steps`` control periods from control step ``first_step`` (time ``first_step * dt``) on the
     kinematic plant with ``qdot_n`` held.
 
     Returns ``(q, last qdot_c, steps done, 1-based joint at its limit or 0, bound exceeded by more than
-    tolerance, sum of self-motion scales, task velocity limited)``; stops before a step that would take
-    a joint to its limit, as the reference env loop does.
+    tolerance, stopped because the next step would leave the bounds by more than tolerance, sum of
+    self-motion scales, task velocity limited)``; stops before a step that would take a joint to its limit
+    or a deviation out of its bounds, as the reference env loop does.
     """
     dt = task[13]
     qdot_c = np.zeros(q.shape[0])
     exceeded, limited, scale_sum = False, False, 0.0
     for k in range(first_step, first_step + steps):
-        qdot, _, _, _, _, scale, task_limited, _, at_limit = compute(
+        qdot, _, _, _, _, scale, task_limited, predicted, at_limit = compute(
             q, k * dt, qdot_n, chain, limits, gains, task, frame_t, caps, free, constrained
         )
         scale_sum += scale
         limited |= task_limited
         if np.any(at_limit):
-            return q, qdot_c, k - first_step, int(np.argmax(at_limit)) + 1, exceeded, scale_sum, limited
+            return q, qdot_c, k - first_step, int(np.argmax(at_limit)) + 1, exceeded, False, scale_sum, limited
+        if predicted > tolerance:
+            return q, qdot_c, k - first_step, 0, exceeded, True, scale_sum, limited
         q = q + dt * qdot
         qdot_c = qdot
         dev, lower, upper = deviation(q, (k + 1) * dt, chain, task, frame_t, caps, free)
         if np.any(dev[free] > upper[free] + tolerance) or np.any(dev[free] < lower[free] - tolerance):
             exceeded = True
-    return q, qdot_c, steps, 0, exceeded, scale_sum, limited
+    return q, qdot_c, steps, 0, exceeded, False, scale_sum, limited

@@ -170,6 +170,7 @@ class BoundedRedundancyEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
 
         info = self._info(cost=cost, collision=collision)
         info["joint_limit_reached"] = limit_joint
+        info["bound_stop"] = advance.bound_stop
         info["self_motion_scale"] = advance.mean_scale
         info["task_velocity_limited"] = advance.task_velocity_limited
         duration = self.task.timing.duration
@@ -178,7 +179,12 @@ class BoundedRedundancyEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             and float(np.linalg.norm(info["deviation"][:3])) <= GOAL_POSITION_TOLERANCE
             and float(np.linalg.norm(info["deviation"][3:])) <= GOAL_ORIENTATION_TOLERANCE
         )
-        failed = limit_joint is not None or collision or (not at_goal and self._time >= duration + SETTLE_TIME)
+        failed = (
+            limit_joint is not None
+            or advance.bound_stop
+            or collision
+            or (not at_goal and self._time >= duration + SETTLE_TIME)
+        )
         terminated = at_goal or failed
 
         weights = self.reward_weights

@@ -48,7 +48,7 @@ class LineTrackingEnv(BoundedRedundancyEnv):
 
     ## Rewards
     Per step ``dt_a (margin * joint_margin - deviation * bound_usage - action * mean(a^2))``; +``success``
-    at a successful end, ``failure`` (< 0) on a joint limit, a collision or a missed goal
+    at a successful end, ``failure`` (< 0) on a joint limit, a bound stop, a collision or a missed goal
     (:class:`bfr_gym.envs.base.RewardWeights`). The terms are in ``info`` (``reward_*``).
 
     ## Starting State
@@ -58,7 +58,10 @@ class LineTrackingEnv(BoundedRedundancyEnv):
     ## Episode End
     Terminated with ``is_success=True`` once the path's time is over and the pose error is within
     1 mm / 0.01 rad; with ``is_success=False`` when a joint reaches its position limit (as the paper
-    aborts), the robot touches itself or the floor, or the goal is missed 0.5 s after the path's end.
+    aborts), when the next control step would leave a free direction's bounds by more than 1e-5 even
+    without self-motion (``info["bound_stop"]``: the path needs more than the joint velocity limits
+    there, so the controller stops the arm rather than break the bound), the robot touches itself or the
+    floor, or the goal is missed 0.5 s after the path's end.
     Truncated by ``max_episode_steps`` (250 at 25 Hz).
 
     ## Arguments

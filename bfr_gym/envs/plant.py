@@ -38,6 +38,8 @@ class Advance:
         limit_joint: 1-based joint whose next command would reach its position limit (the motion stops
             before it), or None.
         bound_exceeded: A free-direction deviation left its bounds by more than the tolerance.
+        bound_stop: The motion stopped before a step whose deviation would leave its bounds by more than the
+            tolerance even without self-motion (the path needs more than the joint velocity limits there).
         collision: The robot touches itself or the floor.
         mean_scale: Mean fraction of ``qdot_n`` kept by the controller.
         task_velocity_limited: The task part alone hit a joint velocity limit at some step.
@@ -46,6 +48,7 @@ class Advance:
     steps: int
     limit_joint: int | None
     bound_exceeded: bool
+    bound_stop: bool
     collision: bool
     mean_scale: float
     task_velocity_limited: bool
@@ -68,7 +71,7 @@ def advance_stepwise(
 ) -> Advance:
     """The reference agent-period loop: command, apply, measure, once per control period."""
     dt = controller.dt
-    exceeded = collision = limited = False
+    exceeded = collision = limited = bound_stop = False
     scale_sum, limit_joint, done = 0.0, None, 0
     for k in range(first_step, first_step + steps):
         command = controller.compute(plant.command_configuration(), k * dt, qdot_n)
@@ -77,13 +80,18 @@ def advance_stepwise(
         if command.limit_reached:
             limit_joint = command.limit_reached[0] + 1
             break
+        if command.predicted_violation > tolerance:
+            bound_stop = True
+            break
         plant.apply(command.joint_velocity, dt)
         done += 1
         exceeded |= _exceeds(controller, np.array(plant.data.qpos), (k + 1) * dt, tolerance)
         if contacts_every_step and plant.data.ncon > 0:
             collision = True
             break
-    return Advance(done, limit_joint, exceeded, collision or plant.data.ncon > 0, scale_sum / steps, limited)
+    return Advance(
+        done, limit_joint, exceeded, bound_stop, collision or plant.data.ncon > 0, scale_sum / steps, limited
+    )
 
 
 class Plant(Protocol):
@@ -141,14 +149,14 @@ class KinematicPlant:
         if packed is None:
             result = advance_stepwise(self, controller, qdot_n, first_step, steps, tolerance, False)
         else:
-            q, qdot_c, done, limit_joint, exceeded, scale_sum, limited = fast.advance_kinematic(
+            q, qdot_c, done, limit_joint, exceeded, bound_stop, scale_sum, limited = fast.advance_kinematic(
                 np.array(self.data.qpos), first_step, qdot_n, steps, tolerance, *packed
             )
             self.data.qpos[:] = q
             self.data.qvel[:] = qdot_c
             self.data.time += done * controller.dt
-            result = Advance(done, limit_joint or None, exceeded, False, scale_sum / steps, limited)
-        if result.limit_joint is not None:
+            result = Advance(done, limit_joint or None, exceeded, bound_stop, False, scale_sum / steps, limited)
+        if result.limit_joint is not None or result.bound_stop:
             self.data.qvel[:] = 0.0  # the motion is aborted: the arm stands still
         mujoco.mj_kinematics(self.model, self.data)
         mujoco.mj_collision(self.model, self.data)
@@ -156,6 +164,7 @@ class KinematicPlant:
             result.steps,
             result.limit_joint,
             result.bound_exceeded,
+            result.bound_stop,
             self.data.ncon > 0,
             result.mean_scale,
             result.task_velocity_limited,
