@@ -22,9 +22,17 @@ from bfr_gym.robot.kinematics import Kinematics
 from bfr_gym.validation import finite_array
 
 FloatArray = NDArray[np.float64]
-#: chain, limits, gains, task, frame_t, caps: see :mod:`bfr_gym.control.fast`.
+#: chain, limits, gains, task, frame_t, caps, free, constrained, workspace: see :mod:`bfr_gym.control.fast`.
 _Packed = tuple[
-    FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, NDArray[np.int64], NDArray[np.int64]
+    FloatArray,
+    FloatArray,
+    FloatArray,
+    FloatArray,
+    FloatArray,
+    FloatArray,
+    NDArray[np.int64],
+    NDArray[np.int64],
+    FloatArray,
 ]
 
 
@@ -115,7 +123,8 @@ class BoundedRedundancyController:
         if implementation not in ("auto", "reference"):
             raise ConfigurationError(f"implementation must be 'auto' or 'reference', got {implementation!r}")
         #: Arrays for :mod:`bfr_gym.control.fast` (chain, limits, gains, task, frame_t, caps, free,
-        #: constrained), or None when the reference implementation is used.
+        #: constrained, and the kernels' scratch and kinematics cache), or None when the reference
+        #: implementation is used.
         self.packed = self._pack_for_fast_path() if implementation == "auto" else None
         #: ``"fast"`` (compiled, :mod:`bfr_gym.control.fast`) or ``"reference"`` (this module's numpy code).
         self.implementation = "reference" if self.packed is None else "fast"
@@ -143,7 +152,8 @@ class BoundedRedundancyController:
             [path.start, path.end - path.start, path.quat, [self.timing.duration, gain, shrink, self.dt]]
         )
         caps = np.vstack([np.asarray(lower, dtype=float), np.asarray(upper, dtype=float)]).reshape(2, self.region.k)
-        return fast.chain(tcp), limits, gains, task, frame.T.copy(), caps, self._free, self._constrained
+        chain, frame_t = fast.chain(tcp), frame.T.copy()
+        return chain, limits, gains, task, frame_t, caps, self._free, self._constrained, fast.workspace()
 
     # -- helpers shared by the command and the measurement -------------------------------------------
 
@@ -163,8 +173,8 @@ class BoundedRedundancyController:
         """Deviation from the path and its bounds at ``(q, t)``: ``(deviation, lower, upper)``, (6,) each
         [m, rad] in the task frame, bounds 0 in non-free directions."""
         if self.packed is not None:
-            chain, _, _, task, frame_t, caps, free, _ = self.packed
-            return fast.deviation(np.asarray(q, dtype=float), float(t), chain, task, frame_t, caps, free)
+            chain, _, _, task, frame_t, caps, free, _, work = self.packed
+            return fast.deviation(np.asarray(q, dtype=float), float(t), chain, task, frame_t, caps, free, work)
         position, rotation = self.kinematics.pose_at(q)
         s, error = self._task_error(position, rotation, t)
         lower, upper = np.zeros(6), np.zeros(6)

@@ -109,12 +109,13 @@ def _chain(
     offsets: FloatArray,
     axes: FloatArray,
     tcp: FloatArray,
+    position: FloatArray,
     rotation: FloatArray,
     joint_positions: FloatArray,
     joint_axes: FloatArray,
-) -> FloatArray:
-    """Walk the chain in scalars (no temporaries): fills ``rotation`` (3, 3) and, when they have 7 rows,
-    ``joint_positions`` and ``joint_axes`` (world, (7, 3)); returns the TCP position (3,)."""
+) -> None:
+    """Walk the chain in scalars (no temporaries): fills the TCP ``position`` (3,), ``rotation`` (3, 3)
+    and, when they have 7 rows, ``joint_positions`` and ``joint_axes`` (world, (7, 3))."""
     r00, r01, r02, r10, r11, r12, r20, r21, r22 = 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0
     px, py, pz = 0.0, 0.0, 0.0
     keep = joint_positions.shape[0] == q.shape[0]
@@ -153,9 +154,9 @@ def _chain(
     rotation[1, 0], rotation[1, 1], rotation[1, 2] = r10, r11, r12
     rotation[2, 0], rotation[2, 1], rotation[2, 2] = r20, r21, r22
     tx, ty, tz = tcp[0], tcp[1], tcp[2]
-    return np.array(
-        [px + r00 * tx + r01 * ty + r02 * tz, py + r10 * tx + r11 * ty + r12 * tz, pz + r20 * tx + r21 * ty + r22 * tz]
-    )
+    position[0] = px + r00 * tx + r01 * ty + r02 * tz
+    position[1] = py + r10 * tx + r11 * ty + r12 * tz
+    position[2] = pz + r20 * tx + r21 * ty + r22 * tz
 
 
 @_jit
@@ -163,19 +164,11 @@ def forward_kinematics(
     q: FloatArray, offsets: FloatArray, axes: FloatArray, tcp: FloatArray
 ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
     """TCP pose and joint frames: ``(p (3,), R (3, 3), joint_positions (7, 3), joint_axes_world (7, 3))``."""
-    rotation = np.empty((3, 3))
+    position, rotation = np.empty(3), np.empty((3, 3))
     joint_positions = np.empty((q.shape[0], 3))
     joint_axes = np.empty((q.shape[0], 3))
-    position = _chain(q, offsets, axes, tcp, rotation, joint_positions, joint_axes)
+    _chain(q, offsets, axes, tcp, position, rotation, joint_positions, joint_axes)
     return position, rotation, joint_positions, joint_axes
-
-
-@_jit
-def tcp_pose(q: FloatArray, offsets: FloatArray, axes: FloatArray, tcp: FloatArray) -> tuple[FloatArray, FloatArray]:
-    """TCP position (3,) and rotation (3, 3) only."""
-    rotation = np.empty((3, 3))
-    no_frames = np.empty((0, 3))
-    return _chain(q, offsets, axes, tcp, rotation, no_frames, no_frames), rotation
 
 
 @_jit
@@ -197,111 +190,43 @@ def tcp_jacobian(p: FloatArray, joint_positions: FloatArray, joint_axes: FloatAr
 
 @_jit
 def _quat_from_matrix(m: FloatArray) -> FloatArray:
-    trace = m[0, 0] + m[1, 1] + m[2, 2]
+    """Unit quaternion (w, x, y, z), w >= 0, of a rotation matrix (3, 3)."""
     q = np.empty(4)
-    if trace > 0.0:
-        r = np.sqrt(1.0 + trace) * 2.0
-        q[0], q[1], q[2], q[3] = 0.25 * r, (m[2, 1] - m[1, 2]) / r, (m[0, 2] - m[2, 0]) / r, (m[1, 0] - m[0, 1]) / r
-    elif m[0, 0] > m[1, 1] and m[0, 0] > m[2, 2]:
-        r = np.sqrt(1.0 + m[0, 0] - m[1, 1] - m[2, 2]) * 2.0
-        q[0], q[1], q[2], q[3] = (m[2, 1] - m[1, 2]) / r, 0.25 * r, (m[0, 1] + m[1, 0]) / r, (m[0, 2] + m[2, 0]) / r
-    elif m[1, 1] > m[2, 2]:
-        r = np.sqrt(1.0 + m[1, 1] - m[0, 0] - m[2, 2]) * 2.0
-        q[0], q[1], q[2], q[3] = (m[0, 2] - m[2, 0]) / r, (m[0, 1] + m[1, 0]) / r, 0.25 * r, (m[1, 2] + m[2, 1]) / r
-    else:
-        r = np.sqrt(1.0 + m[2, 2] - m[0, 0] - m[1, 1]) * 2.0
-        q[0], q[1], q[2], q[3] = (m[1, 0] - m[0, 1]) / r, (m[0, 2] + m[2, 0]) / r, (m[1, 2] + m[2, 1]) / r, 0.25 * r
-    q /= np.sqrt(_dot(q, q))
-    if q[0] < 0.0:
-        q = -q
+    quat_into(m, q)
     return q
+
+
+@_jit
+def _rotation_error_into(quat_d: FloatArray, quat: FloatArray, out: FloatArray) -> None:
+    """``2 log(Q_d Q^-1)`` (eq. 7) into ``out`` (3,)."""
+    aw, ax, ay, az = quat_d[0], quat_d[1], quat_d[2], quat_d[3]
+    bw, bx, by, bz = quat[0], -quat[1], -quat[2], -quat[3]
+    w = aw * bw - ax * bx - ay * by - az * bz
+    v0 = aw * bx + ax * bw + ay * bz - az * by
+    v1 = aw * by - ax * bz + ay * bw + az * bx
+    v2 = aw * bz + ax * by - ay * bx + az * bw
+    if w < 0.0:
+        w, v0, v1, v2 = -w, -v0, -v1, -v2
+    sin_half = np.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
+    factor = 2.0 if sin_half < 1e-12 else 2.0 * np.arctan2(sin_half, w) / sin_half
+    out[0], out[1], out[2] = factor * v0, factor * v1, factor * v2
 
 
 @_jit
 def _rotation_error(quat_d: FloatArray, quat: FloatArray) -> FloatArray:
     """``2 log(Q_d Q^-1)`` (eq. 7), (3,)."""
-    aw, ax, ay, az = quat_d[0], quat_d[1], quat_d[2], quat_d[3]
-    bw, bx, by, bz = quat[0], -quat[1], -quat[2], -quat[3]
-    w = aw * bw - ax * bx - ay * by - az * bz
-    v = np.array(
-        [
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-        ]
-    )
-    if w < 0.0:
-        w, v = -w, -v
-    sin_half = np.sqrt(_dot(v, v))
-    factor = 2.0 if sin_half < 1e-12 else 2.0 * np.arctan2(sin_half, w) / sin_half
-    result: FloatArray = factor * v
-    return result
+    out = np.empty(3)
+    _rotation_error_into(quat_d, quat, out)
+    return out
 
 
 @_jit
 def _householder_pinv(jac: FloatArray) -> tuple[FloatArray, float]:
-    """Moore-Penrose inverse of a full-row-rank (m, n) ``jac`` from a thin QR of ``jac^T = Q R``:
-    ``J^+ = Q R^-T``; as accurate as an SVD (error ~ cond(J) eps). Also returns ``1 / ||R^-1||_F``, a lower
-    bound of the smallest singular value (0 when ``R`` is singular). Scalar loops: no temporaries."""
-    m, n = jac.shape
-    a = np.empty((n, m))  # jac^T, reduced in place to R
-    for i in range(n):
-        for j in range(m):
-            a[i, j] = jac[j, i]
-    v = np.zeros((m, n))  # Householder vectors, row k acting on entries k..n-1
-    for k in range(m):
-        norm = 0.0
-        for i in range(k, n):
-            norm += a[i, k] * a[i, k]
-        norm = np.sqrt(norm)
-        if norm == 0.0:
-            continue
-        for i in range(k, n):
-            v[k, i] = a[i, k]
-        v[k, k] += norm if a[k, k] >= 0.0 else -norm
-        length = 0.0
-        for i in range(k, n):
-            length += v[k, i] * v[k, i]
-        length = np.sqrt(length)
-        for i in range(k, n):
-            v[k, i] /= length
-        for j in range(k, m):
-            projection = 0.0
-            for i in range(k, n):
-                projection += v[k, i] * a[i, j]
-            for i in range(k, n):
-                a[i, j] -= 2.0 * projection * v[k, i]
-    inv_r = np.zeros((m, m))  # R^-1 by back substitution
-    frobenius = 0.0
-    for i in range(m - 1, -1, -1):
-        if a[i, i] == 0.0:
-            return np.zeros((n, m)), 0.0
-        inv_r[i, i] = 1.0 / a[i, i]
-        for j in range(i + 1, m):
-            acc = 0.0
-            for r in range(i + 1, j + 1):
-                acc += a[i, r] * inv_r[r, j]
-            inv_r[i, j] = -acc / a[i, i]
-        for j in range(i, m):
-            frobenius += inv_r[i, j] * inv_r[i, j]
-    q = np.zeros((n, m))  # thin Q = H_0 ... H_{m-1} I[:, :m]
-    for i in range(m):
-        q[i, i] = 1.0
-    for k in range(m - 1, -1, -1):
-        for j in range(m):
-            projection = 0.0
-            for i in range(k, n):
-                projection += v[k, i] * q[i, j]
-            for i in range(k, n):
-                q[i, j] -= 2.0 * projection * v[k, i]
-    pinv = np.zeros((n, m))  # Q R^-T
-    for i in range(n):
-        for j in range(m):
-            acc = 0.0
-            for r in range(j, m):
-                acc += q[i, r] * inv_r[j, r]
-            pinv[i, j] = acc
-    return pinv, 1.0 / np.sqrt(frobenius)
+    """Moore-Penrose inverse of a full-row-rank (m, n) ``jac`` (m <= 6, n <= 13) and a lower bound of its
+    smallest singular value, in new arrays (see :func:`_qr_pinv_into`)."""
+    out = np.empty((jac.shape[1], jac.shape[0]))
+    bound = _qr_pinv_into(jac, out, np.empty(WORKSPACE_SIZE))
+    return out, bound
 
 
 @_jit
@@ -326,14 +251,6 @@ def damped_pseudo_inverse(jac: FloatArray) -> FloatArray:
     for i in range(m):
         augmented[i, jac.shape[1] + i] = damping
     return _householder_pinv(augmented)[0][: jac.shape[1]].copy()
-
-
-@_jit
-def _to_task(frame_t: FloatArray, vector: FloatArray) -> FloatArray:
-    out = np.empty(6)
-    out[:3] = _mv(frame_t, vector[:3])
-    out[3:] = _mv(frame_t, vector[3:])
-    return out
 
 
 def chain(tcp_offset: float) -> FloatArray:
@@ -369,7 +286,7 @@ def solve_ik(
     return False, q, norm
 
 
-# Layout of the packed arrays (built once per controller by ``pack_task``):
+# Layout of the packed arrays (built once per controller by ``BoundedRedundancyController``):
 #   chain (15, 3): rows 0-6 joint offsets, 7-13 joint axes, 14 the TCP offset in the last body [m].
 #   limits (3, 7): velocity limits [rad/s], lower and upper position limits [rad].
 #   gains (2, 6): K_p [1/s], saturation limit xbar [m/s, rad/s].
@@ -378,49 +295,468 @@ def solve_ik(
 #   caps (2, k): lower and upper deviation caps of the free axes [m, rad].
 TASK_SIZE = 14
 
+# The control step works in one flat scratch array (``workspace()``), cut into named views below, so that a
+# step allocates nothing: at ~7 x 6 sizes, allocations, not arithmetic, dominated the time. It also caches
+# forward kinematics for the two configurations seen last: the exact check of the next pose is the next
+# step's kinematics and the env's bound measurement, so the common step evaluates the chain once.
+_CACHE_SLOTS = 2
+_SLOT_SIZE = 7 + 3 + 9 + 21 + 21  # q, p, R, joint positions, joint axes
+_LAYOUT = (
+    ("cache", _CACHE_SLOTS * _SLOT_SIZE),
+    ("cache_state", 3),  # slot 0 valid, slot 1 valid, slot used last
+    ("error", 6), ("v_d", 6), ("jac", 42), ("jac_a", 42), ("pinv", 42), ("pinv_a", 42),
+    ("qr_a", 78), ("qr_v", 78), ("qr_inv_r", 36), ("qr_q", 78),  # up to (6, 13): [J, lambda I] when damped
+    ("e_lo", 6), ("e_hi", 6), ("e_lo_next", 6), ("e_hi_next", 6), ("xbar", 6),
+    ("error_hat", 6), ("saturated", 6), ("lowest", 6), ("highest", 6),
+    ("null_projected", 7), ("task_velocity", 6), ("candidate", 7), ("q_next", 7), ("excess", 6),
+    ("correction", 6), ("temp6", 6), ("temp7", 7), ("quat", 4), ("world_error", 6), ("measure_lo", 6),
+    ("measure_hi", 6),
+)  # fmt: skip
+_OFFSETS = {}
+_offset = 0
+for _name, _size in _LAYOUT:
+    _OFFSETS[_name] = (_offset, _offset + _size)
+    _offset += _size
+WORKSPACE_SIZE = _offset
+
+
+def workspace() -> FloatArray:
+    """Scratch memory for :func:`compute`, :func:`deviation` and :func:`advance_kinematic`, (WORKSPACE_SIZE,).
+
+    One per controller; the kernels keep their kinematics cache in it, so it must not be shared between
+    controllers of different robots or tools (it is keyed by configuration only)."""
+    return np.zeros(WORKSPACE_SIZE)
+
+
+def _span(name: str) -> tuple[int, int]:
+    return _OFFSETS[name]
+
+
+# Compile-time constants for the views (numba freezes module-level tuples of ints).
+_CACHE, _CACHE_STATE = _span("cache"), _span("cache_state")
+_ERROR, _V_D, _JAC, _JAC_A, _PINV, _PINV_A = (_span(n) for n in ("error", "v_d", "jac", "jac_a", "pinv", "pinv_a"))
+_QR_A, _QR_V, _QR_INV_R, _QR_Q = (_span(n) for n in ("qr_a", "qr_v", "qr_inv_r", "qr_q"))
+_E_LO, _E_HI, _E_LO_NEXT, _E_HI_NEXT, _XBAR = (_span(n) for n in ("e_lo", "e_hi", "e_lo_next", "e_hi_next", "xbar"))
+_ERROR_HAT, _SATURATED, _LOWEST, _HIGHEST = (_span(n) for n in ("error_hat", "saturated", "lowest", "highest"))
+_NULL, _TASK_V, _CANDIDATE, _Q_NEXT, _EXCESS = (
+    _span(n) for n in ("null_projected", "task_velocity", "candidate", "q_next", "excess")
+)
+_CORRECTION, _TEMP6, _TEMP7, _QUAT = (_span(n) for n in ("correction", "temp6", "temp7", "quat"))
+_WORLD_ERROR, _MEASURE_LO, _MEASURE_HI = (_span(n) for n in ("world_error", "measure_lo", "measure_hi"))
+
 
 @_jit
-def _progress(t: float, duration: float) -> float:
+def progress(t: float, duration: float) -> float:
+    """Path parameter ``s`` in [0, 1] at time ``t`` [s] of a path lasting ``duration`` [s]."""
     return min(1.0, max(0.0, t / duration))
 
 
 @_jit
-def _error_bounds(s: float, task: FloatArray, caps: FloatArray) -> tuple[FloatArray, FloatArray]:
-    """Bounds on ``e = -deviation`` of the free axes at ``s``, (k,) each."""
-    if task[12] != 0.0:
-        delta = task[3:6]
-        room = task[11] * (1.0 - s) * np.sqrt(_dot(delta, delta))
-        lower, upper = np.maximum(caps[0], -room), np.minimum(caps[1], room)
+def cached_kinematics(q: FloatArray, chain: FloatArray, work: FloatArray) -> FloatArray:
+    """Forward kinematics at ``q`` from the cache, or computed into its least recently used slot: the
+    slot's flat view ``[q (7), p (3), R (9), joint positions (21), joint axes (21)]``."""
+    cache = work[_CACHE[0] : _CACHE[1]]
+    state = work[_CACHE_STATE[0] : _CACHE_STATE[1]]
+    for slot in range(_CACHE_SLOTS):
+        if state[slot] != 0.0:
+            entry = cache[slot * _SLOT_SIZE : (slot + 1) * _SLOT_SIZE]
+            same = True
+            for i in range(7):
+                if entry[i] != q[i]:
+                    same = False
+                    break
+            if same:
+                state[2] = slot
+                return entry
+    slot = 1 - int(state[2])
+    entry = cache[slot * _SLOT_SIZE : (slot + 1) * _SLOT_SIZE]
+    entry[:7] = q
+    _chain(
+        q, chain[0:7], chain[7:14], chain[14], entry[7:10], entry[10:19].reshape((3, 3)),
+        entry[19:40].reshape((7, 3)), entry[40:61].reshape((7, 3)),
+    )  # fmt: skip
+    state[slot], state[2] = 1.0, slot
+    return entry
+
+
+@_jit
+def quat_into(m: FloatArray, q: FloatArray) -> None:
+    """:func:`_quat_from_matrix` without allocating: the same arithmetic, into ``q`` (4,)."""
+    trace = m[0, 0] + m[1, 1] + m[2, 2]
+    if trace > 0.0:
+        r = np.sqrt(1.0 + trace) * 2.0
+        q[0], q[1], q[2], q[3] = 0.25 * r, (m[2, 1] - m[1, 2]) / r, (m[0, 2] - m[2, 0]) / r, (m[1, 0] - m[0, 1]) / r
+    elif m[0, 0] > m[1, 1] and m[0, 0] > m[2, 2]:
+        r = np.sqrt(1.0 + m[0, 0] - m[1, 1] - m[2, 2]) * 2.0
+        q[0], q[1], q[2], q[3] = (m[2, 1] - m[1, 2]) / r, 0.25 * r, (m[0, 1] + m[1, 0]) / r, (m[0, 2] + m[2, 0]) / r
+    elif m[1, 1] > m[2, 2]:
+        r = np.sqrt(1.0 + m[1, 1] - m[0, 0] - m[2, 2]) * 2.0
+        q[0], q[1], q[2], q[3] = (m[0, 2] - m[2, 0]) / r, (m[0, 1] + m[1, 0]) / r, 0.25 * r, (m[1, 2] + m[2, 1]) / r
     else:
-        lower, upper = caps[0], caps[1]
-    return -upper, -lower
+        r = np.sqrt(1.0 + m[2, 2] - m[0, 0] - m[1, 1]) * 2.0
+        q[0], q[1], q[2], q[3] = (m[1, 0] - m[0, 1]) / r, (m[0, 2] + m[2, 0]) / r, (m[1, 2] + m[2, 1]) / r, 0.25 * r
+    norm = np.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+    sign = -1.0 if q[0] / norm < 0.0 else 1.0
+    for i in range(4):
+        q[i] = sign * (q[i] / norm)
 
 
 @_jit
-def _task_error(q: FloatArray, t: float, chain: FloatArray, task: FloatArray, frame_t: FloatArray) -> FloatArray:
-    """Eq. (7) error in the task frame at ``(q, t)``, (6,)."""
-    p, rotation = tcp_pose(q, chain[0:7], chain[7:14], chain[14])
-    s = _progress(t, task[10])
-    error = np.empty(6)
-    error[:3] = task[0:3] + s * task[3:6] - p
-    error[3:] = _rotation_error(task[6:10], _quat_from_matrix(rotation))
-    return _to_task(frame_t, error)
+def task_error_into(entry: FloatArray, t: float, task: FloatArray, frame_t: FloatArray, work: FloatArray) -> float:
+    """Eq. (7) error in the task frame at the cached pose ``entry`` and time ``t`` into ``error`` (6,) of
+    ``work``; returns the path parameter ``s``."""
+    s = progress(t, task[10])
+    quat = work[_QUAT[0] : _QUAT[1]]
+    quat_into(entry[10:19].reshape((3, 3)), quat)
+    world = work[_WORLD_ERROR[0] : _WORLD_ERROR[1]]
+    for i in range(3):
+        world[i] = task[i] + s * task[3 + i] - entry[7 + i]
+    _rotation_error_into(task[6:10], quat, world[3:])
+    error = work[_ERROR[0] : _ERROR[1]]
+    for block in (0, 3):
+        for i in range(3):
+            acc = 0.0
+            for c in range(3):
+                acc += frame_t[i, c] * world[block + c]
+            error[block + i] = acc
+    return s
 
 
 @_jit
-def deviation(
-    q: FloatArray, t: float, chain: FloatArray, task: FloatArray, frame_t: FloatArray, caps: FloatArray, free: IntArray
-) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """Same as the reference's ``deviation``: ``(deviation, lower, upper)``, (6,) each."""
-    e_lo, e_hi = _error_bounds(_progress(t, task[10]), task, caps)
-    lower, upper = np.zeros(6), np.zeros(6)
-    lower[free], upper[free] = -e_hi, -e_lo
-    return -_task_error(q, t, chain, task, frame_t), lower, upper
+def error_bounds_into(s: float, task: FloatArray, caps: FloatArray, e_lo: FloatArray, e_hi: FloatArray) -> None:
+    """Bounds on ``e = -deviation`` of the free axes at ``s`` into ``e_lo``, ``e_hi`` (first k entries)."""
+    room = 0.0
+    if task[12] != 0.0:
+        room = task[11] * (1.0 - s) * np.sqrt(task[3] * task[3] + task[4] * task[4] + task[5] * task[5])
+    for j in range(caps.shape[1]):
+        lower, upper = caps[0, j], caps[1, j]
+        if task[12] != 0.0:
+            lower, upper = max(lower, -room), min(upper, room)
+        e_lo[j], e_hi[j] = -upper, -lower
 
 
 @_jit
-def _clip(value: FloatArray, low: FloatArray, high: FloatArray) -> FloatArray:
-    return np.minimum(np.maximum(value, low), high)
+def _qr_pinv_into(jac: FloatArray, out: FloatArray, work: FloatArray) -> float:
+    """Moore-Penrose inverse of a full-row-rank (m, n) ``jac`` (m <= 6, n <= 13) into ``out`` (n, m), from a
+    thin QR of ``jac^T = Q R``: ``J^+ = Q R^-T``; as accurate as an SVD (error ~ cond(J) eps). Returns
+    ``1 / ||R^-1||_F``, a lower bound of the smallest singular value (0 when ``R`` is singular). Scalar
+    loops over scratch from ``work``: no allocation."""
+    m, n = jac.shape
+    a = work[_QR_A[0] : _QR_A[0] + n * m].reshape((n, m))
+    v = work[_QR_V[0] : _QR_V[0] + m * n].reshape((m, n))
+    inv_r = work[_QR_INV_R[0] : _QR_INV_R[0] + m * m].reshape((m, m))
+    q = work[_QR_Q[0] : _QR_Q[0] + n * m].reshape((n, m))
+    for i in range(n):
+        for j in range(m):
+            a[i, j] = jac[j, i]
+    for k in range(m):
+        for i in range(n):
+            v[k, i] = 0.0
+        norm = 0.0
+        for i in range(k, n):
+            norm += a[i, k] * a[i, k]
+        norm = np.sqrt(norm)
+        if norm == 0.0:
+            continue
+        for i in range(k, n):
+            v[k, i] = a[i, k]
+        v[k, k] += norm if a[k, k] >= 0.0 else -norm
+        length = 0.0
+        for i in range(k, n):
+            length += v[k, i] * v[k, i]
+        length = np.sqrt(length)
+        for i in range(k, n):
+            v[k, i] /= length
+        for j in range(k, m):
+            projection = 0.0
+            for i in range(k, n):
+                projection += v[k, i] * a[i, j]
+            for i in range(k, n):
+                a[i, j] -= 2.0 * projection * v[k, i]
+    frobenius = 0.0
+    for i in range(m - 1, -1, -1):
+        if a[i, i] == 0.0:
+            out[:, :] = 0.0
+            return 0.0
+        inv_r[i, i] = 1.0 / a[i, i]
+        for j in range(i + 1, m):
+            acc = 0.0
+            for r in range(i + 1, j + 1):
+                acc += a[i, r] * inv_r[r, j]
+            inv_r[i, j] = -acc / a[i, i]
+        for j in range(i, m):
+            frobenius += inv_r[i, j] * inv_r[i, j]
+    for i in range(n):
+        for j in range(m):
+            q[i, j] = 1.0 if i == j else 0.0
+    for k in range(m - 1, -1, -1):
+        for j in range(m):
+            projection = 0.0
+            for i in range(k, n):
+                projection += v[k, i] * q[i, j]
+            for i in range(k, n):
+                q[i, j] -= 2.0 * projection * v[k, i]
+    for i in range(n):
+        for j in range(m):
+            acc = 0.0
+            for r in range(j, m):
+                acc += q[i, r] * inv_r[j, r]
+            out[i, j] = acc
+    return 1.0 / float(np.sqrt(frobenius))
+
+
+@_jit
+def _damped_pinv_into(jac: FloatArray, out: FloatArray, work: FloatArray) -> None:
+    """:func:`damped_pseudo_inverse` into ``out``; allocates only near a singularity (damping needed)."""
+    if jac.shape[0] == 0:
+        return
+    if _qr_pinv_into(jac, out, work) < SINGULAR_VALUE_THRESHOLD:
+        out[:, :] = damped_pseudo_inverse(jac.copy())
+
+
+@_jit
+def _matvec(a: FloatArray, x: FloatArray, out: FloatArray) -> None:
+    for i in range(a.shape[0]):
+        acc = 0.0
+        for r in range(a.shape[1]):
+            acc += a[i, r] * x[r]
+        out[i] = acc
+
+
+@_jit
+def _command(
+    scale: float,
+    pullback: float,
+    correct: bool,
+    kp: FloatArray,
+    free: IntArray,
+    qdot_c: FloatArray,
+    work: FloatArray,
+) -> None:
+    """Eqs. (10) and (5): ``qdot_c = J^# xdot_c + scale (I - J^# J) qdot_n`` with the free rows of
+    ``xdot_c = v_d + K_p (pullback * e_hat) + scale * saturated`` clamped to the step-ahead limits, plus
+    ``correction`` when ``correct``."""
+    v_d, error_hat = work[_V_D[0] : _V_D[1]], work[_ERROR_HAT[0] : _ERROR_HAT[1]]
+    saturated, task_velocity = work[_SATURATED[0] : _SATURATED[1]], work[_TASK_V[0] : _TASK_V[1]]
+    lowest, highest = work[_LOWEST[0] : _LOWEST[1]], work[_HIGHEST[0] : _HIGHEST[1]]
+    correction, null_projected = work[_CORRECTION[0] : _CORRECTION[1]], work[_NULL[0] : _NULL[1]]
+    pinv = work[_PINV[0] : _PINV[1]].reshape((7, 6))
+    for r in range(6):
+        task_velocity[r] = v_d[r] + kp[r] * error_hat[r] + scale * saturated[r]
+    for j in range(free.shape[0]):
+        a = free[j]
+        value = v_d[a] + kp[a] * (error_hat[a] * pullback) + scale * saturated[a]
+        value = min(max(value, lowest[j]), highest[j])
+        task_velocity[a] = value + correction[j] if correct else value + 0.0
+    for i in range(7):
+        acc = 0.0
+        for r in range(6):
+            acc += pinv[i, r] * task_velocity[r]
+        qdot_c[i] = acc + scale * null_projected[i]
+
+
+@_jit
+def _within_speed(qdot: FloatArray, velocity_limits: FloatArray) -> bool:
+    for i in range(qdot.shape[0]):  # noqa: SIM110 (a loop: numba compiles no generator inside all())
+        if abs(qdot[i]) > velocity_limits[i]:
+            return False
+    return True
+
+
+@_jit
+def _excess(
+    q: FloatArray,
+    qdot: FloatArray,
+    t_next: float,
+    chain: FloatArray,
+    task: FloatArray,
+    frame_t: FloatArray,
+    free: IntArray,
+    work: FloatArray,
+) -> float:
+    """Signed amount by which the exact next error leaves its bounds into ``excess`` (k,); returns its
+    largest magnitude. Overwrites ``error`` in ``work``."""
+    dt = task[13]
+    candidate = work[_CANDIDATE[0] : _CANDIDATE[1]]
+    for i in range(7):
+        candidate[i] = q[i] + dt * qdot[i]
+    task_error_into(cached_kinematics(candidate, chain, work), t_next, task, frame_t, work)
+    error, excess = work[_ERROR[0] : _ERROR[1]], work[_EXCESS[0] : _EXCESS[1]]
+    e_lo_next, e_hi_next = work[_E_LO_NEXT[0] : _E_LO_NEXT[1]], work[_E_HI_NEXT[0] : _E_HI_NEXT[1]]
+    largest = 0.0
+    for j in range(free.shape[0]):
+        nxt = error[free[j]]
+        excess[j] = nxt - min(max(nxt, e_lo_next[j]), e_hi_next[j])
+        largest = max(largest, abs(excess[j]))
+    return largest
+
+
+@_jit
+def _step(
+    q: FloatArray,
+    t: float,
+    qdot_n: FloatArray,
+    chain: FloatArray,
+    limits: FloatArray,
+    gains: FloatArray,
+    task: FloatArray,
+    frame_t: FloatArray,
+    caps: FloatArray,
+    free: IntArray,
+    constrained: IntArray,
+    work: FloatArray,
+    qdot_c: FloatArray,
+    error_out: FloatArray,
+) -> tuple[float, float, bool, float]:
+    """One control step into ``qdot_c`` (7,) and ``error_out`` (6,): returns ``(s, self_motion_scale,
+    task_velocity_limited, predicted_violation)``; the bounds at ``s`` are left in ``e_lo``/``e_hi``."""
+    velocity_limits = limits[0]
+    kp, xbar_cap, dt, duration = gains[0], gains[1], task[13], task[10]
+    k, m = free.shape[0], constrained.shape[0]
+
+    entry = cached_kinematics(q, chain, work)
+    s = task_error_into(entry, t, task, frame_t, work)
+    error = work[_ERROR[0] : _ERROR[1]]
+    error_out[:] = error
+    v_d = work[_V_D[0] : _V_D[1]]  # desired velocity: along the line while the path runs
+    moving = 0.0 <= t < duration
+    for i in range(3):
+        acc = 0.0
+        if moving:
+            for c in range(3):
+                acc += frame_t[i, c] * (task[3 + c] / duration)
+        v_d[i], v_d[3 + i] = acc, 0.0
+
+    # Geometric Jacobian (world axes) rotated into the task frame, (6, 7).
+    jac = work[_JAC[0] : _JAC[1]].reshape((6, 7))
+    p, joint_positions, joint_axes = entry[7:10], entry[19:40].reshape((7, 3)), entry[40:61].reshape((7, 3))
+    for i in range(7):
+        wx, wy, wz = joint_axes[i, 0], joint_axes[i, 1], joint_axes[i, 2]
+        rx, ry, rz = p[0] - joint_positions[i, 0], p[1] - joint_positions[i, 1], p[2] - joint_positions[i, 2]
+        lin0, lin1, lin2 = wy * rz - wz * ry, wz * rx - wx * rz, wx * ry - wy * rx
+        for r in range(3):
+            jac[r, i] = 0.0 + frame_t[r, 0] * lin0 + frame_t[r, 1] * lin1 + frame_t[r, 2] * lin2
+            jac[3 + r, i] = 0.0 + frame_t[r, 0] * wx + frame_t[r, 1] * wy + frame_t[r, 2] * wz
+
+    t_next = t + dt
+    e_lo, e_hi = work[_E_LO[0] : _E_LO[1]], work[_E_HI[0] : _E_HI[1]]
+    e_lo_next, e_hi_next = work[_E_LO_NEXT[0] : _E_LO_NEXT[1]], work[_E_HI_NEXT[0] : _E_HI_NEXT[1]]
+    error_bounds_into(s, task, caps, e_lo, e_hi)
+    error_bounds_into(progress(t_next, duration), task, caps, e_lo_next, e_hi_next)
+
+    # Eq. (12) with the bounds' inward motion taken off and the saturation shrunk to fit (safety.py); eq. (8);
+    # the step-ahead limits of the free directions' command.
+    xbar, error_hat = work[_XBAR[0] : _XBAR[1]], work[_ERROR_HAT[0] : _ERROR_HAT[1]]
+    lowest, highest = work[_LOWEST[0] : _LOWEST[1]], work[_HIGHEST[0] : _HIGHEST[1]]
+    error_hat[:] = error
+    for j in range(k):
+        a = free[j]
+        kp_a, e = kp[a], error[a]
+        rate_lo = max(0.0, (e_lo_next[j] - e_lo[j]) / dt)
+        rate_hi = max(0.0, (e_hi[j] - e_hi_next[j]) / dt)
+        xbar[j] = min(max(0.5 * (kp_a * (e_hi[j] - e_lo[j]) - rate_lo - rate_hi), 0.0), xbar_cap[a])
+        lower_edge = (e_lo[j] + rate_lo / kp_a) - (-xbar[j]) / kp_a
+        upper_edge = (e_hi[j] - rate_hi / kp_a) - xbar[j] / kp_a
+        if lower_edge > upper_edge:
+            lower_edge = upper_edge = 0.5 * (lower_edge + upper_edge)
+        error_hat[a] = e - upper_edge if e > upper_edge else (e - lower_edge if e < lower_edge else 0.0)
+        lowest[j] = v_d[a] + (e - e_hi_next[j]) / dt
+        highest[j] = v_d[a] + (e - e_lo_next[j]) / dt
+
+    # Eq. (9) self-motion in the free directions, saturated by eq. (11).
+    temp6, temp7 = work[_TEMP6[0] : _TEMP6[1]], work[_TEMP7[0] : _TEMP7[1]]
+    temp7[:] = 0.0
+    if m > 0:
+        jac_a = work[_JAC_A[0] : _JAC_A[0] + m * 7].reshape((m, 7))
+        pinv_a = work[_PINV_A[0] : _PINV_A[0] + 7 * m].reshape((7, m))
+        for r in range(m):
+            jac_a[r, :] = jac[constrained[r]]
+        _damped_pinv_into(jac_a, pinv_a, work)
+        _matvec(jac_a, qdot_n, temp6[:m])
+        _matvec(pinv_a, temp6[:m], temp7)
+    for i in range(7):
+        temp7[i] = qdot_n[i] - temp7[i]
+    saturated = work[_SATURATED[0] : _SATURATED[1]]
+    saturated[:] = 0.0
+    for j in range(k):
+        a = free[j]
+        acc = 0.0
+        for i in range(7):
+            acc += jac[a, i] * temp7[i]
+        saturated[a] = min(max(acc, -xbar[j]), xbar[j])
+
+    pinv = work[_PINV[0] : _PINV[1]].reshape((7, 6))
+    _damped_pinv_into(jac, pinv, work)
+    null_projected = work[_NULL[0] : _NULL[1]]
+    _matvec(jac, qdot_n, temp6)
+    _matvec(pinv, temp6, temp7)
+    for i in range(7):
+        null_projected[i] = qdot_n[i] - temp7[i]
+
+    excess, correction = work[_EXCESS[0] : _EXCESS[1]], work[_CORRECTION[0] : _CORRECTION[1]]
+
+    def feasible(qdot: FloatArray) -> bool:
+        return _within_speed(qdot, velocity_limits) and (
+            _excess(q, qdot, t_next, chain, task, frame_t, free, work) <= CHECK_SLACK
+        )
+
+    scale, task_limited = 1.0, False
+    _command(1.0, 1.0, False, kp, free, qdot_c, work)
+    if not feasible(qdot_c):
+        scale = 0.0
+        _command(0.0, 1.0, False, kp, free, qdot_c, work)
+        newton_pullback = 1.0
+        if not _within_speed(qdot_c, velocity_limits):  # give up the free directions' pull-back first
+            task_limited = True
+            newton_pullback = 0.0
+            _command(0.0, 0.0, False, kp, free, qdot_c, work)
+            if not _within_speed(qdot_c, velocity_limits):
+                newton_pullback = -1.0  # then slow everything
+                worst = 0.0
+                for i in range(7):
+                    worst = max(worst, abs(qdot_c[i]) / velocity_limits[i])
+                for i in range(7):
+                    qdot_c[i] = qdot_c[i] / worst
+            elif feasible(qdot_c):
+                newton_pullback = -1.0
+                low, high = 0.0, 1.0
+                for _ in range(SCALE_BISECTION_STEPS):
+                    mid = 0.5 * (low + high)
+                    _command(0.0, mid, False, kp, free, qdot_c, work)
+                    if feasible(qdot_c):
+                        low = mid
+                    else:
+                        high = mid
+                _command(0.0, low, False, kp, free, qdot_c, work)
+        elif feasible(qdot_c):
+            newton_pullback = -1.0
+            low, high = 0.0, 1.0
+            for _ in range(SCALE_BISECTION_STEPS):
+                mid = 0.5 * (low + high)
+                _command(mid, 1.0, False, kp, free, qdot_c, work)
+                if feasible(qdot_c):
+                    low = mid
+                else:
+                    high = mid
+            scale = low
+            _command(low, 1.0, False, kp, free, qdot_c, work)
+        if newton_pullback >= 0.0:  # curvature: Newton-correct the linearised step-ahead clamp
+            correction[:] = 0.0
+            candidate = work[_Q_NEXT[0] : _Q_NEXT[1]]
+            for _ in range(NEWTON_CORRECTIONS):
+                _excess(q, qdot_c, t_next, chain, task, frame_t, free, work)
+                for j in range(k):
+                    correction[j] = correction[j] + excess[j] / dt
+                _command(0.0, newton_pullback, True, kp, free, candidate, work)
+                if not _within_speed(candidate, velocity_limits):
+                    break
+                qdot_c[:] = candidate
+                if feasible(qdot_c):
+                    break
+    predicted = 0.0
+    if scale != 1.0:
+        predicted = _excess(q, qdot_c, t_next, chain, task, frame_t, free, work)
+    return s, scale, task_limited, predicted
 
 
 @_jit
@@ -436,128 +772,92 @@ def compute(
     caps: FloatArray,
     free: IntArray,
     constrained: IntArray,
+    work: FloatArray,
 ) -> tuple[FloatArray, float, FloatArray, FloatArray, FloatArray, float, bool, float, NDArray[np.bool_]]:
     """The fields of the reference's ``ControlStep``: ``(qdot_c, s, error, bound_lower, bound_upper,
-    self_motion_scale, task_velocity_limited, predicted_violation, at_limit)`` (``at_limit``: (7,) flags)."""
-    velocity_limits, lower_limits, upper_limits = limits[0], limits[1], limits[2]
-    kp, dt, duration = gains[0], task[13], task[10]
-    p, rotation, joint_positions, joint_axes = forward_kinematics(q, chain[0:7], chain[7:14], chain[14])
-    s = _progress(t, duration)
-    error_world = np.empty(6)
-    error_world[:3] = task[0:3] + s * task[3:6] - p
-    error_world[3:] = _rotation_error(task[6:10], _quat_from_matrix(rotation))
-    error = _to_task(frame_t, error_world)
-    v_world = np.zeros(6)
-    if 0.0 <= t < duration:
-        v_world[:3] = task[3:6] / duration
-    v_d = _to_task(frame_t, v_world)
-    jac_world = tcp_jacobian(p, joint_positions, joint_axes)
-    jac = np.empty_like(jac_world)
-    jac[:3] = _mm(frame_t, jac_world[:3])
-    jac[3:] = _mm(frame_t, jac_world[3:])
-
-    t_next = t + dt
-    kp_free = kp[free]
-    e_lo, e_hi = _error_bounds(s, task, caps)
-    e_lo_next, e_hi_next = _error_bounds(_progress(t_next, duration), task, caps)
-    # Eq. (12) with the bounds' inward motion taken off, the saturation shrunk to fit (safety.py).
-    rate_lo = np.maximum(0.0, (e_lo_next - e_lo) / dt)
-    rate_hi = np.maximum(0.0, (e_hi - e_hi_next) / dt)
-    xbar = np.minimum(np.maximum(0.5 * (kp_free * (e_hi - e_lo) - rate_lo - rate_hi), 0.0), gains[1][free])
-    lower_edge = (e_lo + rate_lo / kp_free) - (-xbar) / kp_free
-    upper_edge = (e_hi - rate_hi / kp_free) - xbar / kp_free
-    middle = 0.5 * (lower_edge + upper_edge)
-    inverted = lower_edge > upper_edge
-    lower_edge = np.where(inverted, middle, lower_edge)
-    upper_edge = np.where(inverted, middle, upper_edge)
-
-    error_hat = error.copy()
-    e_free = error[free]
-    error_hat[free] = np.where(
-        e_free > upper_edge, e_free - upper_edge, np.where(e_free < lower_edge, e_free - lower_edge, 0.0)
-    )  # eq. (8)
-
-    jac_a = jac[constrained]
-    self_motion = _mv(jac, qdot_n - _mv(damped_pseudo_inverse(jac_a), _mv(jac_a, qdot_n)))  # eq. (9)
-    saturated = np.zeros(6)
-    saturated[free] = np.minimum(np.maximum(self_motion[free], -xbar), xbar)  # eq. (11)
-
-    pinv = damped_pseudo_inverse(jac)
-    lowest = v_d[free] + (e_free - e_hi_next) / dt
-    highest = v_d[free] + (e_free - e_lo_next) / dt
-    null_projected = qdot_n - _mv(pinv, _mv(jac, qdot_n))
-
-    def command(scale: float, pullback: float, correction: FloatArray) -> FloatArray:  # eqs. (10) and (5)
-        scaled_error = error_hat.copy()
-        scaled_error[free] *= pullback
-        task_velocity = v_d + kp * scaled_error + scale * saturated
-        task_velocity[free] = _clip(task_velocity[free], lowest, highest) + correction
-        return _mv(pinv, task_velocity) + scale * null_projected
-
-    def excess(qdot: FloatArray) -> FloatArray:
-        nxt = _task_error(q + dt * qdot, t_next, chain, task, frame_t)[free]
-        return nxt - _clip(nxt, e_lo_next, e_hi_next)
-
-    def feasible(qdot: FloatArray) -> bool:
-        if np.any(np.abs(qdot) > velocity_limits):
-            return False
-        ex = np.abs(excess(qdot))
-        return ex.size == 0 or ex.max() <= CHECK_SLACK
-
-    zero_correction = np.zeros(free.shape[0])
-    scale, task_limited = 1.0, False
-    qdot_c = command(1.0, 1.0, zero_correction)
-    if not feasible(qdot_c):
-        scale = 0.0
-        qdot_c = command(0.0, 1.0, zero_correction)
-        newton_pullback = 1.0
-        if np.any(np.abs(qdot_c) > velocity_limits):  # give up the free directions' pull-back first
-            task_limited = True
-            newton_pullback = 0.0
-            qdot_c = command(0.0, 0.0, zero_correction)
-            if np.any(np.abs(qdot_c) > velocity_limits):
-                newton_pullback = -1.0  # then slow everything
-                qdot_c = qdot_c / np.max(np.abs(qdot_c) / velocity_limits)
-            elif feasible(qdot_c):
-                newton_pullback = -1.0
-                low, high = 0.0, 1.0
-                for _ in range(SCALE_BISECTION_STEPS):
-                    mid = 0.5 * (low + high)
-                    if feasible(command(0.0, mid, zero_correction)):
-                        low = mid
-                    else:
-                        high = mid
-                qdot_c = command(0.0, low, zero_correction)
-        elif feasible(qdot_c):
-            newton_pullback = -1.0
-            low, high = 0.0, 1.0
-            for _ in range(SCALE_BISECTION_STEPS):
-                mid = 0.5 * (low + high)
-                if feasible(command(mid, 1.0, zero_correction)):
-                    low = mid
-                else:
-                    high = mid
-            scale = low
-            qdot_c = command(low, 1.0, zero_correction)
-        if newton_pullback >= 0.0:  # curvature: Newton-correct the linearised step-ahead clamp
-            correction = np.zeros(free.shape[0])
-            for _ in range(NEWTON_CORRECTIONS):
-                correction = correction + excess(qdot_c) / dt
-                candidate = command(0.0, newton_pullback, correction)
-                if np.any(np.abs(candidate) > velocity_limits):
-                    break
-                qdot_c = candidate
-                if feasible(qdot_c):
-                    break
-    predicted = 0.0
-    if scale != 1.0:
-        ex = np.abs(excess(qdot_c))
-        predicted = ex.max() if ex.size else 0.0
-    q_next = q + dt * qdot_c
-    at_limit = (q_next >= upper_limits) | (q_next <= lower_limits)
+    self_motion_scale, task_velocity_limited, predicted_violation, at_limit)`` (``at_limit``: (7,) flags).
+    ``work``: from :func:`workspace`."""
+    qdot_c, error = np.empty(7), np.empty(6)
+    s, scale, task_limited, predicted = _step(
+        q, t, qdot_n, chain, limits, gains, task, frame_t, caps, free, constrained, work, qdot_c, error
+    )
+    at_limit = np.empty(7, dtype=np.bool_)
+    for i in range(7):
+        q_next = q[i] + task[13] * qdot_c[i]
+        at_limit[i] = q_next >= limits[2, i] or q_next <= limits[1, i]
     bound_lower, bound_upper = np.zeros(6), np.zeros(6)
-    bound_lower[free], bound_upper[free] = -e_hi, -e_lo
+    for j in range(free.shape[0]):
+        bound_lower[free[j]] = -work[_E_HI[0] + j]
+        bound_upper[free[j]] = -work[_E_LO[0] + j]
     return qdot_c, s, error, bound_lower, bound_upper, scale, task_limited, predicted, at_limit
+
+
+@_jit
+def _outside(
+    q: FloatArray,
+    t: float,
+    chain: FloatArray,
+    task: FloatArray,
+    frame_t: FloatArray,
+    caps: FloatArray,
+    free: IntArray,
+    tolerance: float,
+    work: FloatArray,
+) -> bool:
+    """Whether a free-direction deviation at ``(q, t)`` lies outside its bounds by more than ``tolerance``."""
+    s = task_error_into(cached_kinematics(q, chain, work), t, task, frame_t, work)
+    e_lo, e_hi = work[_MEASURE_LO[0] : _MEASURE_LO[1]], work[_MEASURE_HI[0] : _MEASURE_HI[1]]
+    error_bounds_into(s, task, caps, e_lo, e_hi)
+    for j in range(free.shape[0]):
+        deviation = -work[_ERROR[0] + free[j]]
+        if deviation > -e_lo[j] + tolerance or deviation < -e_hi[j] - tolerance:
+            return True
+    return False
+
+
+@_jit
+def deviation_into(
+    q: FloatArray,
+    t: float,
+    chain: FloatArray,
+    task: FloatArray,
+    frame_t: FloatArray,
+    caps: FloatArray,
+    free: IntArray,
+    work: FloatArray,
+    deviation: FloatArray,
+    lower: FloatArray,
+    upper: FloatArray,
+) -> FloatArray:
+    """The reference's ``deviation`` into ``deviation``, ``lower``, ``upper`` (6,); returns the cached
+    kinematics entry of ``q`` (see :func:`cached_kinematics`)."""
+    entry = cached_kinematics(q, chain, work)
+    s = task_error_into(entry, t, task, frame_t, work)
+    e_lo, e_hi = work[_MEASURE_LO[0] : _MEASURE_LO[1]], work[_MEASURE_HI[0] : _MEASURE_HI[1]]
+    error_bounds_into(s, task, caps, e_lo, e_hi)
+    lower[:], upper[:] = 0.0, 0.0
+    for i in range(6):
+        deviation[i] = -work[_ERROR[0] + i]
+    for j in range(free.shape[0]):
+        lower[free[j]], upper[free[j]] = -e_hi[j], -e_lo[j]
+    return entry
+
+
+@_jit
+def deviation(
+    q: FloatArray,
+    t: float,
+    chain: FloatArray,
+    task: FloatArray,
+    frame_t: FloatArray,
+    caps: FloatArray,
+    free: IntArray,
+    work: FloatArray,
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Same as the reference's ``deviation``: ``(deviation, lower, upper)``, (6,) each."""
+    result, lower, upper = np.empty(6), np.empty(6), np.empty(6)
+    deviation_into(q, t, chain, task, frame_t, caps, free, work, result, lower, upper)
+    return result, lower, upper
 
 
 @_jit
@@ -575,6 +875,7 @@ def advance_kinematic(
     caps: FloatArray,
     free: IntArray,
     constrained: IntArray,
+    work: FloatArray,
 ) -> tuple[FloatArray, FloatArray, int, int, bool, bool, float, bool]:
     """Up to ``steps`` control periods from control step ``first_step`` (time ``first_step * dt``) on the
     kinematic plant with ``qdot_n`` held.
@@ -585,21 +886,23 @@ def advance_kinematic(
     or a deviation out of its bounds, as the reference env loop does.
     """
     dt = task[13]
-    qdot_c = np.zeros(q.shape[0])
+    q = q.copy()
+    qdot, qdot_c, error = np.empty(7), np.zeros(7), np.empty(6)
     exceeded, limited, scale_sum = False, False, 0.0
     for k in range(first_step, first_step + steps):
-        qdot, _, _, _, _, scale, task_limited, predicted, at_limit = compute(
-            q, k * dt, qdot_n, chain, limits, gains, task, frame_t, caps, free, constrained
+        _, scale, task_limited, predicted = _step(
+            q, k * dt, qdot_n, chain, limits, gains, task, frame_t, caps, free, constrained, work, qdot, error
         )
         scale_sum += scale
         limited |= task_limited
-        if np.any(at_limit):
-            return q, qdot_c, k - first_step, int(np.argmax(at_limit)) + 1, exceeded, False, scale_sum, limited
+        for i in range(7):
+            q_next = q[i] + dt * qdot[i]
+            if q_next >= limits[2, i] or q_next <= limits[1, i]:
+                return q, qdot_c, k - first_step, i + 1, exceeded, False, scale_sum, limited
         if predicted > tolerance:
             return q, qdot_c, k - first_step, 0, exceeded, True, scale_sum, limited
-        q = q + dt * qdot
-        qdot_c = qdot
-        dev, lower, upper = deviation(q, (k + 1) * dt, chain, task, frame_t, caps, free)
-        if np.any(dev[free] > upper[free] + tolerance) or np.any(dev[free] < lower[free] - tolerance):
-            exceeded = True
+        for i in range(7):
+            q[i] = q[i] + dt * qdot[i]
+        qdot_c[:] = qdot
+        exceeded |= _outside(q, (k + 1) * dt, chain, task, frame_t, caps, free, tolerance, work)
     return q, qdot_c, steps, 0, exceeded, False, scale_sum, limited

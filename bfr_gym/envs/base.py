@@ -22,7 +22,7 @@ from gymnasium import spaces
 from numpy.typing import NDArray
 
 from bfr_gym.control.controller import BoundedRedundancyController
-from bfr_gym.envs import observation
+from bfr_gym.envs import fast_observation, observation
 from bfr_gym.envs.plant import PLANT_NAMES, make_plant
 from bfr_gym.envs.task import Task
 from bfr_gym.errors import ConfigurationError, InputError
@@ -154,8 +154,7 @@ class BoundedRedundancyEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self.plant.reset(self.task.q0)
         self._control_step = 0
         self._trace: list[FloatArray] = [np.array(self.data.site_xpos[self._site])]
-        info = self._info(cost=0.0, collision=False)
-        return self._observation(info), info
+        return self._measure(cost=0.0, collision=False)
 
     def step(self, action: NDArray[np.float32]) -> tuple[NDArray[np.float32], float, bool, bool, dict[str, Any]]:
         if self.controller is None or self.task is None:
@@ -168,7 +167,7 @@ class BoundedRedundancyEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         cost, collision, limit_joint = float(advance.bound_exceeded), advance.collision, advance.limit_joint
         self._trace.append(np.array(self.data.site_xpos[self._site]))
 
-        info = self._info(cost=cost, collision=collision)
+        obs, info = self._measure(cost=cost, collision=collision)
         info["joint_limit_reached"] = limit_joint
         info["bound_stop"] = advance.bound_stop
         info["self_motion_scale"] = advance.mean_scale
@@ -199,7 +198,7 @@ class BoundedRedundancyEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         if terminated:
             info["is_success"] = bool(at_goal and not failed)
         reward = float(sum(terms.values()))
-        return self._observation(info), reward, bool(terminated), False, info
+        return obs, reward, bool(terminated), False, info
 
     def render(self) -> NDArray[np.uint8] | None:  # type: ignore[override]
         if self.render_mode != "rgb_array":
@@ -237,7 +236,36 @@ class BoundedRedundancyEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         result: FloatArray = np.clip(values, -1.0, 1.0) * self.null_space_speed
         return result
 
+    def _measure(self, cost: float, collision: bool) -> tuple[NDArray[np.float32], dict[str, Any]]:
+        """Observation and info at the current state: compiled when the controller is (same values)."""
+        assert self.controller is not None
+        if self.controller.packed is None:
+            info = self._info(cost, collision)
+            return self._observation(info), info
+        chain, limits, _, task, frame_t, caps, free, _, work = self.controller.packed
+        obs, values = fast_observation.measure(
+            self.data.qpos, self.data.qvel, self._time, limits, chain, task, frame_t, caps, free, work
+        )
+        m = fast_observation.MEASUREMENT
+        info = {
+            "deviation": values[m["deviation"]],
+            "bound_lower": values[m["bound_lower"]],
+            "bound_upper": values[m["bound_upper"]],
+            "bound_usage": float(values[m["bound_usage"].start]),
+            "joint_margin": float(values[m["joint_margin"].start]),
+            "cost": float(cost),
+            "collision": bool(collision),
+            "progress": float(values[m["progress"].start]),
+            "ee_pos": values[m["ee_pos"]],
+            "ee_quat": values[m["ee_quat"]],
+            "target_pos": values[m["target_pos"]],
+            "target_quat": values[m["target_quat"]],
+            "time": self._time,
+        }
+        return obs, info
+
     def _info(self, cost: float, collision: bool) -> dict[str, Any]:
+        """The reference measurement (the specification of :func:`fast_observation.measure`)."""
         assert self.controller is not None and self.task is not None
         q = np.array(self.data.qpos)
         deviation, lower, upper = self.controller.deviation(q, self._time)

@@ -158,3 +158,25 @@ def test_env_rollouts_equal_with_either_implementation(env_id):
         if term_a or trunc_a:
             break
     del observations
+
+
+def test_kinematics_cache_never_serves_a_stale_pose():
+    """One workspace over many configurations and times gives what a fresh workspace gives every call."""
+    rng = np.random.default_rng(11)
+    compiled, _, q0, duration = controller_pair(rng, ["x", "ry"], shrink=True)
+    chain, limits, gains, task, frame_t, caps, free, constrained, work = compiled.packed
+    arrays = (chain, limits, gains, task, frame_t, caps, free, constrained)
+    configurations = [q0, q0 + 1e-3, q0.copy(), q0 - 2e-3]
+    for i in range(40):
+        q, t = configurations[i % 4] if i % 5 else random_q(rng, 0.5), float(rng.uniform(0, duration))
+        qdot_n = rng.normal(size=7)
+        cached = fast.compute(q, t, qdot_n, *arrays, work)
+        fresh = fast.compute(q, t, qdot_n, *arrays, fast.workspace())
+        for a, b in zip(cached, fresh, strict=True):
+            np.testing.assert_array_equal(a, b)
+        for a, b in zip(
+            fast.deviation(q, t, chain, task, frame_t, caps, free, work),
+            fast.deviation(q, t, chain, task, frame_t, caps, free, fast.workspace()),
+            strict=True,
+        ):
+            np.testing.assert_array_equal(a, b)

@@ -61,3 +61,24 @@ def test_dynamic_plant_tracks_the_line_and_reports_constraints():
 def test_unknown_render_mode_is_refused():
     with pytest.raises(BfrGymError, match=r"unknown render_mode 'ansi'.*\['rgb_array'\]"):
         LineTrackingEnv(render_mode="ansi")
+
+
+@pytest.mark.parametrize("implementation", ["auto", "reference"])
+def test_a_path_too_fast_for_the_joints_stops_at_the_bound_instead_of_leaving_it(implementation):
+    """At 0.5 m/s the shrinking bounds of the 'full' case outrun the joints near the goal: the motion stops
+    (a failure, ``bound_stop``) before any step would leave a bound by more than the tolerance."""
+    from agents.baselines import JointLimitAvoidancePolicy
+
+    env = gym.make("bfr_gym/LineTracking-v0", free_axes="full", speed=0.5, controller_implementation=implementation)
+    obs, _ = env.reset(seed=0)
+    policy = JointLimitAvoidancePolicy.for_env(env)
+    limited = False
+    for _ in range(250):
+        obs, _, terminated, truncated, info = env.step(policy.predict(obs)[0])
+        assert info["cost"] == 0.0
+        limited |= info["task_velocity_limited"]
+        if terminated or truncated:
+            break
+    assert terminated and info["bound_stop"] and limited
+    assert info["is_success"] is False and info["joint_limit_reached"] is None
+    assert info["reward_completion"] < 0.0

@@ -1,0 +1,40 @@
+"""The compiled measurement (bfr_gym.envs.fast_observation) against the env's reference _info/_observation."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import bfr_gym  # noqa: F401
+
+
+@pytest.mark.parametrize(
+    ("env_id", "kwargs"),
+    [
+        ("bfr_gym/RandomLine-v0", {}),
+        ("bfr_gym/LineTracking-v0", {"free_axes": "none"}),
+        ("bfr_gym/LineTracking-v0", {"free_axes": "full", "shrink_to_goal": False}),
+        ("bfr_gym/LineTracking-v0", {"free_axes": "ry", "plant": "dynamic"}),
+    ],
+)
+def test_measurement_equals_the_reference(env_id, kwargs):
+    env = gym.make(env_id, **kwargs)
+    unwrapped = env.unwrapped
+    rng = np.random.default_rng(0)
+    checked = 0
+    for seed in range(3):
+        obs, info = env.reset(seed=seed)
+        assert unwrapped.controller.packed is not None  # the compiled path is the one under test
+        for _ in range(60):
+            reference_info = unwrapped._info(info["cost"], info["collision"])
+            reference_obs = unwrapped._observation(reference_info)
+            # float32 rounding of values equal to ~1e-16 may differ by one unit in the last place
+            np.testing.assert_allclose(obs, reference_obs, rtol=2**-23, atol=1e-7)
+            assert set(reference_info) <= set(info)
+            for key, expected in reference_info.items():
+                assert type(info[key]) is type(expected), key
+                np.testing.assert_allclose(info[key], expected, atol=1e-12, rtol=0, err_msg=key)
+            checked += 1
+            obs, _, terminated, truncated, info = env.step(rng.uniform(-0.3, 0.3, 7).astype(np.float32))
+            if terminated or truncated:
+                break
+    assert checked > 60
