@@ -174,9 +174,14 @@ def forward_kinematics(
 @_jit
 def tcp_jacobian(p: FloatArray, joint_positions: FloatArray, joint_axes: FloatArray) -> FloatArray:
     """Geometric Jacobian at the TCP, world axes (LOCAL_WORLD_ALIGNED), (6, 7)."""
-    n = joint_positions.shape[0]
-    jac = np.empty((6, n))
-    for i in range(n):
+    jac = np.empty((6, joint_positions.shape[0]))
+    _tcp_jacobian_into(p, joint_positions, joint_axes, jac)
+    return jac
+
+
+@_jit
+def _tcp_jacobian_into(p: FloatArray, joint_positions: FloatArray, joint_axes: FloatArray, jac: FloatArray) -> None:
+    for i in range(joint_positions.shape[0]):
         w = joint_axes[i]
         r = p - joint_positions[i]
         jac[0, i] = w[1] * r[2] - w[2] * r[1]
@@ -185,7 +190,6 @@ def tcp_jacobian(p: FloatArray, joint_positions: FloatArray, joint_axes: FloatAr
         jac[3, i] = w[0]
         jac[4, i] = w[1]
         jac[5, i] = w[2]
-    return jac
 
 
 @_jit
@@ -260,32 +264,6 @@ def chain(tcp_offset: float) -> FloatArray:
     return np.array(rows, dtype=np.float64)
 
 
-@_jit
-def solve_ik(
-    chain: FloatArray,
-    position: FloatArray,
-    quat: FloatArray,
-    seed: FloatArray,
-    lower: FloatArray,
-    upper: FloatArray,
-    tolerance: float,
-    max_iterations: int,
-) -> tuple[bool, FloatArray, float]:
-    """Same Newton iteration as :func:`bfr_gym.robot.ik.solve_ik`: ``(found, q, last error norm)``."""
-    q = seed.copy()
-    error = np.empty(6)
-    norm = np.inf
-    for _ in range(max_iterations):
-        p, rotation, joint_positions, joint_axes = forward_kinematics(q, chain[0:7], chain[7:14], chain[14])
-        error[:3] = position - p
-        error[3:] = _rotation_error(quat, _quat_from_matrix(rotation))
-        norm = np.sqrt(_dot(error, error))
-        if norm < tolerance:
-            return bool(np.all(q > lower) and np.all(q < upper)), q, norm
-        q = q + _mv(damped_pseudo_inverse(tcp_jacobian(p, joint_positions, joint_axes)), error)
-    return False, q, norm
-
-
 # Layout of the packed arrays (built once per controller by ``BoundedRedundancyController``):
 #   chain (15, 3): rows 0-6 joint offsets, 7-13 joint axes, 14 the TCP offset in the last body [m].
 #   limits (3, 7): velocity limits [rad/s], lower and upper position limits [rad].
@@ -310,7 +288,7 @@ _LAYOUT = (
     ("error_hat", 6), ("saturated", 6), ("lowest", 6), ("highest", 6),
     ("null_projected", 7), ("task_velocity", 6), ("candidate", 7), ("q_next", 7), ("excess", 6),
     ("correction", 6), ("temp6", 6), ("temp7", 7), ("quat", 4), ("world_error", 6), ("measure_lo", 6),
-    ("measure_hi", 6),
+    ("measure_hi", 6), ("rows", 42), ("f_r", 42), ("f_v", 42), ("f_inv_r", 36), ("f_state", 1),
 )  # fmt: skip
 _OFFSETS = {}
 _offset = 0
@@ -343,6 +321,7 @@ _NULL, _TASK_V, _CANDIDATE, _Q_NEXT, _EXCESS = (
 )
 _CORRECTION, _TEMP6, _TEMP7, _QUAT = (_span(n) for n in ("correction", "temp6", "temp7", "quat"))
 _WORLD_ERROR, _MEASURE_LO, _MEASURE_HI = (_span(n) for n in ("world_error", "measure_lo", "measure_hi"))
+_ROWS, _F_R, _F_V, _F_INV_R, _F_STATE = (_span(n) for n in ("rows", "f_r", "f_v", "f_inv_r", "f_state"))
 
 
 @_jit
@@ -523,6 +502,106 @@ def _matvec(a: FloatArray, x: FloatArray, out: FloatArray) -> None:
         out[i] = acc
 
 
+# One factorisation serves both pseudo-inverses of a step. With the Jacobian's rows ordered constrained
+# first, ``[J_A; J_F]^T = Q R`` (Householder), and the first m reflections are exactly those of ``J_A^T``'s own
+# QR. So, while both are well-conditioned (no damping):
+#   (I - J_A^+ J_A) x = H_0 ... H_{m-1} [0; (H_{m-1} ... H_0 x)_{m:}]    (eq. 9's projector)
+#   (I - J^+ J) x     = the same with all 6 reflections                  (eq. 5's projector)
+#   J^+ y             = H_0 ... H_5 [R^-T (P y); 0]                       (P: the row order)
+# Applying reflections to vectors costs a fraction of forming Q and J^+ explicitly; near a singularity
+# (damping needed) the explicit damped matrices are used instead, as in the reference.
+
+
+@_jit
+def _factor(rows: FloatArray, m: int, work: FloatArray) -> tuple[float, float]:
+    """Householder QR of ``rows^T`` (rows: (6, 7)) and ``R^-1`` into ``work``; returns lower bounds of the
+    smallest singular values of ``rows`` and of its first ``m`` rows (0 when singular)."""
+    a = work[_F_R[0] : _F_R[1]].reshape((7, 6))
+    v = work[_F_V[0] : _F_V[1]].reshape((6, 7))
+    inv_r = work[_F_INV_R[0] : _F_INV_R[1]].reshape((6, 6))
+    for i in range(7):
+        for j in range(6):
+            a[i, j] = rows[j, i]
+    for k in range(6):
+        for i in range(7):
+            v[k, i] = 0.0
+        norm = 0.0
+        for i in range(k, 7):
+            norm += a[i, k] * a[i, k]
+        norm = np.sqrt(norm)
+        if norm == 0.0:
+            return 0.0, 0.0
+        for i in range(k, 7):
+            v[k, i] = a[i, k]
+        v[k, k] += norm if a[k, k] >= 0.0 else -norm
+        length = 0.0
+        for i in range(k, 7):
+            length += v[k, i] * v[k, i]
+        length = np.sqrt(length)
+        for i in range(k, 7):
+            v[k, i] /= length
+        for j in range(k, 6):
+            projection = 0.0
+            for i in range(k, 7):
+                projection += v[k, i] * a[i, j]
+            for i in range(k, 7):
+                a[i, j] -= 2.0 * projection * v[k, i]
+    frobenius, leading = 0.0, 0.0
+    for i in range(5, -1, -1):
+        if a[i, i] == 0.0:
+            return 0.0, 0.0
+        inv_r[i, i] = 1.0 / a[i, i]
+        for j in range(i + 1, 6):
+            acc = 0.0
+            for r in range(i + 1, j + 1):
+                acc += a[i, r] * inv_r[r, j]
+            inv_r[i, j] = -acc / a[i, i]
+        for j in range(i, 6):
+            frobenius += inv_r[i, j] * inv_r[i, j]
+            if j < m:
+                leading += inv_r[i, j] * inv_r[i, j]
+    return 1.0 / float(np.sqrt(frobenius)), (np.inf if m == 0 else 1.0 / float(np.sqrt(leading)))
+
+
+@_jit
+def _reflect(x: FloatArray, first: int, last: int, step: int, work: FloatArray) -> None:
+    """Apply the Householder reflections ``first, first + step, ..., last`` (inclusive) to ``x`` (7,)."""
+    v = work[_F_V[0] : _F_V[1]].reshape((6, 7))
+    k = first
+    while (step > 0 and k <= last) or (step < 0 and k >= last):
+        projection = 0.0
+        for i in range(k, 7):
+            projection += v[k, i] * x[i]
+        for i in range(k, 7):
+            x[i] -= 2.0 * projection * v[k, i]
+        k += step
+
+
+@_jit
+def _project_out(x: FloatArray, count: int, work: FloatArray) -> None:
+    """``x <- (I - Q_c Q_c^T) x`` for the first ``count`` reflections: the null space of those rows."""
+    if count == 0:
+        return
+    _reflect(x, 0, count - 1, 1, work)
+    for i in range(count):
+        x[i] = 0.0
+    _reflect(x, count - 1, 0, -1, work)
+
+
+@_jit
+def _apply_pinv(y: FloatArray, constrained: IntArray, free: IntArray, out: FloatArray, work: FloatArray) -> None:
+    """``out = J^+ y`` (7,) for ``y`` (6,) from the factorisation of the rows ordered [constrained, free]."""
+    inv_r = work[_F_INV_R[0] : _F_INV_R[1]].reshape((6, 6))
+    m = constrained.shape[0]
+    for j in range(6):
+        acc = 0.0
+        for r in range(j + 1):
+            acc += inv_r[r, j] * y[constrained[r] if r < m else free[r - m]]
+        out[j] = acc
+    out[6] = 0.0
+    _reflect(out, 5, 0, -1, work)
+
+
 @_jit
 def _command(
     scale: float,
@@ -532,6 +611,8 @@ def _command(
     free: IntArray,
     qdot_c: FloatArray,
     work: FloatArray,
+    implicit: bool,
+    constrained: IntArray,
 ) -> None:
     """Eqs. (10) and (5): ``qdot_c = J^# xdot_c + scale (I - J^# J) qdot_n`` with the free rows of
     ``xdot_c = v_d + K_p (pullback * e_hat) + scale * saturated`` clamped to the step-ahead limits, plus
@@ -540,7 +621,6 @@ def _command(
     saturated, task_velocity = work[_SATURATED[0] : _SATURATED[1]], work[_TASK_V[0] : _TASK_V[1]]
     lowest, highest = work[_LOWEST[0] : _LOWEST[1]], work[_HIGHEST[0] : _HIGHEST[1]]
     correction, null_projected = work[_CORRECTION[0] : _CORRECTION[1]], work[_NULL[0] : _NULL[1]]
-    pinv = work[_PINV[0] : _PINV[1]].reshape((7, 6))
     for r in range(6):
         task_velocity[r] = v_d[r] + kp[r] * error_hat[r] + scale * saturated[r]
     for j in range(free.shape[0]):
@@ -548,11 +628,12 @@ def _command(
         value = v_d[a] + kp[a] * (error_hat[a] * pullback) + scale * saturated[a]
         value = min(max(value, lowest[j]), highest[j])
         task_velocity[a] = value + correction[j] if correct else value + 0.0
+    if implicit:
+        _apply_pinv(task_velocity, constrained, free, qdot_c, work)
+    else:
+        _matvec(work[_PINV[0] : _PINV[1]].reshape((7, 6)), task_velocity, qdot_c)
     for i in range(7):
-        acc = 0.0
-        for r in range(6):
-            acc += pinv[i, r] * task_velocity[r]
-        qdot_c[i] = acc + scale * null_projected[i]
+        qdot_c[i] = qdot_c[i] + scale * null_projected[i]
 
 
 @_jit
@@ -663,10 +744,20 @@ def _step(
         lowest[j] = v_d[a] + (e - e_hi_next[j]) / dt
         highest[j] = v_d[a] + (e - e_lo_next[j]) / dt
 
-    # Eq. (9) self-motion in the free directions, saturated by eq. (11).
+    # Eq. (9) self-motion in the free directions, saturated by eq. (11); the projectors of eqs. (9) and (5)
+    # from one factorisation of the rows in the order [constrained, free] (see _factor).
+    rows = work[_ROWS[0] : _ROWS[1]].reshape((6, 7))
+    for r in range(m):
+        rows[r, :] = jac[constrained[r]]
+    for j in range(k):
+        rows[m + j, :] = jac[free[j]]
+    bound_all, bound_constrained = _factor(rows, m, work)
+    implicit = bound_all >= SINGULAR_VALUE_THRESHOLD  # no damping: apply J^+ from the factorisation
     temp6, temp7 = work[_TEMP6[0] : _TEMP6[1]], work[_TEMP7[0] : _TEMP7[1]]
-    temp7[:] = 0.0
-    if m > 0:
+    temp7[:] = qdot_n
+    if bound_constrained >= SINGULAR_VALUE_THRESHOLD:
+        _project_out(temp7, m, work)
+    else:  # J_A near a singularity: the explicit damped pseudo-inverse, as the reference
         jac_a = work[_JAC_A[0] : _JAC_A[0] + m * 7].reshape((m, 7))
         pinv_a = work[_PINV_A[0] : _PINV_A[0] + 7 * m].reshape((7, m))
         for r in range(m):
@@ -674,8 +765,8 @@ def _step(
         _damped_pinv_into(jac_a, pinv_a, work)
         _matvec(jac_a, qdot_n, temp6[:m])
         _matvec(pinv_a, temp6[:m], temp7)
-    for i in range(7):
-        temp7[i] = qdot_n[i] - temp7[i]
+        for i in range(7):
+            temp7[i] = qdot_n[i] - temp7[i]
     saturated = work[_SATURATED[0] : _SATURATED[1]]
     saturated[:] = 0.0
     for j in range(k):
@@ -685,13 +776,17 @@ def _step(
             acc += jac[a, i] * temp7[i]
         saturated[a] = min(max(acc, -xbar[j]), xbar[j])
 
-    pinv = work[_PINV[0] : _PINV[1]].reshape((7, 6))
-    _damped_pinv_into(jac, pinv, work)
     null_projected = work[_NULL[0] : _NULL[1]]
-    _matvec(jac, qdot_n, temp6)
-    _matvec(pinv, temp6, temp7)
-    for i in range(7):
-        null_projected[i] = qdot_n[i] - temp7[i]
+    null_projected[:] = qdot_n
+    if implicit:
+        _project_out(null_projected, 6, work)
+    else:
+        pinv = work[_PINV[0] : _PINV[1]].reshape((7, 6))
+        _damped_pinv_into(jac, pinv, work)
+        _matvec(jac, qdot_n, temp6)
+        _matvec(pinv, temp6, temp7)
+        for i in range(7):
+            null_projected[i] = qdot_n[i] - temp7[i]
 
     excess, correction = work[_EXCESS[0] : _EXCESS[1]], work[_CORRECTION[0] : _CORRECTION[1]]
 
@@ -701,15 +796,15 @@ def _step(
         )
 
     scale, task_limited = 1.0, False
-    _command(1.0, 1.0, False, kp, free, qdot_c, work)
+    _command(1.0, 1.0, False, kp, free, qdot_c, work, implicit, constrained)
     if not feasible(qdot_c):
         scale = 0.0
-        _command(0.0, 1.0, False, kp, free, qdot_c, work)
+        _command(0.0, 1.0, False, kp, free, qdot_c, work, implicit, constrained)
         newton_pullback = 1.0
         if not _within_speed(qdot_c, velocity_limits):  # give up the free directions' pull-back first
             task_limited = True
             newton_pullback = 0.0
-            _command(0.0, 0.0, False, kp, free, qdot_c, work)
+            _command(0.0, 0.0, False, kp, free, qdot_c, work, implicit, constrained)
             if not _within_speed(qdot_c, velocity_limits):
                 newton_pullback = -1.0  # then slow everything
                 worst = 0.0
@@ -722,24 +817,24 @@ def _step(
                 low, high = 0.0, 1.0
                 for _ in range(SCALE_BISECTION_STEPS):
                     mid = 0.5 * (low + high)
-                    _command(0.0, mid, False, kp, free, qdot_c, work)
+                    _command(0.0, mid, False, kp, free, qdot_c, work, implicit, constrained)
                     if feasible(qdot_c):
                         low = mid
                     else:
                         high = mid
-                _command(0.0, low, False, kp, free, qdot_c, work)
+                _command(0.0, low, False, kp, free, qdot_c, work, implicit, constrained)
         elif feasible(qdot_c):
             newton_pullback = -1.0
             low, high = 0.0, 1.0
             for _ in range(SCALE_BISECTION_STEPS):
                 mid = 0.5 * (low + high)
-                _command(mid, 1.0, False, kp, free, qdot_c, work)
+                _command(mid, 1.0, False, kp, free, qdot_c, work, implicit, constrained)
                 if feasible(qdot_c):
                     low = mid
                 else:
                     high = mid
             scale = low
-            _command(low, 1.0, False, kp, free, qdot_c, work)
+            _command(low, 1.0, False, kp, free, qdot_c, work, implicit, constrained)
         if newton_pullback >= 0.0:  # curvature: Newton-correct the linearised step-ahead clamp
             correction[:] = 0.0
             candidate = work[_Q_NEXT[0] : _Q_NEXT[1]]
@@ -747,7 +842,7 @@ def _step(
                 _excess(q, qdot_c, t_next, chain, task, frame_t, free, work)
                 for j in range(k):
                     correction[j] = correction[j] + excess[j] / dt
-                _command(0.0, newton_pullback, True, kp, free, candidate, work)
+                _command(0.0, newton_pullback, True, kp, free, candidate, work, implicit, constrained)
                 if not _within_speed(candidate, velocity_limits):
                     break
                 qdot_c[:] = candidate
@@ -906,3 +1001,82 @@ def advance_kinematic(
         qdot_c[:] = qdot
         exceeded |= _outside(q, (k + 1) * dt, chain, task, frame_t, caps, free, tolerance, work)
     return q, qdot_c, steps, 0, exceeded, False, scale_sum, limited
+
+
+@_jit
+def _solve_ik_into(
+    chain: FloatArray,
+    position: FloatArray,
+    quat: FloatArray,
+    seed: FloatArray,
+    lower: FloatArray,
+    upper: FloatArray,
+    tolerance: float,
+    max_iterations: int,
+    work: FloatArray,
+    q: FloatArray,
+) -> tuple[bool, float]:
+    """Newton iteration ``q <- q + J^# e`` from ``seed`` into ``q`` (7,): ``(found, last error norm)``."""
+    q[:] = seed
+    p, rotation, joint_positions, joint_axes = np.empty(3), np.empty((3, 3)), np.empty((7, 3)), np.empty((7, 3))
+    jac, pinv, error, actual, step = np.empty((6, 7)), np.empty((7, 6)), np.empty(6), np.empty(4), np.empty(7)
+    rows, no_rows = np.arange(6), np.empty(0, dtype=np.int64)
+    norm = np.inf
+    for _ in range(max_iterations):
+        _chain(q, chain[0:7], chain[7:14], chain[14], p, rotation, joint_positions, joint_axes)
+        for i in range(3):
+            error[i] = position[i] - p[i]
+        quat_into(rotation, actual)
+        _rotation_error_into(quat, actual, error[3:])
+        norm = np.sqrt(_dot(error, error))
+        if norm < tolerance:
+            return bool(np.all(q > lower) and np.all(q < upper)), norm
+        _tcp_jacobian_into(p, joint_positions, joint_axes, jac)
+        if _factor(jac, 6, work)[0] >= SINGULAR_VALUE_THRESHOLD:
+            _apply_pinv(error, rows, no_rows, step, work)
+        else:
+            _damped_pinv_into(jac, pinv, work)
+            _matvec(pinv, error, step)
+        for i in range(7):
+            q[i] = q[i] + step[i]
+    return False, norm
+
+
+@_jit
+def solve_ik(
+    chain: FloatArray,
+    position: FloatArray,
+    quat: FloatArray,
+    seed: FloatArray,
+    lower: FloatArray,
+    upper: FloatArray,
+    tolerance: float,
+    max_iterations: int,
+) -> tuple[bool, FloatArray, float]:
+    """Same Newton iteration as :func:`bfr_gym.robot.ik.solve_ik`: ``(found, q, last error norm)``."""
+    q = np.empty(7)
+    found, norm = _solve_ik_into(
+        chain, position, quat, seed, lower, upper, tolerance, max_iterations, np.empty(WORKSPACE_SIZE), q
+    )
+    return found, q, norm
+
+
+@_jit
+def solve_ik_batch(
+    chain: FloatArray,
+    position: FloatArray,
+    quat: FloatArray,
+    seeds: FloatArray,
+    lower: FloatArray,
+    upper: FloatArray,
+    tolerance: float,
+    max_iterations: int,
+) -> tuple[NDArray[np.bool_], FloatArray]:
+    """:func:`solve_ik` from each row of ``seeds`` (n, 7): ``(found (n,), q (n, 7))``."""
+    work = np.empty(WORKSPACE_SIZE)
+    found, solutions = np.zeros(seeds.shape[0], dtype=np.bool_), np.empty_like(seeds)
+    for row in range(seeds.shape[0]):
+        found[row] = _solve_ik_into(
+            chain, position, quat, seeds[row], lower, upper, tolerance, max_iterations, work, solutions[row]
+        )[0]
+    return found, solutions

@@ -15,7 +15,7 @@ from bfr_gym.envs.observation import joint_margins
 from bfr_gym.envs.task import Task, make_region
 from bfr_gym.errors import ConfigurationError
 from bfr_gym.paths import LinePath, PathTiming
-from bfr_gym.robot.ik import solve_ik, solve_ik_from_any
+from bfr_gym.robot.ik import solve_ik_batch, solve_ik_from_any
 from bfr_gym.robot.lwr4 import FLANGE_OFFSET
 
 FloatArray = NDArray[np.float64]
@@ -134,8 +134,6 @@ class RandomLineEnv(BoundedRedundancyEnv):
         caps = np.array(
             [rng.uniform(*(POSITION_CAP_RANGE if a in ("x", "y", "z") else ROTATION_CAP_RANGE)) for a in axes]
         )
-        region = make_region(axes, caps, timing, shrink_to_goal=True, frame=rotation)
-
         starts = self._start_configurations(rng, start, rotation)
         if not starts:
             return None
@@ -144,7 +142,7 @@ class RandomLineEnv(BoundedRedundancyEnv):
             solve_ik_from_any(self.kinematics, end, rotation, [q0, *starts])
         except ConfigurationError:
             return None
-        return Task(timing, region, q0)
+        return Task(timing, make_region(axes, caps, timing, shrink_to_goal=True, frame=rotation), q0)
 
     def _wrist_reachable(self, position: FloatArray, rotation: FloatArray) -> bool:
         """Cheap necessary test before any IK: the wrist centre must lie within the elbow's reach of the
@@ -158,10 +156,9 @@ class RandomLineEnv(BoundedRedundancyEnv):
     ) -> list[FloatArray]:
         """Distinct, collision-free IK solutions at the path start with margin to every limit."""
         found: list[FloatArray] = []
-        for seed in rng.uniform(self.lower_limits, self.upper_limits, size=(IK_SEEDS, 7)):
-            try:
-                q = solve_ik(self.kinematics, position, rotation, seed, max_iterations=60)
-            except ConfigurationError:
+        seeds = rng.uniform(self.lower_limits, self.upper_limits, size=(IK_SEEDS, 7))
+        for q in solve_ik_batch(self.kinematics, position, rotation, seeds, max_iterations=60):
+            if q is None:
                 continue
             if joint_margins(q, self.lower_limits, self.upper_limits).min() < MIN_START_MARGIN:
                 continue

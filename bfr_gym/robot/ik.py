@@ -79,6 +79,28 @@ def solve_ik(
     return _no_solution(start, error_norm)
 
 
+def solve_ik_batch(
+    kinematics: Kinematics,
+    position: ArrayLike,
+    rotation: ArrayLike,
+    seeds: ArrayLike,
+    tolerance: float = 1e-10,
+    max_iterations: int = 200,
+) -> list[FloatArray | None]:
+    """:func:`solve_ik` from each of ``seeds`` (n, 7) [rad] in one compiled call: per seed the solution,
+    or None where that seed finds none within the joint limits (``kinematics``' cache is not touched)."""
+    target_p = finite_array("position", position, (3,))
+    target_r = finite_array("rotation", rotation, (3, 3))
+    rows = np.atleast_2d(np.asarray(seeds, dtype=float))
+    starts = finite_array("seeds", rows, (rows.shape[0], 7))
+    lower, upper = kinematics.position_limits()
+    offset = FLANGE_OFFSET + (kinematics.tool_length if kinematics.frame == "tcp" else 0.0)
+    found, solutions = fast.solve_ik_batch(
+        fast.chain(offset), target_p, quat_from_matrix(target_r), starts, lower, upper, tolerance, max_iterations
+    )
+    return [q if ok else None for ok, q in zip(found, solutions, strict=True)]
+
+
 def _no_solution(seed: FloatArray, error_norm: float) -> NoReturn:
     raise ConfigurationError(
         f"no inverse-kinematics solution within the joint limits from seed {np.round(seed, 3).tolist()} "
