@@ -49,17 +49,34 @@ def median_call_us(function: Callable[[], object], budget_s: float, batch: int =
     return statistics.median(samples)
 
 
-def controller_step_us(budget_s: float) -> tuple[float, float]:
-    """One ``compute`` call, mid-path in the paper's ry case: (fast, reference) [us]."""
+def controller_step_us(budget_s: float) -> tuple[float, float, float]:
+    """One full control step (kinematics, eqs. 5-12, limits, the exact check of the next pose) mid-path in
+    the paper's ry case, with ``qdot_n`` held: ``(in the compiled loop, one Python call, reference)`` [us].
+
+    The first is the median over runs of 20 steps of the env's control loop
+    (:func:`bfr_gym.control.fast.advance_kinematic`) divided by 20: the cost a 1 kHz loop pays per step. The
+    second is one ``BoundedRedundancyController.compute`` call from Python (argument checks and the
+    ``ControlStep`` included); the third the same call on the numpy reference.
+    """
+    from bfr_gym.control import fast
+
     setup = case_study.build("ry")
     controller = setup.controller
+    assert controller.packed is not None
     q, t, qdot_n = setup.q0, 1.0, np.full(7, 0.5)
+    first_step, steps = round(t / controller.dt), 20
     reference = type(controller)(
         controller.kinematics, controller.timing, controller.region, kp=controller.kp, implementation="reference"
     )
-    fast = median_call_us(lambda: controller.compute(q, t, qdot_n), budget_s)
+    packed = controller.packed
+
+    def loop() -> object:
+        return fast.advance_kinematic(q, first_step, qdot_n, steps, 1e-5, *packed)
+
+    in_loop = median_call_us(loop, budget_s, batch=20) / steps
+    call = median_call_us(lambda: controller.compute(q, t, qdot_n), budget_s)
     slow = median_call_us(lambda: reference.compute(q, t, qdot_n), budget_s / 4, batch=20)
-    return fast, slow
+    return in_loop, call, slow
 
 
 def kinematics_floor_us(budget_s: float) -> float:
@@ -76,6 +93,15 @@ def kinematics_floor_us(budget_s: float) -> float:
         return jacobian, placement.translation, placement.rotation
 
     return median_call_us(floor, budget_s, batch=500)
+
+
+def reset_ms(env_id: str, budget_s: float) -> float:
+    """Median time of one ``reset`` with a new seed [ms]."""
+    env = gym.make(env_id)
+    seeds = iter(range(10**6))
+    result = median_call_us(lambda: env.reset(seed=next(seeds)), budget_s, batch=5) / 1e3
+    env.close()
+    return result
 
 
 def env_steps_per_s(env_id: str, budget_s: float, seed: int = 0) -> float:
@@ -105,6 +131,27 @@ def _make_random_line() -> gym.Env[Any, Any]:
     import bfr_gym  # noqa: F401  (worker processes register the ids on import)
 
     return gym.make("bfr_gym/RandomLine-v0")
+
+
+def _busy_work(seconds: float) -> int:
+    """Pure-Python work for ``seconds``: how many loop rounds fit (the machine's own parallelism)."""
+    rounds, end = 0, time.perf_counter() + seconds
+    while time.perf_counter() < end:
+        sum(i * i for i in range(200))
+        rounds += 1
+    return rounds
+
+
+def parallel_ceiling_2(budget_s: float) -> float:
+    """Work done by 2 independent busy processes over 1: the most any 2-process scheme can gain here."""
+    import multiprocessing
+
+    context = multiprocessing.get_context("spawn")
+    with context.Pool(2) as pool:
+        pool.map(_busy_work, [0.1, 0.1])  # start both workers
+        one = pool.apply(_busy_work, (budget_s,))
+        two = sum(pool.map(_busy_work, [budget_s, budget_s]))
+    return two / one
 
 
 def vec_steps_per_s(workers: int, budget_s: float) -> float:
@@ -162,17 +209,22 @@ def main(argv: list[str] | None = None) -> int:
         print(f"  measuring {name} ...", flush=True)
 
     progress("controller step")
-    step_us, reference_us = controller_step_us(budget / 4)
+    step_us, call_us, reference_us = controller_step_us(budget / 4)
     progress("kinematics floor")
     floor_us = kinematics_floor_us(budget / 4)
     env_rates = {}
     for env_id in bfr_gym.ENV_IDS:
         progress(env_id)
         env_rates[env_id] = env_steps_per_s(env_id, budget)
+    resets = {}
+    for env_id in bfr_gym.ENV_IDS:
+        progress(f"{env_id} reset")
+        resets[env_id] = reset_ms(env_id, budget / 4)
     progress(PUSHER_ID)
     pusher = env_steps_per_s(PUSHER_ID, budget)
     progress("1 and 2 worker processes")
     one, two = vec_steps_per_s(1, budget), vec_steps_per_s(2, budget)
+    ceiling = parallel_ceiling_2(budget / 4)
     progress("PPO training")
     ppo = ppo_steps_per_s(2 * budget)
 
@@ -191,15 +243,24 @@ def main(argv: list[str] | None = None) -> int:
         (
             "controller_step_us",
             f"{step_us:.1f}",
-            f"target <= 3 x floor = {3 * floor_us:.1f}; reference {reference_us:.0f}",
+            f"in the compiled loop; target <= 3 x floor = {3 * floor_us:.1f}; one Python call {call_us:.1f}, "
+            f"reference {reference_us:.0f}",
         ),
         ("kinematics_floor_us", f"{floor_us:.2f}", "pinocchio FK + TCP Jacobian"),
         *[
-            (f"env_steps_per_s {i}", f"{r:.0f}", f"ratio vs Pusher {r / pusher:.2f} (target >= 1.0)")
+            (
+                f"env_steps_per_s {i}",
+                f"{r:.0f}",
+                f"ratio vs Pusher {r / pusher:.2f} (target >= 1.0); reset {resets[i]:.2f} ms",
+            )
             for i, r in env_rates.items()
         ],
         ("pusher_v5_steps_per_s", f"{pusher:.0f}", "gymnasium Pusher-v5, the yardstick"),
-        ("vec_scaling_2", f"{two / one:.2f}", f"{one:.0f} -> {two:.0f} steps/s (target >= 1.7)"),
+        (
+            "vec_scaling_2",
+            f"{two / one:.2f}",
+            f"{one:.0f} -> {two:.0f} steps/s (target >= 1.7); 2 independent busy processes give {ceiling:.2f}",
+        ),
         ("ppo_steps_per_s", f"{ppo:.0f}", "SB3 PPO on RandomLine-v0, 1 env"),
     ]
     width = max(len(r[0]) for r in rows)

@@ -7,11 +7,20 @@ and a constant task frame. Differences in *how*, not *what*:
 
 * forward kinematics and the TCP Jacobian from the parameter table (the same chain pinocchio builds
   from the generated MJCF; tested to 1e-12 against it);
-* ``J^#`` from a Householder QR of ``J^T`` instead of an SVD (the same matrix, as accurate); the smallest
-  singular value, needed only to decide on damping, is bounded below by ``1 / ||R^-1||_F`` and computed
-  exactly (Jacobi eigenvalues) only when that bound falls under the threshold; with damping,
-  ``J^T (J J^T + lambda^2 I)^-1`` as the QR pseudo-inverse of ``[J, lambda I]``;
+* one Householder QR of ``[J_A; J_F]^T`` per step instead of two SVDs: ``J_A``'s QR is its first
+  reflections, and ``J^#``, eq. (9)'s and eq. (5)'s projectors are applied to vectors as reflections
+  (as accurate as an SVD, error ~ cond(J) eps); the smallest singular value, needed only to decide on
+  damping, is bounded below by ``1 / ||R^-1||_F`` and computed exactly (Jacobi eigenvalues) only when
+  that bound falls under the threshold; with damping, ``J^T (J J^T + lambda^2 I)^-1`` as the QR
+  pseudo-inverse of ``[J, lambda I]``;
+* no allocation inside a step: one scratch array per controller (:func:`workspace`), which also caches
+  the forward kinematics of the last two configurations, so that the exact check of the next pose is
+  also the next step's kinematics and the env's measurement;
 * small loops instead of BLAS (numba's matrix product would need SciPy, and these are 6 x 7).
+
+Measured on this 2-core machine (``scripts/bench.py``), per control step in the env's loop: 11.5 us
+with allocating array code, 6.7 us without allocations and with the cache, 4.0 us with one
+factorisation (all three while other jobs loaded both cores; see the README for unloaded figures).
 """
 
 from __future__ import annotations
@@ -274,7 +283,7 @@ def chain(tcp_offset: float) -> FloatArray:
 TASK_SIZE = 14
 
 # The control step works in one flat scratch array (``workspace()``), cut into named views below, so that a
-# step allocates nothing: at ~7 x 6 sizes, allocations, not arithmetic, dominated the time. It also caches
+# step allocates nothing (at 7 x 6 sizes, allocations cost as much as the arithmetic). It also caches
 # forward kinematics for the two configurations seen last: the exact check of the next pose is the next
 # step's kinematics and the env's bound measurement, so the common step evaluates the chain once.
 _CACHE_SLOTS = 2

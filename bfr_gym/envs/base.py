@@ -8,6 +8,7 @@ inside its bounds whatever the action, so exploration is safe for the path const
 from __future__ import annotations
 
 import itertools
+import math
 import os
 from dataclasses import dataclass
 from typing import Any, cast
@@ -152,6 +153,7 @@ class BoundedRedundancyEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             implementation=self.controller_implementation,
         )
         self.plant.reset(self.task.q0)
+        self._duration = self.task.timing.duration
         self._control_step = 0
         self._trace: list[FloatArray] = [np.array(self.data.site_xpos[self._site])]
         return self._measure(cost=0.0, collision=False)
@@ -159,7 +161,8 @@ class BoundedRedundancyEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     def step(self, action: NDArray[np.float32]) -> tuple[NDArray[np.float32], float, bool, bool, dict[str, Any]]:
         if self.controller is None or self.task is None:
             raise gym.error.ResetNeeded("call reset() before step()")
-        qdot_n = self._null_space_velocity(action)
+        clipped = self._clipped_action(action)
+        qdot_n = clipped * self.null_space_speed
         advance = self.plant.advance(
             self.controller, qdot_n, self._control_step, self.control_steps_per_action, BOUND_TOLERANCE
         )
@@ -172,7 +175,7 @@ class BoundedRedundancyEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         info["bound_stop"] = advance.bound_stop
         info["self_motion_scale"] = advance.mean_scale
         info["task_velocity_limited"] = advance.task_velocity_limited
-        duration = self.task.timing.duration
+        duration = self._duration
         at_goal = (
             self._time >= duration - 1e-9
             and float(np.linalg.norm(info["deviation"][:3])) <= GOAL_POSITION_TOLERANCE
@@ -187,12 +190,11 @@ class BoundedRedundancyEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         terminated = at_goal or failed
 
         weights = self.reward_weights
-        clipped = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
         terms = {
             "reward_completion": weights.success if at_goal and not failed else (weights.failure if failed else 0.0),
             "reward_margin": self.agent_dt * weights.margin * info["joint_margin"],
             "reward_deviation": -self.agent_dt * weights.deviation * info["bound_usage"],
-            "reward_action": -self.agent_dt * weights.action * float(np.mean(clipped**2)),
+            "reward_action": -self.agent_dt * weights.action * float((clipped * clipped).sum() / clipped.size),
         }
         info.update(terms)
         if terminated:
@@ -222,18 +224,19 @@ class BoundedRedundancyEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
 
     # -- internals ---------------------------------------------------------------------------------
 
-    def _null_space_velocity(self, action: NDArray[np.float32]) -> FloatArray:
-        """``qdot_n = clip(action, -1, 1) * null_space_speed`` [rad/s]; a wrong shape or NaN raises."""
+    def _clipped_action(self, action: NDArray[np.float32]) -> FloatArray:
+        """``clip(action, -1, 1)`` as float64 (7,); a wrong shape or NaN raises. ``qdot_n`` is this times
+        ``null_space_speed`` [rad/s]."""
         try:
             values = np.asarray(action, dtype=np.float64)
         except (TypeError, ValueError) as exc:
             raise InputError(f"action must be a numeric array of shape (7,), got {action!r}") from exc
         if values.shape != (7,):
             raise InputError(f"action must have shape (7,), got shape {values.shape}")
-        bad = np.flatnonzero(~np.isfinite(values))
-        if bad.size:
+        if not math.isfinite(values.sum()):  # one reduction on the hot path; the details only on error
+            bad = np.flatnonzero(~np.isfinite(values))
             raise InputError(f"action must be finite; entries {bad.tolist()} are {values[bad].tolist()}")
-        result: FloatArray = np.clip(values, -1.0, 1.0) * self.null_space_speed
+        result: FloatArray = values.clip(-1.0, 1.0)
         return result
 
     def _measure(self, cost: float, collision: bool) -> tuple[NDArray[np.float32], dict[str, Any]]:

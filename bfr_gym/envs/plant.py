@@ -12,8 +12,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Literal, Protocol
+from typing import Literal, NamedTuple, Protocol
 
 import mujoco
 import numpy as np
@@ -29,8 +28,7 @@ PlantName = Literal["kinematic", "dynamic"]
 PLANT_NAMES: tuple[PlantName, ...] = ("kinematic", "dynamic")
 
 
-@dataclass(frozen=True)
-class Advance:
+class Advance(NamedTuple):
     """What happened during one agent period.
 
     Attributes:
@@ -149,26 +147,18 @@ class KinematicPlant:
         if packed is None:
             result = advance_stepwise(self, controller, qdot_n, first_step, steps, tolerance, False)
         else:
-            q, qdot_c, done, limit_joint, exceeded, bound_stop, scale_sum, limited = fast.advance_kinematic(
+            q, qdot_c, done, joint, exceeded, bound_stop, scale_sum, limited = fast.advance_kinematic(
                 np.array(self.data.qpos), first_step, qdot_n, steps, tolerance, *packed
             )
             self.data.qpos[:] = q
             self.data.qvel[:] = qdot_c
             self.data.time += done * controller.dt
-            result = Advance(done, limit_joint or None, exceeded, bound_stop, False, scale_sum / steps, limited)
+            result = Advance(done, joint or None, exceeded, bound_stop, False, scale_sum / steps, limited)
         if result.limit_joint is not None or result.bound_stop:
             self.data.qvel[:] = 0.0  # the motion is aborted: the arm stands still
         mujoco.mj_kinematics(self.model, self.data)
         mujoco.mj_collision(self.model, self.data)
-        return Advance(
-            result.steps,
-            result.limit_joint,
-            result.bound_exceeded,
-            result.bound_stop,
-            self.data.ncon > 0,
-            result.mean_scale,
-            result.task_velocity_limited,
-        )
+        return result._replace(collision=self.data.ncon > 0)
 
 
 class DynamicPlant:
