@@ -333,8 +333,13 @@ class TrainingCallback(BaseCallback):
         )
         self.last_eval_step = step
         self.last_eval_success_rate = rate
+        self.consider_best(step, rate, margin)
+        return rate
+
+    def consider_best(self, step: int, rate: float, margin: float) -> None:
+        """Keep (and save) the evaluation at ``step`` if it beats the best so far: a higher success rate, or
+        the same with a higher mean joint margin."""
         if self.best is None or (rate, margin) > self.best[:2]:
             self.best = (rate, margin, step)
             if self.save_best is not None:
                 self.save_best(step)
-        return rate

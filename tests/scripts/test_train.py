@@ -67,7 +67,13 @@ def run(tmp_path_factory):
 def test_outputs_and_summary(run):
     completed, out = run
     assert completed.returncode == 0, completed.stdout + completed.stderr
-    assert {p.name for p in out.iterdir()} == {"model.zip", "summary.json", "train.rrd", "checkpoints"}
+    assert {p.name for p in out.iterdir()} == {
+        "model.zip",
+        "best_model.zip",
+        "summary.json",
+        "train.rrd",
+        "checkpoints",
+    }
     assert sorted(p.name for p in (out / "checkpoints").iterdir()) == ["ppo_000000064.zip", "ppo_000000128.zip"]
     summary = json.loads((out / "summary.json").read_text())
     assert set(summary) >= SUMMARY_KEYS
@@ -77,6 +83,20 @@ def test_outputs_and_summary(run):
     assert 0.0 <= summary["final_eval_success_rate"] <= 1.0
     assert summary["hyperparameters"]["n_steps"] == 32
     assert "[eval @ 64 steps] success rate" in completed.stdout
+    best = summary["best_eval"]
+    assert best["timesteps"] in (64, 128) and 0.0 <= best["success_rate"] <= 1.0
+
+
+def test_best_model_is_the_best_validation_evaluation():
+    """Higher success wins; at equal success the higher margin; a worse later evaluation keeps the earlier."""
+    from agents.training_log import TrainingCallback
+
+    saved = []
+    callback = TrainingCallback.__new__(TrainingCallback)
+    callback.best, callback.save_best = None, saved.append
+    for step, (rate, margin) in enumerate([(0.8, 0.2), (0.9, 0.1), (0.9, 0.15), (0.9, 0.12), (0.85, 0.3)]):
+        callback.consider_best(step, rate, margin)
+    assert saved == [0, 1, 2] and callback.best == (0.9, 0.15, 2)
 
 
 def test_recording_has_curves_and_evaluation_rollouts(run):
