@@ -97,6 +97,11 @@ class PPOConfig:
     margin_reward: float | None = 25.0
     """Training only: weight of the per-step joint-margin reward (the env's RewardWeights.margin, default 1);
     None keeps the env's. Evaluations use the env's own reward."""
+    failure_reward: float | None = -40.0
+    """Training only: the reward of a failed episode (the env's RewardWeights.failure, default -10); None keeps
+    the env's. With margin_reward 25 the margin terms of an episode add up to about 20, as much as the env's
+    whole success/failure swing: a larger failure penalty keeps the margin from being bought with failures.
+    Evaluations use the env's own reward."""
     cost_penalty: float = 0.0
     """Training only: subtracted from the reward for every step with info['cost'] > 0 (a deviation outside
     its bound, possible only when the task alone saturates a joint velocity)."""
@@ -207,7 +212,7 @@ class ResidualPolicy(ActorCriticPolicy):
 
 
 #: Fields that only shape the training envs' reward: these may change when a run is resumed.
-TRAINING_REWARD_FIELDS: Final = ("margin_reward", "cost_penalty")
+TRAINING_REWARD_FIELDS: Final = ("margin_reward", "failure_reward", "cost_penalty")
 
 #: ``PPOConfig.policy`` -> policy class.
 POLICY_CLASSES: dict[str, type[ActorCriticPolicy]] = {"mlp": ActorCriticPolicy, "residual": ResidualPolicy}
@@ -343,11 +348,15 @@ class RetryReset(gym.Wrapper[Any, Any, Any, Any]):
 
 
 def make_training_env(
-    env_id: str, env_kwargs: dict[str, Any], margin_reward: float | None = None, cost_penalty: float = 0.0
+    env_id: str,
+    env_kwargs: dict[str, Any],
+    margin_reward: float | None = None,
+    cost_penalty: float = 0.0,
+    failure_reward: float | None = None,
 ) -> gym.Env[Any, Any]:
     """One training env (``gymnasium.make`` + :class:`RetryReset` + :class:`CostPenalty` + SB3's
-    ``Monitor``), for ``DummyVecEnv`` or ``SubprocVecEnv``; ``margin_reward`` overrides
-    ``RewardWeights.margin``.
+    ``Monitor``), for ``DummyVecEnv`` or ``SubprocVecEnv``; ``margin_reward`` and ``failure_reward``
+    override ``RewardWeights.margin`` and ``RewardWeights.failure``.
 
     In a worker process it registers the envs itself (``import bfr_gym``) and ignores SIGINT: on Ctrl-C the
     main process saves its work and closes the workers.
@@ -360,11 +369,14 @@ def make_training_env(
     if multiprocessing.parent_process() is not None:
         signal.signal(signal.SIGINT, signal.SIG_IGN)
     kwargs = dict(env_kwargs)
-    if margin_reward is not None:
+    overrides = {
+        name: value for name, value in (("margin", margin_reward), ("failure", failure_reward)) if value is not None
+    }
+    if overrides:
         from bfr_gym.envs.base import RewardWeights
 
         weights = kwargs.get("reward_weights") or RewardWeights()
-        kwargs["reward_weights"] = dataclasses.replace(weights, margin=margin_reward)
+        kwargs["reward_weights"] = dataclasses.replace(weights, **overrides)
     env: gym.Env[Any, Any] = RetryReset(gym.make(env_id, **kwargs))
     if cost_penalty:
         env = CostPenalty(env, cost_penalty)

@@ -139,7 +139,7 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         default={},
         metavar="JSON",
         help="PPOConfig fields to override, as a JSON object, e.g. '{\"n_steps\": 512}' (see below; with --resume "
-        "only the training-reward fields margin_reward and cost_penalty)",
+        "only the training-reward fields margin_reward, failure_reward and cost_penalty)",
     )
     parser.add_argument(
         "--eval-every",
@@ -152,7 +152,7 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     parser.add_argument(
         "--eval-episodes",
         type=int,
-        default=50,
+        default=100,
         metavar="K",
         help="validation tasks per evaluation, fixed seeds; the first one is also recorded in 3-D; the best "
         "evaluation's policy is kept as best_model.zip "
@@ -195,8 +195,9 @@ def make_vec_env(env_id: str, env_kwargs: dict[str, Any], n_envs: int, config: P
     """``n_envs`` training envs with ``config``'s training-only reward terms; seeded later by PPO (``seed + i``)."""
     margin = None if config is None else config.margin_reward
     penalty = 0.0 if config is None else config.cost_penalty
+    failure = None if config is None else config.failure_reward
     factories: list[Callable[[], gym.Env[Any, Any]]] = [
-        partial(make_training_env, env_id, env_kwargs, margin, penalty) for _ in range(n_envs)
+        partial(make_training_env, env_id, env_kwargs, margin, penalty, failure) for _ in range(n_envs)
     ]
     return SubprocVecEnv(factories) if n_envs > 1 else DummyVecEnv(factories)
 

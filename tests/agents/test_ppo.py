@@ -108,8 +108,11 @@ def test_episode_metrics_follow_their_definitions():
 def test_residual_policy_starts_from_the_baseline_and_survives_saving(tmp_path):
     import torch
 
-    venv = DummyVecEnv([lambda: make_training_env("bfr_gym/RandomLine-v0", {}, margin_reward=3.0)])
-    assert venv.envs[0].unwrapped.reward_weights.margin == 3.0
+    venv = DummyVecEnv(
+        [lambda: make_training_env("bfr_gym/RandomLine-v0", {}, margin_reward=3.0, failure_reward=-30.0)]
+    )
+    weights = venv.envs[0].unwrapped.reward_weights
+    assert (weights.margin, weights.failure, weights.success) == (3.0, -30.0, 10.0)
     model = make_model(venv, PPOConfig(policy="residual", n_steps=16, batch_size=16), seed=0, device="cpu")
     with torch.no_grad():
         for parameter in model.policy.action_net.parameters():

@@ -197,4 +197,4 @@ def test_resume_may_change_only_the_training_reward(tmp_path, capsys):
     with pytest.raises(SystemExit) as exit_info:
         module.main(["--resume", str(tmp_path / "x.zip"), "--hyperparams", '{"n_steps": 64}'])
     assert exit_info.value.code == 2
-    assert "may only change margin_reward, cost_penalty" in capsys.readouterr().err
+    assert "may only change margin_reward, failure_reward, cost_penalty" in capsys.readouterr().err
