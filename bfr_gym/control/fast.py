@@ -112,33 +112,27 @@ def _smallest_eigenvalue(a: FloatArray) -> float:
     return smallest
 
 
+#: Layout of a forward-kinematics result (``_chain``'s ``out``): TCP position (3), rotation row-major (9),
+#: joint positions (7 x 3), joint axes (7 x 3), world frame.
+_FK_P, _FK_R, _FK_JP, _FK_JA, FK_SIZE = 0, 3, 12, 33, 54
+
+
 @_jit
-def _chain(
-    q: FloatArray,
-    offsets: FloatArray,
-    axes: FloatArray,
-    tcp: FloatArray,
-    position: FloatArray,
-    rotation: FloatArray,
-    joint_positions: FloatArray,
-    joint_axes: FloatArray,
-) -> None:
-    """Walk the chain in scalars (no temporaries): fills the TCP ``position`` (3,), ``rotation`` (3, 3)
-    and, when they have 7 rows, ``joint_positions`` and ``joint_axes`` (world, (7, 3))."""
+def _chain(q: FloatArray, chain: FloatArray, out: FloatArray) -> None:
+    """Walk the chain (15, 3) in scalars into the flat ``out`` (FK_SIZE,): no temporaries and no views, which
+    at this size cost as much as the arithmetic."""
     r00, r01, r02, r10, r11, r12, r20, r21, r22 = 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0
     px, py, pz = 0.0, 0.0, 0.0
-    keep = joint_positions.shape[0] == q.shape[0]
-    for i in range(q.shape[0]):
-        ox, oy, oz = offsets[i, 0], offsets[i, 1], offsets[i, 2]
+    for i in range(7):
+        ox, oy, oz = chain[i, 0], chain[i, 1], chain[i, 2]
         px += r00 * ox + r01 * oy + r02 * oz
         py += r10 * ox + r11 * oy + r12 * oz
         pz += r20 * ox + r21 * oy + r22 * oz
-        x, y, z = axes[i, 0], axes[i, 1], axes[i, 2]
-        if keep:
-            joint_positions[i, 0], joint_positions[i, 1], joint_positions[i, 2] = px, py, pz
-            joint_axes[i, 0] = r00 * x + r01 * y + r02 * z
-            joint_axes[i, 1] = r10 * x + r11 * y + r12 * z
-            joint_axes[i, 2] = r20 * x + r21 * y + r22 * z
+        x, y, z = chain[7 + i, 0], chain[7 + i, 1], chain[7 + i, 2]
+        out[_FK_JP + 3 * i], out[_FK_JP + 3 * i + 1], out[_FK_JP + 3 * i + 2] = px, py, pz
+        out[_FK_JA + 3 * i] = r00 * x + r01 * y + r02 * z
+        out[_FK_JA + 3 * i + 1] = r10 * x + r11 * y + r12 * z
+        out[_FK_JA + 3 * i + 2] = r20 * x + r21 * y + r22 * z
         c, sn = np.cos(q[i]), np.sin(q[i])
         k = 1.0 - c
         a00, a01, a02 = c + x * x * k, x * y * k - z * sn, x * z * k + y * sn
@@ -159,25 +153,26 @@ def _chain(
             r20 * a01 + r21 * a11 + r22 * a21,
             r20 * a02 + r21 * a12 + r22 * a22,
         )
-    rotation[0, 0], rotation[0, 1], rotation[0, 2] = r00, r01, r02
-    rotation[1, 0], rotation[1, 1], rotation[1, 2] = r10, r11, r12
-    rotation[2, 0], rotation[2, 1], rotation[2, 2] = r20, r21, r22
-    tx, ty, tz = tcp[0], tcp[1], tcp[2]
-    position[0] = px + r00 * tx + r01 * ty + r02 * tz
-    position[1] = py + r10 * tx + r11 * ty + r12 * tz
-    position[2] = pz + r20 * tx + r21 * ty + r22 * tz
+    out[_FK_R], out[_FK_R + 1], out[_FK_R + 2] = r00, r01, r02
+    out[_FK_R + 3], out[_FK_R + 4], out[_FK_R + 5] = r10, r11, r12
+    out[_FK_R + 6], out[_FK_R + 7], out[_FK_R + 8] = r20, r21, r22
+    tx, ty, tz = chain[14, 0], chain[14, 1], chain[14, 2]
+    out[_FK_P] = px + r00 * tx + r01 * ty + r02 * tz
+    out[_FK_P + 1] = py + r10 * tx + r11 * ty + r12 * tz
+    out[_FK_P + 2] = pz + r20 * tx + r21 * ty + r22 * tz
 
 
 @_jit
-def forward_kinematics(
-    q: FloatArray, offsets: FloatArray, axes: FloatArray, tcp: FloatArray
-) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+def forward_kinematics(q: FloatArray, chain: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
     """TCP pose and joint frames: ``(p (3,), R (3, 3), joint_positions (7, 3), joint_axes_world (7, 3))``."""
-    position, rotation = np.empty(3), np.empty((3, 3))
-    joint_positions = np.empty((q.shape[0], 3))
-    joint_axes = np.empty((q.shape[0], 3))
-    _chain(q, offsets, axes, tcp, position, rotation, joint_positions, joint_axes)
-    return position, rotation, joint_positions, joint_axes
+    out = np.empty(FK_SIZE)
+    _chain(q, chain, out)
+    return (
+        out[_FK_P : _FK_P + 3].copy(),
+        out[_FK_R : _FK_R + 9].copy().reshape((3, 3)),
+        out[_FK_JP : _FK_JP + 21].copy().reshape((7, 3)),
+        out[_FK_JA : _FK_JA + 21].copy().reshape((7, 3)),
+    )
 
 
 @_jit
@@ -205,7 +200,7 @@ def _tcp_jacobian_into(p: FloatArray, joint_positions: FloatArray, joint_axes: F
 def _quat_from_matrix(m: FloatArray) -> FloatArray:
     """Unit quaternion (w, x, y, z), w >= 0, of a rotation matrix (3, 3)."""
     q = np.empty(4)
-    quat_into(m, q)
+    quat_into(m.copy().ravel(), q)
     return q
 
 
@@ -287,7 +282,7 @@ TASK_SIZE = 14
 # forward kinematics for the two configurations seen last: the exact check of the next pose is the next
 # step's kinematics and the env's bound measurement, so the common step evaluates the chain once.
 _CACHE_SLOTS = 2
-_SLOT_SIZE = 7 + 3 + 9 + 21 + 21  # q, p, R, joint positions, joint axes
+_SLOT_SIZE = 7 + FK_SIZE  # q, then _chain's output
 _LAYOUT = (
     ("cache", _CACHE_SLOTS * _SLOT_SIZE),
     ("cache_state", 3),  # slot 0 valid, slot 1 valid, slot used last
@@ -359,30 +354,28 @@ def cached_kinematics(q: FloatArray, chain: FloatArray, work: FloatArray) -> Flo
     slot = 1 - int(state[2])
     entry = cache[slot * _SLOT_SIZE : (slot + 1) * _SLOT_SIZE]
     entry[:7] = q
-    _chain(
-        q, chain[0:7], chain[7:14], chain[14], entry[7:10], entry[10:19].reshape((3, 3)),
-        entry[19:40].reshape((7, 3)), entry[40:61].reshape((7, 3)),
-    )  # fmt: skip
+    _chain(q, chain, entry[7:])
     state[slot], state[2] = 1.0, slot
     return entry
 
 
 @_jit
 def quat_into(m: FloatArray, q: FloatArray) -> None:
-    """:func:`_quat_from_matrix` without allocating: the same arithmetic, into ``q`` (4,)."""
-    trace = m[0, 0] + m[1, 1] + m[2, 2]
+    """Unit quaternion (w, x, y, z), w >= 0, of the rotation ``m`` (9,) row-major, into ``q`` (4,)."""
+    m00, m01, m02, m10, m11, m12, m20, m21, m22 = m[0], m[1], m[2], m[3], m[4], m[5], m[6], m[7], m[8]
+    trace = m00 + m11 + m22
     if trace > 0.0:
         r = np.sqrt(1.0 + trace) * 2.0
-        q[0], q[1], q[2], q[3] = 0.25 * r, (m[2, 1] - m[1, 2]) / r, (m[0, 2] - m[2, 0]) / r, (m[1, 0] - m[0, 1]) / r
-    elif m[0, 0] > m[1, 1] and m[0, 0] > m[2, 2]:
-        r = np.sqrt(1.0 + m[0, 0] - m[1, 1] - m[2, 2]) * 2.0
-        q[0], q[1], q[2], q[3] = (m[2, 1] - m[1, 2]) / r, 0.25 * r, (m[0, 1] + m[1, 0]) / r, (m[0, 2] + m[2, 0]) / r
-    elif m[1, 1] > m[2, 2]:
-        r = np.sqrt(1.0 + m[1, 1] - m[0, 0] - m[2, 2]) * 2.0
-        q[0], q[1], q[2], q[3] = (m[0, 2] - m[2, 0]) / r, (m[0, 1] + m[1, 0]) / r, 0.25 * r, (m[1, 2] + m[2, 1]) / r
+        q[0], q[1], q[2], q[3] = 0.25 * r, (m21 - m12) / r, (m02 - m20) / r, (m10 - m01) / r
+    elif m00 > m11 and m00 > m22:
+        r = np.sqrt(1.0 + m00 - m11 - m22) * 2.0
+        q[0], q[1], q[2], q[3] = (m21 - m12) / r, 0.25 * r, (m01 + m10) / r, (m02 + m20) / r
+    elif m11 > m22:
+        r = np.sqrt(1.0 + m11 - m00 - m22) * 2.0
+        q[0], q[1], q[2], q[3] = (m02 - m20) / r, (m01 + m10) / r, 0.25 * r, (m12 + m21) / r
     else:
-        r = np.sqrt(1.0 + m[2, 2] - m[0, 0] - m[1, 1]) * 2.0
-        q[0], q[1], q[2], q[3] = (m[1, 0] - m[0, 1]) / r, (m[0, 2] + m[2, 0]) / r, (m[1, 2] + m[2, 1]) / r, 0.25 * r
+        r = np.sqrt(1.0 + m22 - m00 - m11) * 2.0
+        q[0], q[1], q[2], q[3] = (m10 - m01) / r, (m02 + m20) / r, (m12 + m21) / r, 0.25 * r
     norm = np.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
     sign = -1.0 if q[0] / norm < 0.0 else 1.0
     for i in range(4):
@@ -395,7 +388,7 @@ def task_error_into(entry: FloatArray, t: float, task: FloatArray, frame_t: Floa
     ``work``; returns the path parameter ``s``."""
     s = progress(t, task[10])
     quat = work[_QUAT[0] : _QUAT[1]]
-    quat_into(entry[10:19].reshape((3, 3)), quat)
+    quat_into(entry[10:19], quat)
     world = work[_WORLD_ERROR[0] : _WORLD_ERROR[1]]
     for i in range(3):
         world[i] = task[i] + s * task[3 + i] - entry[7 + i]
@@ -573,42 +566,39 @@ def _factor(rows: FloatArray, m: int, work: FloatArray) -> tuple[float, float]:
 
 
 @_jit
-def _reflect(x: FloatArray, first: int, last: int, step: int, work: FloatArray) -> None:
-    """Apply the Householder reflections ``first, first + step, ..., last`` (inclusive) to ``x`` (7,)."""
-    v = work[_F_V[0] : _F_V[1]].reshape((6, 7))
-    k = first
-    while (step > 0 and k <= last) or (step < 0 and k >= last):
-        projection = 0.0
-        for i in range(k, 7):
-            projection += v[k, i] * x[i]
-        for i in range(k, 7):
-            x[i] -= 2.0 * projection * v[k, i]
-        k += step
+def _reflect_one(x: FloatArray, k: int, work: FloatArray) -> None:
+    """Apply Householder reflection ``k`` of the factorisation to ``x`` (7,) (flat indexing: no views)."""
+    base = _F_V[0] + 7 * k
+    projection = 0.0
+    for i in range(k, 7):
+        projection += work[base + i] * x[i]
+    for i in range(k, 7):
+        x[i] -= 2.0 * projection * work[base + i]
 
 
 @_jit
 def _project_out(x: FloatArray, count: int, work: FloatArray) -> None:
     """``x <- (I - Q_c Q_c^T) x`` for the first ``count`` reflections: the null space of those rows."""
-    if count == 0:
-        return
-    _reflect(x, 0, count - 1, 1, work)
+    for k in range(count):
+        _reflect_one(x, k, work)
     for i in range(count):
         x[i] = 0.0
-    _reflect(x, count - 1, 0, -1, work)
+    for k in range(count - 1, -1, -1):
+        _reflect_one(x, k, work)
 
 
 @_jit
 def _apply_pinv(y: FloatArray, constrained: IntArray, free: IntArray, out: FloatArray, work: FloatArray) -> None:
     """``out = J^+ y`` (7,) for ``y`` (6,) from the factorisation of the rows ordered [constrained, free]."""
-    inv_r = work[_F_INV_R[0] : _F_INV_R[1]].reshape((6, 6))
-    m = constrained.shape[0]
+    base, m = _F_INV_R[0], constrained.shape[0]
     for j in range(6):
         acc = 0.0
         for r in range(j + 1):
-            acc += inv_r[r, j] * y[constrained[r] if r < m else free[r - m]]
+            acc += work[base + 6 * r + j] * y[constrained[r] if r < m else free[r - m]]
         out[j] = acc
     out[6] = 0.0
-    _reflect(out, 5, 0, -1, work)
+    for k in range(5, -1, -1):
+        _reflect_one(out, k, work)
 
 
 @_jit
@@ -1027,12 +1017,14 @@ def _solve_ik_into(
 ) -> tuple[bool, float]:
     """Newton iteration ``q <- q + J^# e`` from ``seed`` into ``q`` (7,): ``(found, last error norm)``."""
     q[:] = seed
-    p, rotation, joint_positions, joint_axes = np.empty(3), np.empty((3, 3)), np.empty((7, 3)), np.empty((7, 3))
+    fk = np.empty(FK_SIZE)
+    p, rotation = fk[_FK_P : _FK_P + 3], fk[_FK_R : _FK_R + 9]
+    joint_positions, joint_axes = fk[_FK_JP : _FK_JP + 21].reshape((7, 3)), fk[_FK_JA : _FK_JA + 21].reshape((7, 3))
     jac, pinv, error, actual, step = np.empty((6, 7)), np.empty((7, 6)), np.empty(6), np.empty(4), np.empty(7)
     rows, no_rows = np.arange(6), np.empty(0, dtype=np.int64)
     norm = np.inf
     for _ in range(max_iterations):
-        _chain(q, chain[0:7], chain[7:14], chain[14], p, rotation, joint_positions, joint_axes)
+        _chain(q, chain, fk)
         for i in range(3):
             error[i] = position[i] - p[i]
         quat_into(rotation, actual)

@@ -93,7 +93,7 @@ def measure(
     s = fast.progress(t, task[10])
     values[_USAGE], values[_MARGIN], values[_S] = usage, margin, s
     values[_EE_POS : _EE_POS + 3] = entry[7:10]
-    fast.quat_into(entry[10:19].reshape((3, 3)), values[_EE_QUAT : _EE_QUAT + 4])
+    fast.quat_into(entry[10:19], values[_EE_QUAT : _EE_QUAT + 4])
     for i in range(3):
         values[_TARGET_POS + i] = task[i] + s * task[3 + i]
     values[_TARGET_QUAT : _TARGET_QUAT + 4] = task[6:10]

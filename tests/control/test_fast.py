@@ -34,7 +34,7 @@ def test_kinematics_match_pinocchio(tool_length):
     for _ in range(100):
         q = random_q(rng)
         kinematics.update(q)
-        p, rotation, joints, axes = fast.forward_kinematics(q, chain[:7], chain[7:14], chain[14])
+        p, rotation, joints, axes = fast.forward_kinematics(q, chain)
         np.testing.assert_allclose(p, kinematics.position(), atol=EQUIVALENCE, rtol=0)
         np.testing.assert_allclose(rotation, kinematics.rotation(), atol=EQUIVALENCE, rtol=0)
         np.testing.assert_allclose(fast.tcp_jacobian(p, joints, axes), kinematics.jacobian(), atol=EQUIVALENCE, rtol=0)
