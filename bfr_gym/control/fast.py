@@ -61,18 +61,6 @@ def _mm(a: FloatArray, b: FloatArray) -> FloatArray:
 
 
 @_jit
-def _mv(a: FloatArray, x: FloatArray) -> FloatArray:
-    n, k = a.shape
-    out = np.zeros(n)
-    for i in range(n):
-        acc = 0.0
-        for r in range(k):
-            acc += a[i, r] * x[r]
-        out[i] = acc
-    return out
-
-
-@_jit
 def _dot(x: FloatArray, y: FloatArray) -> float:
     acc = 0.0
     for i in range(x.shape[0]):
@@ -292,7 +280,7 @@ _LAYOUT = (
     ("error_hat", 6), ("saturated", 6), ("lowest", 6), ("highest", 6),
     ("null_projected", 7), ("task_velocity", 6), ("candidate", 7), ("q_next", 7), ("excess", 6),
     ("correction", 6), ("temp6", 6), ("temp7", 7), ("quat", 4), ("world_error", 6), ("measure_lo", 6),
-    ("measure_hi", 6), ("rows", 42), ("f_r", 42), ("f_v", 42), ("f_inv_r", 36), ("f_state", 1),
+    ("measure_hi", 6), ("rows", 42), ("f_r", 42), ("f_v", 42), ("f_inv_r", 36),
 )  # fmt: skip
 _OFFSETS = {}
 _offset = 0
@@ -325,7 +313,7 @@ _NULL, _TASK_V, _CANDIDATE, _Q_NEXT, _EXCESS = (
 )
 _CORRECTION, _TEMP6, _TEMP7, _QUAT = (_span(n) for n in ("correction", "temp6", "temp7", "quat"))
 _WORLD_ERROR, _MEASURE_LO, _MEASURE_HI = (_span(n) for n in ("world_error", "measure_lo", "measure_hi"))
-_ROWS, _F_R, _F_V, _F_INV_R, _F_STATE = (_span(n) for n in ("rows", "f_r", "f_v", "f_inv_r", "f_state"))
+_ROWS, _F_R, _F_V, _F_INV_R = (_span(n) for n in ("rows", "f_r", "f_v", "f_inv_r"))
 
 
 @_jit
