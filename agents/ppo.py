@@ -97,11 +97,11 @@ class PPOConfig:
     margin_reward: float | None = 25.0
     """Training only: weight of the per-step joint-margin reward (the env's RewardWeights.margin, default 1);
     None keeps the env's. Evaluations use the env's own reward."""
-    failure_reward: float | None = -40.0
-    """Training only: the reward of a failed episode (the env's RewardWeights.failure, default -10); None keeps
-    the env's. With margin_reward 25 the margin terms of an episode add up to about 20, as much as the env's
-    whole success/failure swing: a larger failure penalty keeps the margin from being bought with failures.
-    Evaluations use the env's own reward."""
+    failure_reward: float | None = None
+    """Training only: the reward of a failed episode (the env's RewardWeights.failure, -10); None keeps the
+    env's. With margin_reward 25 an episode's margin terms add up to about 20, as much as the whole
+    success/failure swing; -40 was tried to stop margin being bought with failures: it kept the baseline's
+    success but also its margin (agents/policies/README.md). Evaluations use the env's own reward."""
     cost_penalty: float = 0.0
     """Training only: subtracted from the reward for every step with info['cost'] > 0 (a deviation outside
     its bound, possible only when the task alone saturates a joint velocity)."""

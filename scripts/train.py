@@ -152,7 +152,7 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     parser.add_argument(
         "--eval-episodes",
         type=int,
-        default=100,
+        default=50,
         metavar="K",
         help="validation tasks per evaluation, fixed seeds; the first one is also recorded in 3-D; the best "
         "evaluation's policy is kept as best_model.zip "
