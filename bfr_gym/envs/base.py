@@ -240,7 +240,8 @@ class BoundedRedundancyEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         return result
 
     def _measure(self, cost: float, collision: bool) -> tuple[NDArray[np.float32], dict[str, Any]]:
-        """Observation and info at the current state: compiled when the controller is (same values)."""
+        """Observation and info at the current state: compiled when the controller is (equal to the reference
+        ``_info``/``_observation`` to round-off: tests/envs/test_fast_observation.py)."""
         assert self.controller is not None
         if self.controller.packed is None:
             info = self._info(cost, collision)
