@@ -405,19 +405,17 @@ def error_bounds_into(s: float, task: FloatArray, caps: FloatArray, e_lo: FloatA
 
 
 @_jit
-def _qr_pinv_into(jac: FloatArray, out: FloatArray, work: FloatArray) -> float:
-    """Moore-Penrose inverse of a full-row-rank (m, n) ``jac`` (m <= 6, n <= 13) into ``out`` (n, m), from a
-    thin QR of ``jac^T = Q R``: ``J^+ = Q R^-T``; as accurate as an SVD (error ~ cond(J) eps). Returns
-    ``1 / ||R^-1||_F``, a lower bound of the smallest singular value (0 when ``R`` is singular). Scalar
-    loops over scratch from ``work``: no allocation."""
-    m, n = jac.shape
-    a = work[_QR_A[0] : _QR_A[0] + n * m].reshape((n, m))
-    v = work[_QR_V[0] : _QR_V[0] + m * n].reshape((m, n))
-    inv_r = work[_QR_INV_R[0] : _QR_INV_R[0] + m * m].reshape((m, m))
-    q = work[_QR_Q[0] : _QR_Q[0] + n * m].reshape((n, m))
+def _householder_qr(
+    rows: FloatArray, lead: int, a: FloatArray, v: FloatArray, inv_r: FloatArray
+) -> tuple[float, float]:
+    """Householder QR of ``rows^T`` for (m, n) ``rows``, m <= n: ``R`` in the upper part of ``a`` (n, m), the
+    reflections in ``v`` (m, n, row k acting on entries k..n-1) and ``R^-1`` in ``inv_r`` (m, m). Returns
+    ``1 / ||R^-1||_F``, a lower bound of the smallest singular value, of ``rows`` and of its first ``lead``
+    rows (inf for none); ``(0, 0)`` when ``R`` is singular."""
+    m, n = rows.shape
     for i in range(n):
         for j in range(m):
-            a[i, j] = jac[j, i]
+            a[i, j] = rows[j, i]
     for k in range(m):
         for i in range(n):
             v[k, i] = 0.0
@@ -426,7 +424,7 @@ def _qr_pinv_into(jac: FloatArray, out: FloatArray, work: FloatArray) -> float:
             norm += a[i, k] * a[i, k]
         norm = np.sqrt(norm)
         if norm == 0.0:
-            continue
+            return 0.0, 0.0
         for i in range(k, n):
             v[k, i] = a[i, k]
         v[k, k] += norm if a[k, k] >= 0.0 else -norm
@@ -442,11 +440,10 @@ def _qr_pinv_into(jac: FloatArray, out: FloatArray, work: FloatArray) -> float:
                 projection += v[k, i] * a[i, j]
             for i in range(k, n):
                 a[i, j] -= 2.0 * projection * v[k, i]
-    frobenius = 0.0
+    frobenius, leading = 0.0, 0.0
     for i in range(m - 1, -1, -1):
         if a[i, i] == 0.0:
-            out[:, :] = 0.0
-            return 0.0
+            return 0.0, 0.0
         inv_r[i, i] = 1.0 / a[i, i]
         for j in range(i + 1, m):
             acc = 0.0
@@ -455,6 +452,26 @@ def _qr_pinv_into(jac: FloatArray, out: FloatArray, work: FloatArray) -> float:
             inv_r[i, j] = -acc / a[i, i]
         for j in range(i, m):
             frobenius += inv_r[i, j] * inv_r[i, j]
+            if j < lead:
+                leading += inv_r[i, j] * inv_r[i, j]
+    return 1.0 / float(np.sqrt(frobenius)), (np.inf if lead == 0 else 1.0 / float(np.sqrt(leading)))
+
+
+@_jit
+def _qr_pinv_into(jac: FloatArray, out: FloatArray, work: FloatArray) -> float:
+    """Moore-Penrose inverse of a full-row-rank (m, n) ``jac`` (m <= 6, n <= 13) into ``out`` (n, m), from a
+    thin QR of ``jac^T = Q R``: ``J^+ = Q R^-T``; as accurate as an SVD (error ~ cond(J) eps). Returns
+    ``1 / ||R^-1||_F``, a lower bound of the smallest singular value (0, and ``out`` zero, when ``R`` is
+    singular). Scalar loops over scratch from ``work``: no allocation."""
+    m, n = jac.shape
+    a = work[_QR_A[0] : _QR_A[0] + n * m].reshape((n, m))
+    v = work[_QR_V[0] : _QR_V[0] + m * n].reshape((m, n))
+    inv_r = work[_QR_INV_R[0] : _QR_INV_R[0] + m * m].reshape((m, m))
+    q = work[_QR_Q[0] : _QR_Q[0] + n * m].reshape((n, m))
+    bound = _householder_qr(jac, 0, a, v, inv_r)[0]
+    if bound == 0.0:
+        out[:, :] = 0.0
+        return 0.0
     for i in range(n):
         for j in range(m):
             q[i, j] = 1.0 if i == j else 0.0
@@ -471,7 +488,7 @@ def _qr_pinv_into(jac: FloatArray, out: FloatArray, work: FloatArray) -> float:
             for r in range(j, m):
                 acc += q[i, r] * inv_r[j, r]
             out[i, j] = acc
-    return 1.0 / float(np.sqrt(frobenius))
+    return bound
 
 
 @_jit
@@ -504,53 +521,12 @@ def _matvec(a: FloatArray, x: FloatArray, out: FloatArray) -> None:
 
 @_jit
 def _factor(rows: FloatArray, m: int, work: FloatArray) -> tuple[float, float]:
-    """Householder QR of ``rows^T`` (rows: (6, 7)) and ``R^-1`` into ``work``; returns lower bounds of the
-    smallest singular values of ``rows`` and of its first ``m`` rows (0 when singular)."""
+    """:func:`_householder_qr` of the step's reordered rows (6, 7) into ``work``'s factorisation buffers;
+    returns the singular-value bounds of ``rows`` and of its first ``m`` (constrained) rows."""
     a = work[_F_R[0] : _F_R[1]].reshape((7, 6))
     v = work[_F_V[0] : _F_V[1]].reshape((6, 7))
     inv_r = work[_F_INV_R[0] : _F_INV_R[1]].reshape((6, 6))
-    for i in range(7):
-        for j in range(6):
-            a[i, j] = rows[j, i]
-    for k in range(6):
-        for i in range(7):
-            v[k, i] = 0.0
-        norm = 0.0
-        for i in range(k, 7):
-            norm += a[i, k] * a[i, k]
-        norm = np.sqrt(norm)
-        if norm == 0.0:
-            return 0.0, 0.0
-        for i in range(k, 7):
-            v[k, i] = a[i, k]
-        v[k, k] += norm if a[k, k] >= 0.0 else -norm
-        length = 0.0
-        for i in range(k, 7):
-            length += v[k, i] * v[k, i]
-        length = np.sqrt(length)
-        for i in range(k, 7):
-            v[k, i] /= length
-        for j in range(k, 6):
-            projection = 0.0
-            for i in range(k, 7):
-                projection += v[k, i] * a[i, j]
-            for i in range(k, 7):
-                a[i, j] -= 2.0 * projection * v[k, i]
-    frobenius, leading = 0.0, 0.0
-    for i in range(5, -1, -1):
-        if a[i, i] == 0.0:
-            return 0.0, 0.0
-        inv_r[i, i] = 1.0 / a[i, i]
-        for j in range(i + 1, 6):
-            acc = 0.0
-            for r in range(i + 1, j + 1):
-                acc += a[i, r] * inv_r[r, j]
-            inv_r[i, j] = -acc / a[i, i]
-        for j in range(i, 6):
-            frobenius += inv_r[i, j] * inv_r[i, j]
-            if j < m:
-                leading += inv_r[i, j] * inv_r[i, j]
-    return 1.0 / float(np.sqrt(frobenius)), (np.inf if m == 0 else 1.0 / float(np.sqrt(leading)))
+    return _householder_qr(rows, m, a, v, inv_r)
 
 
 @_jit

@@ -58,9 +58,8 @@ def solve_ik(
     q = start.copy()
     lower, upper = kinematics.position_limits()
     if fast_path:  # the same iteration, compiled
-        offset = FLANGE_OFFSET + (kinematics.tool_length if kinematics.frame == "tcp" else 0.0)
         found, q, error_norm = fast.solve_ik(
-            fast.chain(offset), target_p, quat_from_matrix(target_r), start, lower, upper, tolerance, max_iterations
+            _chain(kinematics), target_p, quat_from_matrix(target_r), start, lower, upper, tolerance, max_iterations
         )
         if found:
             kinematics.update(q)
@@ -94,11 +93,15 @@ def solve_ik_batch(
     rows = np.atleast_2d(np.asarray(seeds, dtype=float))
     starts = finite_array("seeds", rows, (rows.shape[0], 7))
     lower, upper = kinematics.position_limits()
-    offset = FLANGE_OFFSET + (kinematics.tool_length if kinematics.frame == "tcp" else 0.0)
     found, solutions = fast.solve_ik_batch(
-        fast.chain(offset), target_p, quat_from_matrix(target_r), starts, lower, upper, tolerance, max_iterations
+        _chain(kinematics), target_p, quat_from_matrix(target_r), starts, lower, upper, tolerance, max_iterations
     )
     return [q if ok else None for ok, q in zip(found, solutions, strict=True)]
+
+
+def _chain(kinematics: Kinematics) -> FloatArray:
+    """The compiled kernels' chain for ``kinematics``' frame (flange or TCP)."""
+    return fast.chain(FLANGE_OFFSET + (kinematics.tool_length if kinematics.frame == "tcp" else 0.0))
 
 
 def _no_solution(seed: FloatArray, error_norm: float) -> NoReturn:
