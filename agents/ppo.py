@@ -104,7 +104,8 @@ class PPOConfig:
     success but also its margin (agents/policies/README.md). Evaluations use the env's own reward."""
     cost_penalty: float = 0.0
     """Training only: subtracted from the reward for every step with info['cost'] > 0 (a deviation outside
-    its bound, possible only when the task alone saturates a joint velocity)."""
+    its bound: on the kinematic plant the env stops before one (bound_stop), so this matters only for the
+    dynamic plant's servo lag)."""
 
     def __post_init__(self) -> None:
         if self.policy not in POLICY_CLASSES:

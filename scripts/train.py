@@ -16,7 +16,7 @@ Ctrl-C (or SIGTERM) saves ``checkpoints/ppo_<steps>_interrupted.zip``, ``model.z
 true) and a closed ``train.rrd``, then exits with status 130; ``--resume`` continues from any checkpoint.
 Every file is written under a temporary name and renamed into place.
 
-    .venv/bin/python scripts/train.py --out runs/ppo --n-envs 2    # 1M steps: about 25 min on 2 cores
+    .venv/bin/python scripts/train.py --out runs/ppo    # the defaults: 1M steps, 2 envs, 20-35 min on 2 cores
 """
 
 from __future__ import annotations
