@@ -274,7 +274,7 @@ _SLOT_SIZE = 7 + FK_SIZE  # q, then _chain's output
 _LAYOUT = (
     ("cache", _CACHE_SLOTS * _SLOT_SIZE),
     ("cache_state", 3),  # slot 0 valid, slot 1 valid, slot used last
-    ("error", 6), ("v_d", 6), ("jac", 42), ("jac_a", 42), ("pinv", 42), ("pinv_a", 42),
+    ("error", 6), ("v_d", 6), ("jac", 42), ("pinv", 42), ("pinv_a", 42),
     ("qr_a", 78), ("qr_v", 78), ("qr_inv_r", 36), ("qr_q", 78),  # up to (6, 13): [J, lambda I] when damped
     ("e_lo", 6), ("e_hi", 6), ("e_lo_next", 6), ("e_hi_next", 6), ("xbar", 6),
     ("error_hat", 6), ("saturated", 6), ("lowest", 6), ("highest", 6),
@@ -304,7 +304,7 @@ def _span(name: str) -> tuple[int, int]:
 
 # Compile-time constants for the views (numba freezes module-level tuples of ints).
 _CACHE, _CACHE_STATE = _span("cache"), _span("cache_state")
-_ERROR, _V_D, _JAC, _JAC_A, _PINV, _PINV_A = (_span(n) for n in ("error", "v_d", "jac", "jac_a", "pinv", "pinv_a"))
+_ERROR, _V_D, _JAC, _PINV, _PINV_A = (_span(n) for n in ("error", "v_d", "jac", "pinv", "pinv_a"))
 _QR_A, _QR_V, _QR_INV_R, _QR_Q = (_span(n) for n in ("qr_a", "qr_v", "qr_inv_r", "qr_q"))
 _E_LO, _E_HI, _E_LO_NEXT, _E_HI_NEXT, _XBAR = (_span(n) for n in ("e_lo", "e_hi", "e_lo_next", "e_hi_next", "xbar"))
 _ERROR_HAT, _SATURATED, _LOWEST, _HIGHEST = (_span(n) for n in ("error_hat", "saturated", "lowest", "highest"))
@@ -721,10 +721,8 @@ def _step(
     if bound_constrained >= SINGULAR_VALUE_THRESHOLD:
         _project_out(temp7, m, work)
     else:  # J_A near a singularity: the explicit damped pseudo-inverse, as the reference
-        jac_a = work[_JAC_A[0] : _JAC_A[0] + m * 7].reshape((m, 7))
+        jac_a = rows[:m]  # the constrained rows, still intact (_factor worked on a copy)
         pinv_a = work[_PINV_A[0] : _PINV_A[0] + 7 * m].reshape((7, m))
-        for r in range(m):
-            jac_a[r, :] = jac[constrained[r]]
         _damped_pinv_into(jac_a, pinv_a, work)
         _matvec(jac_a, qdot_n, temp6[:m])
         _matvec(pinv_a, temp6[:m], temp7)
@@ -758,6 +756,22 @@ def _step(
             _excess(q, qdot, t_next, chain, task, frame_t, free, work) <= CHECK_SLACK
         )
 
+    def largest(vary_pullback: bool) -> float:
+        """Largest self-motion scale (or, without self-motion, pull-back) in [0, 1], to 2^-10, whose command
+        is feasible (it is at 0); leaves that command in ``qdot_c``."""
+        low, high = 0.0, 1.0
+        for _ in range(SCALE_BISECTION_STEPS):
+            mid = 0.5 * (low + high)
+            scale_, pullback = (0.0, mid) if vary_pullback else (mid, 1.0)
+            _command(scale_, pullback, False, kp, free, qdot_c, work, implicit, constrained)
+            if feasible(qdot_c):
+                low = mid
+            else:
+                high = mid
+        scale_, pullback = (0.0, low) if vary_pullback else (low, 1.0)
+        _command(scale_, pullback, False, kp, free, qdot_c, work, implicit, constrained)
+        return low
+
     scale, task_limited = 1.0, False
     _command(1.0, 1.0, False, kp, free, qdot_c, work, implicit, constrained)
     if not feasible(qdot_c):
@@ -777,27 +791,10 @@ def _step(
                     qdot_c[i] = qdot_c[i] / worst
             elif feasible(qdot_c):
                 newton_pullback = -1.0
-                low, high = 0.0, 1.0
-                for _ in range(SCALE_BISECTION_STEPS):
-                    mid = 0.5 * (low + high)
-                    _command(0.0, mid, False, kp, free, qdot_c, work, implicit, constrained)
-                    if feasible(qdot_c):
-                        low = mid
-                    else:
-                        high = mid
-                _command(0.0, low, False, kp, free, qdot_c, work, implicit, constrained)
+                largest(True)
         elif feasible(qdot_c):
             newton_pullback = -1.0
-            low, high = 0.0, 1.0
-            for _ in range(SCALE_BISECTION_STEPS):
-                mid = 0.5 * (low + high)
-                _command(mid, 1.0, False, kp, free, qdot_c, work, implicit, constrained)
-                if feasible(qdot_c):
-                    low = mid
-                else:
-                    high = mid
-            scale = low
-            _command(low, 1.0, False, kp, free, qdot_c, work, implicit, constrained)
+            scale = largest(False)
         if newton_pullback >= 0.0:  # curvature: Newton-correct the linearised step-ahead clamp
             correction[:] = 0.0
             candidate = work[_Q_NEXT[0] : _Q_NEXT[1]]
