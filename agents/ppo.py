@@ -94,6 +94,10 @@ class PPOConfig:
     """'mlp': the network's output is the action mean; 'residual': it is added to the eq. (13) joint-limit
     avoidance computed from the observation (the output layer starts near 0, so training starts from the
     baseline)."""
+    prior_critical_fraction: float = 0.9
+    """'residual' only: ``a`` of the eq. (13) prior, the fraction of each joint's range beyond which it pushes
+    the joint back (the paper's and the baseline's: 0.9). With 0.85 the prior alone beats the baseline on
+    the validation tasks, but training from it lost success too (agents/policies/README.md)."""
     margin_reward: float | None = 25.0
     """Training only: weight of the per-step joint-margin reward (the env's RewardWeights.margin, default 1);
     None keeps the env's. Evaluations use the env's own reward."""
@@ -115,6 +119,8 @@ class PPOConfig:
         for name in ("n_steps", "batch_size", "n_epochs"):
             if int(getattr(self, name)) < 1:
                 raise ConfigurationError(f"{name} must be >= 1, got {getattr(self, name)!r}")
+        if not 0.0 < self.prior_critical_fraction < 1.0:
+            raise ConfigurationError(f"prior_critical_fraction must be in (0, 1), got {self.prior_critical_fraction!r}")
         if not 0.0 < self.gamma <= 1.0 or not 0.0 <= self.gae_lambda <= 1.0:
             raise ConfigurationError(
                 f"need 0 < gamma <= 1 and 0 <= gae_lambda <= 1, got {self.gamma} and {self.gae_lambda}"
@@ -249,6 +255,8 @@ def make_model(env: VecEnv, config: PPOConfig, seed: int, device: str = "auto", 
         "activation_fn": ACTIVATIONS[config.activation],
         "log_std_init": config.log_std_init,
     }
+    if config.policy == "residual":
+        policy_kwargs["critical_fraction"] = config.prior_critical_fraction
     model = PPO(
         POLICY_CLASSES[config.policy],
         env,

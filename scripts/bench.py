@@ -104,27 +104,40 @@ def reset_ms(env_id: str, budget_s: float) -> float:
     return result
 
 
-def env_steps_per_s(env_id: str, budget_s: float, seed: int = 0) -> float:
-    """Steps per second through ``gym.make`` with random actions, resets included."""
-    env = gym.make(env_id)
-    env.reset(seed=seed)
-    env.action_space.seed(seed)
-    samples: list[float] = []
-    end = time.perf_counter() + budget_s
-    for _ in range(50):  # warm-up
-        _, _, terminated, truncated, _ = env.step(env.action_space.sample())
-        if terminated or truncated:
-            env.reset()
-    while time.perf_counter() < end or len(samples) < 3:
-        start, steps = time.perf_counter(), 0
-        while steps < 200:
-            _, _, terminated, truncated, _ = env.step(env.action_space.sample())
-            steps += 1
-            if terminated or truncated:
-                env.reset()
-        samples.append(steps / (time.perf_counter() - start))
-    env.close()
-    return statistics.median(samples)
+class _RandomStepper:
+    """One env from ``gym.make``, stepped with random actions (resets included)."""
+
+    def __init__(self, env_id: str, seed: int = 0) -> None:
+        self.env = gym.make(env_id)
+        self.env.reset(seed=seed)
+        self.env.action_space.seed(seed)
+        self.rate(0.0)  # warm-up
+
+    def rate(self, seconds: float) -> float:
+        """Steps per second over batches of 50 steps filling ``seconds``: total steps over total time, so
+        that the resets (every 100 steps or so) count at their real frequency."""
+        env, steps, start = self.env, 0, time.perf_counter()
+        while steps == 0 or time.perf_counter() - start < seconds:
+            for _ in range(50):
+                _, _, terminated, truncated, _ = env.step(env.action_space.sample())
+                if terminated or truncated:
+                    env.reset()
+            steps += 50
+        return steps / (time.perf_counter() - start)
+
+
+def env_steps_per_s(env_ids: list[str], budget_s: float, rounds: int = 5) -> dict[str, float]:
+    """Steps per second through ``gym.make`` with random actions, resets included, for each of ``env_ids``:
+    the median over ``rounds`` rounds in which the ids take turns, so that a change of the machine's speed
+    during the run affects them alike (this machine is shared)."""
+    steppers = {env_id: _RandomStepper(env_id) for env_id in env_ids}
+    samples: dict[str, list[float]] = {env_id: [] for env_id in env_ids}
+    for _ in range(rounds):
+        for env_id, stepper in steppers.items():
+            samples[env_id].append(stepper.rate(budget_s / rounds / len(env_ids)))
+    for stepper in steppers.values():
+        stepper.env.close()
+    return {env_id: statistics.median(values) for env_id, values in samples.items()}
 
 
 def _make_random_line() -> gym.Env[Any, Any]:
@@ -154,26 +167,32 @@ def parallel_ceiling_2(budget_s: float) -> float:
     return two / one
 
 
-def vec_steps_per_s(workers: int, budget_s: float) -> float:
-    """Total steps per second of ``workers`` SubprocVecEnv processes on RandomLine-v0."""
+def vec_steps_per_s(budget_s: float, rounds: int = 5) -> tuple[float, float]:
+    """Total steps per second of 1 and of 2 SubprocVecEnv worker processes on RandomLine-v0 (random actions,
+    resets included): medians over ``rounds`` rounds in which the two take turns."""
     from stable_baselines3.common.vec_env import SubprocVecEnv
 
-    envs = SubprocVecEnv([_make_random_line for _ in range(workers)])
-    envs.seed(0)
-    envs.reset()
-    actions = np.zeros((workers, 7), dtype=np.float32)
     rng = np.random.default_rng(0)
-    for _ in range(20):
-        envs.step(actions)
-    samples: list[float] = []
-    end = time.perf_counter() + budget_s
-    while time.perf_counter() < end or len(samples) < 3:
-        start = time.perf_counter()
-        for _ in range(50):
-            envs.step(rng.uniform(-1, 1, size=(workers, 7)).astype(np.float32))
-        samples.append(50 * workers / (time.perf_counter() - start))
-    envs.close()
-    return statistics.median(samples)
+    vec_envs = [SubprocVecEnv([_make_random_line for _ in range(workers)]) for workers in (1, 2)]
+    samples: list[list[float]] = [[], []]
+    try:
+        for envs in vec_envs:
+            envs.seed(0)
+            envs.reset()
+            for _ in range(20):  # warm-up
+                envs.step(np.zeros((envs.num_envs, 7), dtype=np.float32))
+        for _ in range(rounds):
+            for envs, rates in zip(vec_envs, samples, strict=True):
+                steps, start = 0, time.perf_counter()
+                while steps == 0 or time.perf_counter() - start < budget_s / rounds / 2:
+                    for _ in range(50):
+                        envs.step(rng.uniform(-1, 1, size=(envs.num_envs, 7)).astype(np.float32))
+                    steps += 50 * envs.num_envs
+                rates.append(steps / (time.perf_counter() - start))
+    finally:
+        for envs in vec_envs:
+            envs.close()
+    return statistics.median(samples[0]), statistics.median(samples[1])
 
 
 def ppo_steps_per_s(budget_s: float) -> float:
@@ -212,18 +231,16 @@ def main(argv: list[str] | None = None) -> int:
     step_us, call_us, reference_us = controller_step_us(budget / 4)
     progress("kinematics floor")
     floor_us = kinematics_floor_us(budget / 4)
-    env_rates = {}
-    for env_id in bfr_gym.ENV_IDS:
-        progress(env_id)
-        env_rates[env_id] = env_steps_per_s(env_id, budget)
+    progress(f"{', '.join(bfr_gym.ENV_IDS)} and {PUSHER_ID}, in turns")
+    env_rates = env_steps_per_s([*bfr_gym.ENV_IDS, PUSHER_ID], (len(bfr_gym.ENV_IDS) + 1) * budget)
+    pusher = env_rates.pop(PUSHER_ID)
+    ratios = {env_id: rate / pusher for env_id, rate in env_rates.items()}
     resets = {}
     for env_id in bfr_gym.ENV_IDS:
         progress(f"{env_id} reset")
         resets[env_id] = reset_ms(env_id, budget / 4)
-    progress(PUSHER_ID)
-    pusher = env_steps_per_s(PUSHER_ID, budget)
     progress("1 and 2 worker processes")
-    one, two = vec_steps_per_s(1, budget), vec_steps_per_s(2, budget)
+    one, two = vec_steps_per_s(2 * budget)
     ceiling = parallel_ceiling_2(budget / 4)
     progress("PPO training")
     ppo = ppo_steps_per_s(2 * budget)
@@ -235,7 +252,7 @@ def main(argv: list[str] | None = None) -> int:
         "pusher_v5_steps_per_s": pusher,
         "vec_scaling_2": two / one,
         "ppo_steps_per_s": ppo,
-        "ratio_vs_pusher": {env_id: rate / pusher for env_id, rate in env_rates.items()},
+        "ratio_vs_pusher": ratios,
     }
     write_json(args.out / "summary.json", summary)
 
@@ -251,7 +268,7 @@ def main(argv: list[str] | None = None) -> int:
             (
                 f"env_steps_per_s {i}",
                 f"{r:.0f}",
-                f"ratio vs Pusher {r / pusher:.2f} (target >= 1.0); reset {resets[i]:.2f} ms",
+                f"ratio vs Pusher {ratios[i]:.2f} (target >= 1.0); reset {resets[i]:.2f} ms",
             )
             for i, r in env_rates.items()
         ],

@@ -16,20 +16,26 @@ and a constant task frame. Differences in *how*, not *what*:
 * no allocation inside a step: one scratch array per controller (:func:`workspace`), which also caches
   the forward kinematics of the last two configurations, so that the exact check of the next pose is
   also the next step's kinematics and the env's measurement;
-* small loops instead of BLAS (numba's matrix product would need SciPy, and these are 6 x 7).
+* small loops instead of BLAS (numba's matrix product would need SciPy, and these are 6 x 7);
+* the kernels Python calls hand borrowed arrays (:func:`borrowed`) to the rest, so that making views
+  counts no references.
 
 Measured on this 2-core machine (``scripts/bench.py``), per control step in the env's loop: 11.5 us
 with allocating array code, 6.7 us without allocations and with the cache, 4.0 us with one
-factorisation (all three while other jobs loaded both cores; see the README for unloaded figures).
+factorisation (all three while other jobs loaded both cores); then, one bench run each on a quiet
+machine, 6.3 us before borrowing and 3.3 us with it.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Any, TypeVar, cast
+from typing import Any, Protocol, TypeVar, cast
 
 import numba
 import numpy as np
+from llvmlite import ir
+from numba.core import types
+from numba.extending import intrinsic
 from numpy.typing import NDArray
 
 from bfr_gym.control.linalg import MAX_DAMPING, SINGULAR_VALUE_THRESHOLD
@@ -39,11 +45,62 @@ from bfr_gym.robot.lwr4 import LWR4_JOINTS
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 _Function = TypeVar("_Function", bound=Callable[..., Any])
+_Array = TypeVar("_Array", bound=NDArray[Any])
 
 
 def _jit(function: _Function) -> _Function:
     """Compile with numba (cached on disk next to this file); keeps the signature for type checkers."""
     return cast(_Function, numba.njit(cache=True, error_model="numpy")(function))
+
+
+class _Borrow(Protocol):
+    def __call__(self, array: _Array) -> _Array: ...
+
+
+def _borrowed_typing(typingctx: Any, array: Any) -> Any:
+    """``borrowed(array)``: ``array`` without its memory owner, for use while the caller holds the original.
+
+    Each view numba makes of an owned array (a slice, a row, a reshape) increments and later decrements the
+    owner's reference count with atomic instructions; the control step makes about a hundred views of its
+    scratch array, and those atomics took a third of its time (perf, on this machine). Views of a borrowed
+    array carry no owner, so they count nothing.
+
+    Rules: only entry points (the kernels Python calls) borrow, once, into new names, and pass the borrowed
+    arrays down; only inputs and scratch are borrowed, never an output the caller reads back (a slice
+    assignment into a borrowed output argument of ``_step`` was lost in testing); none is ever returned.
+    """
+    if not isinstance(array, types.Array):
+        return None
+
+    def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
+        result = context.make_array(array)(context, builder, value=args[0])  # a copy of the array's struct
+        result.meminfo = ir.Constant(result.meminfo.type, None)
+        result.parent = ir.Constant(result.parent.type, None)
+        return result._getvalue()
+
+    return array(array), codegen
+
+
+borrowed = cast(_Borrow, intrinsic(_borrowed_typing))
+
+
+@_jit
+def _borrow_packed(
+    chain: FloatArray,
+    limits: FloatArray,
+    gains: FloatArray,
+    task: FloatArray,
+    frame_t: FloatArray,
+    caps: FloatArray,
+    free: IntArray,
+    constrained: IntArray,
+    work: FloatArray,
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, IntArray, IntArray, FloatArray]:
+    """:func:`borrowed` of each array of a controller's ``packed`` tuple, in its order."""
+    return (
+        borrowed(chain), borrowed(limits), borrowed(gains), borrowed(task), borrowed(frame_t),
+        borrowed(caps), borrowed(free), borrowed(constrained), borrowed(work),
+    )  # fmt: skip
 
 
 @_jit
@@ -833,9 +890,8 @@ def compute(
     self_motion_scale, task_velocity_limited, predicted_violation, at_limit)`` (``at_limit``: (7,) flags).
     ``work``: from :func:`workspace`."""
     qdot_c, error = np.empty(7), np.empty(6)
-    s, scale, task_limited, predicted = _step(
-        q, t, qdot_n, chain, limits, gains, task, frame_t, caps, free, constrained, work, qdot_c, error
-    )
+    packed = _borrow_packed(chain, limits, gains, task, frame_t, caps, free, constrained, work)
+    s, scale, task_limited, predicted = _step(borrowed(q), t, borrowed(qdot_n), *packed, qdot_c, error)
     at_limit = np.empty(7, dtype=np.bool_)
     for i in range(7):
         q_next = q[i] + task[13] * qdot_c[i]
@@ -885,7 +941,8 @@ def deviation_into(
     upper: FloatArray,
 ) -> FloatArray:
     """The reference's ``deviation`` into ``deviation``, ``lower``, ``upper`` (6,); returns the cached
-    kinematics entry of ``q`` (see :func:`cached_kinematics`)."""
+    kinematics entry of ``q`` (see :func:`cached_kinematics`): for compiled callers, which pass borrowed
+    inputs (:func:`borrowed`)."""
     entry = cached_kinematics(q, chain, work)
     s = task_error_into(entry, t, task, frame_t, work)
     e_lo, e_hi = work[_MEASURE_LO[0] : _MEASURE_LO[1]], work[_MEASURE_HI[0] : _MEASURE_HI[1]]
@@ -911,7 +968,10 @@ def deviation(
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
     """Same as the reference's ``deviation``: ``(deviation, lower, upper)``, (6,) each."""
     result, lower, upper = np.empty(6), np.empty(6), np.empty(6)
-    deviation_into(q, t, chain, task, frame_t, caps, free, work, result, lower, upper)
+    deviation_into(
+        borrowed(q), t, borrowed(chain), borrowed(task), borrowed(frame_t), borrowed(caps), borrowed(free),
+        borrowed(work), result, lower, upper,
+    )  # fmt: skip
     return result, lower, upper
 
 
@@ -944,10 +1004,11 @@ def advance_kinematic(
     q = q.copy()
     qdot, qdot_c, error = np.empty(7), np.zeros(7), np.empty(6)
     exceeded, limited, scale_sum = False, False, 0.0
+    packed = _borrow_packed(chain, limits, gains, task, frame_t, caps, free, constrained, work)
+    chain_b, _, _, task_b, frame_t_b, caps_b, free_b, _, work_b = packed
+    q_b, qdot_n_b = borrowed(q), borrowed(qdot_n)  # q: this function's own copy, returned at the end
     for k in range(first_step, first_step + steps):
-        _, scale, task_limited, predicted = _step(
-            q, k * dt, qdot_n, chain, limits, gains, task, frame_t, caps, free, constrained, work, qdot, error
-        )
+        _, scale, task_limited, predicted = _step(q_b, k * dt, qdot_n_b, *packed, qdot, error)
         scale_sum += scale
         limited |= task_limited
         for i in range(7):
@@ -959,7 +1020,7 @@ def advance_kinematic(
         for i in range(7):
             q[i] = q[i] + dt * qdot[i]
         qdot_c[:] = qdot
-        exceeded |= _outside(q, (k + 1) * dt, chain, task, frame_t, caps, free, tolerance, work)
+        exceeded |= _outside(q_b, (k + 1) * dt, chain_b, task_b, frame_t_b, caps_b, free_b, tolerance, work_b)
     return q, qdot_c, steps, 0, exceeded, False, scale_sum, limited
 
 
@@ -978,26 +1039,29 @@ def _solve_ik_into(
 ) -> tuple[bool, float]:
     """Newton iteration ``q <- q + J^# e`` from ``seed`` into ``q`` (7,): ``(found, last error norm)``."""
     q[:] = seed
-    fk = np.empty(FK_SIZE)
+    scratch, chain_b, position_b, quat_b = borrowed(work), borrowed(chain), borrowed(position), borrowed(quat)
+    fk = scratch[_CACHE[0] : _CACHE[0] + FK_SIZE]  # the kinematics cache is not used here
     p, rotation = fk[_FK_P : _FK_P + 3], fk[_FK_R : _FK_R + 9]
     joint_positions, joint_axes = fk[_FK_JP : _FK_JP + 21].reshape((7, 3)), fk[_FK_JA : _FK_JA + 21].reshape((7, 3))
-    jac, pinv, error, actual, step = np.empty((6, 7)), np.empty((7, 6)), np.empty(6), np.empty(4), np.empty(7)
+    jac, pinv = scratch[_JAC[0] : _JAC[1]].reshape((6, 7)), scratch[_PINV[0] : _PINV[1]].reshape((7, 6))
+    error = scratch[_ERROR[0] : _ERROR[1]]
+    actual, step = scratch[_QUAT[0] : _QUAT[1]], scratch[_TEMP7[0] : _TEMP7[1]]
     rows, no_rows = np.arange(6), np.empty(0, dtype=np.int64)
     norm = np.inf
     for _ in range(max_iterations):
-        _chain(q, chain, fk)
+        _chain(q, chain_b, fk)
         for i in range(3):
-            error[i] = position[i] - p[i]
+            error[i] = position_b[i] - p[i]
         quat_into(rotation, actual)
-        _rotation_error_into(quat, actual, error[3:])
+        _rotation_error_into(quat_b, actual, error[3:])
         norm = np.sqrt(_dot(error, error))
         if norm < tolerance:
             return bool(np.all(q > lower) and np.all(q < upper)), norm
         _tcp_jacobian_into(p, joint_positions, joint_axes, jac)
-        if _factor(jac, 6, work)[0] >= SINGULAR_VALUE_THRESHOLD:
-            _apply_pinv(error, rows, no_rows, step, work)
+        if _factor(jac, 6, scratch)[0] >= SINGULAR_VALUE_THRESHOLD:
+            _apply_pinv(error, rows, no_rows, step, scratch)
         else:
-            _damped_pinv_into(jac, pinv, work)
+            _damped_pinv_into(jac, pinv, scratch)
             _matvec(pinv, error, step)
         for i in range(7):
             q[i] = q[i] + step[i]

@@ -233,10 +233,10 @@ class BoundedRedundancyEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             raise InputError(f"action must be a numeric array of shape (7,), got {action!r}") from exc
         if values.shape != (7,):
             raise InputError(f"action must have shape (7,), got shape {values.shape}")
-        if not math.isfinite(values.sum()):  # one reduction on the hot path; the details only on error
+        if not math.isfinite(np.add.reduce(values)):  # one reduction on the hot path; the details only on error
             bad = np.flatnonzero(~np.isfinite(values))
             raise InputError(f"action must be finite; entries {bad.tolist()} are {values[bad].tolist()}")
-        result: FloatArray = values.clip(-1.0, 1.0)
+        result: FloatArray = np.minimum(np.maximum(values, -1.0), 1.0)  # = clip for finite values, without its wrapper
         return result
 
     def _measure(self, cost: float, collision: bool) -> tuple[NDArray[np.float32], dict[str, Any]]:

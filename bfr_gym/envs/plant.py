@@ -147,8 +147,9 @@ class KinematicPlant:
         if packed is None:
             result = advance_stepwise(self, controller, qdot_n, first_step, steps, tolerance, False)
         else:
+            # The kernel works on a copy of qpos (no need to make one here).
             q, qdot_c, done, joint, exceeded, bound_stop, scale_sum, limited = fast.advance_kinematic(
-                np.array(self.data.qpos), first_step, qdot_n, steps, tolerance, *packed
+                self.data.qpos, first_step, qdot_n, steps, tolerance, *packed
             )
             self.data.qpos[:] = q
             self.data.qvel[:] = qdot_c
@@ -158,7 +159,7 @@ class KinematicPlant:
             self.data.qvel[:] = 0.0  # the motion is aborted: the arm stands still
         mujoco.mj_kinematics(self.model, self.data)
         mujoco.mj_collision(self.model, self.data)
-        return result._replace(collision=self.data.ncon > 0)
+        return result._replace(collision=True) if self.data.ncon > 0 else result
 
 
 class DynamicPlant:

@@ -43,6 +43,8 @@ def test_config_is_frozen_and_overrides_are_checked():
         config.with_overrides({"gama": 0.9})
     with pytest.raises(ConfigurationError, match="activation"):
         config.with_overrides({"activation": "sigmoid"})
+    with pytest.raises(ConfigurationError, match=r"prior_critical_fraction must be in \(0, 1\)"):
+        config.with_overrides({"prior_critical_fraction": 1.0})
 
 
 def test_model_follows_the_config():
@@ -105,7 +107,8 @@ def test_episode_metrics_follow_their_definitions():
     env.close()
 
 
-def test_residual_policy_starts_from_the_baseline_and_survives_saving(tmp_path):
+@pytest.mark.parametrize("fraction", [0.9, 0.85])
+def test_residual_policy_starts_from_the_baseline_and_survives_saving(tmp_path, fraction):
     import torch
 
     venv = DummyVecEnv(
@@ -113,14 +116,15 @@ def test_residual_policy_starts_from_the_baseline_and_survives_saving(tmp_path):
     )
     weights = venv.envs[0].unwrapped.reward_weights
     assert (weights.margin, weights.failure, weights.success) == (3.0, -30.0, 10.0)
-    model = make_model(venv, PPOConfig(policy="residual", n_steps=16, batch_size=16), seed=0, device="cpu")
+    config = PPOConfig(policy="residual", n_steps=16, batch_size=16, prior_critical_fraction=fraction)
+    model = make_model(venv, config, seed=0, device="cpu")
     with torch.no_grad():
         for parameter in model.policy.action_net.parameters():
             parameter.zero_()
     env = gym.make("bfr_gym/RandomLine-v0")
-    baseline = JointLimitAvoidancePolicy.for_env(env)
+    baseline = JointLimitAvoidancePolicy.for_env(env, critical_fraction=fraction)
     rng = np.random.default_rng(0)
-    observations = rng.uniform(-1.0, 1.0, size=(256, 62)).astype(np.float32)  # many joints beyond 0.9
+    observations = rng.uniform(-1.0, 1.0, size=(256, 62)).astype(np.float32)  # many joints beyond a
     expected, _ = baseline.predict(observations)
     assert np.abs(expected).max() > 0.5
     actions, _ = model.predict(observations, deterministic=True)
@@ -128,7 +132,7 @@ def test_residual_policy_starts_from_the_baseline_and_survives_saving(tmp_path):
     model.save(tmp_path / "residual.zip")
     loaded = PPO.load(tmp_path / "residual.zip", device="cpu")
     np.testing.assert_allclose(loaded.predict(observations, deterministic=True)[0], expected, atol=1e-5)
-    assert config_of(loaded) == PPOConfig(policy="residual", n_steps=16, batch_size=16)
+    assert config_of(loaded) == config
     venv.close()
     env.close()
 

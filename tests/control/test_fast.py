@@ -180,3 +180,30 @@ def test_kinematics_cache_never_serves_a_stale_pose():
             strict=True,
         ):
             np.testing.assert_array_equal(a, b)
+
+
+def test_kernels_borrow_inputs_without_changing_their_ownership():
+    """The kernels work on borrowed (owner-less) views of their inputs: Python's references to the inputs are
+    untouched, and what they return is fresh memory that outlives the inputs."""
+    import gc
+    import sys
+
+    rng = np.random.default_rng(12)
+    compiled, _, q0, _ = controller_pair(rng, ["y", "rz"], shrink=True)
+    arrays = list(compiled.packed)
+    qdot_n = rng.normal(size=7)
+    counts: list[int] = []
+    for _ in range(6):  # an unbalanced reference count would drift with every call
+        q, qdot_c, *_ = fast.advance_kinematic(q0, 0, qdot_n, 20, 1e-5, *arrays)
+        command = fast.compute(q0, 0.1, qdot_n, *arrays)
+        counts.append(sum(sys.getrefcount(a) for a in arrays))
+    assert len(set(counts[1:])) == 1
+    for output in (q, qdot_c, *(c for c in command if isinstance(c, np.ndarray))):
+        assert not any(np.shares_memory(output, a) for a in (q0, qdot_n, *arrays))
+    expected = [np.array(c) for c in command]
+    work = arrays[-1]
+    del arrays, compiled
+    gc.collect()
+    work[:] = np.nan  # whatever the scratch array holds now, the returned arrays keep their values
+    for a, b in zip(command, expected, strict=True):
+        np.testing.assert_array_equal(a, b)
