@@ -22,8 +22,8 @@ and a constant task frame. Differences in *how*, not *what*:
 
 Measured on this 2-core machine (``scripts/bench.py``), per control step in the env's loop: 11.5 us
 with allocating array code, 6.7 us without allocations and with the cache, 4.0 us with one
-factorisation (all three while other jobs loaded both cores); then, one bench run each on a quiet
-machine, 6.3 us before borrowing and 3.3 us with it.
+factorisation (all three while other jobs loaded both cores); then 6.3 us before borrowing and 3.5 us
+with it (medians of 3 and 5 bench runs, about 1.7 and 1.2 times the kinematics floor).
 """
 
 from __future__ import annotations
