@@ -13,12 +13,13 @@ entries in [-1, 1] scaled to the joint velocity limits). Measured on this 2-core
 * ``log_std_init = -2`` (std 0.14): the null-space velocity is ``action * qdot_max``; Gaussian noise of
   std 1 (SB3's default) or even 0.37 drives joints into their limits and fails many tasks the zero policy
   solves (30 tasks: zero policy 80 %, noise std 0.14: 80 %, std 0.37: 63 %).
-* ``margin_reward = 25`` (training only): with the env's weight 1 the joint-margin reward (0.04 * margin
-  per step, about 0.6 per episode) is lost in the +-10 of the outcome; a hand-made centring term added to
-  eq. 13 shows the head-room (validation margin 0.149 -> 0.173 at the same success rate).
-* ``n_steps = 4096`` per env, ``batch_size = 512``, ``learning_rate = 2e-4``: rollouts of 8192 steps (about
-  80 episodes) average out the outcome noise; with 2048-step rollouts and 3e-4 the policy drifted and
-  validation success fell below the baseline's.
+* ``prior_critical_fraction = 0.85``, ``margin_reward = None`` (the env's reward as it is),
+  ``learning_rate = 1e-4``: the shipped run. Larger margin rewards (5 to 25) raised the joint margin but
+  lowered the success rate below the baseline's in every run; the env's weight 1 with the prior pushing
+  from 85 % of each joint's range (eq. 13 with ``a = 0.85``) gave the best validation result of all runs.
+* ``n_steps = 4096`` per env, ``batch_size = 512``: rollouts of 8192 steps (about 80 episodes) average out
+  the outcome noise; with 2048-step rollouts and 3e-4 the policy drifted and validation success fell below
+  the baseline's.
 * ``gamma = 0.99``: a horizon of about 100 steps (4 s), long enough to see a joint limit coming.
 * A small tanh MLP (64, 64) for actor and critic: the inputs are already normalised, no VecNormalize is
   needed, so a saved ``.zip`` is the whole policy.
@@ -62,7 +63,7 @@ class PolicyMismatchError(ConfigurationError):
 class PPOConfig:
     """Hyper-parameters of PPO and of its policy network (each field's docstring is its ``--help`` text)."""
 
-    learning_rate: float = 2e-4
+    learning_rate: float = 1e-4
     """Adam step size (constant)."""
     n_steps: int = 4096
     """Steps collected per env between updates (the rollout is ``n_steps * n_envs`` long)."""
@@ -94,11 +95,11 @@ class PPOConfig:
     """'mlp': the network's output is the action mean; 'residual': it is added to the eq. (13) joint-limit
     avoidance computed from the observation (the output layer starts near 0, so training starts from the
     baseline)."""
-    prior_critical_fraction: float = 0.9
+    prior_critical_fraction: float = 0.85
     """'residual' only: ``a`` of the eq. (13) prior, the fraction of each joint's range beyond which it pushes
-    the joint back (the paper's and the baseline's: 0.9). With 0.85 the prior alone beats the baseline on
-    the validation tasks, but training from it lost success too (agents/policies/README.md)."""
-    margin_reward: float | None = 25.0
+    the joint back (the paper's and the baseline's: 0.9; 0.85 gave the best validation results, as a
+    prior and after training: agents/policies/README.md)."""
+    margin_reward: float | None = None
     """Training only: weight of the per-step joint-margin reward (the env's RewardWeights.margin, default 1);
     None keeps the env's. Evaluations use the env's own reward."""
     failure_reward: float | None = None

@@ -16,7 +16,7 @@ Ctrl-C (or SIGTERM) saves ``checkpoints/ppo_<steps>_interrupted.zip``, ``model.z
 true) and a closed ``train.rrd``, then exits with status 130; ``--resume`` continues from any checkpoint.
 Every file is written under a temporary name and renamed into place.
 
-    .venv/bin/python scripts/train.py --out runs/ppo    # the defaults: 1M steps, 2 envs, 20-35 min on 2 cores
+    .venv/bin/python scripts/train.py --out runs/ppo    # the defaults: 400k steps, 2 envs, about 8 min on 2 cores
 """
 
 from __future__ import annotations
@@ -112,7 +112,7 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     parser.add_argument(
         "--timesteps",
         type=int,
-        default=1_000_000,
+        default=400_000,
         metavar="N",
         help="total environment steps (all envs together) to train to; with --resume the count continues from the "
         "checkpoint's, so training stops at N in all (SB3 rounds up to whole rollouts) (default: %(default)s)",
@@ -144,7 +144,7 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     parser.add_argument(
         "--eval-every",
         type=int,
-        default=50_000,
+        default=100_000,
         metavar="N",
         help="evaluate the deterministic policy on the validation tasks after every N steps; 0: only at the end "
         "(default: %(default)s)",
@@ -152,7 +152,7 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     parser.add_argument(
         "--eval-episodes",
         type=int,
-        default=50,
+        default=300,
         metavar="K",
         help="validation tasks per evaluation, fixed seeds; the first one is also recorded in 3-D; the best "
         "evaluation's policy is kept as best_model.zip "
