@@ -7,8 +7,8 @@ and -10 on failure plus small per-step shaping, observations of 62 entries in [-
 entries in [-1, 1] scaled to the joint velocity limits). Measured on this 2-core machine, see
 ``agents/policies/README.md`` for the runs:
 
-* ``policy = "residual"``: the action mean is ``network(obs) + eq. 13 (obs)``, so training starts from the
-  baseline instead of from the zero policy. A plain MLP policy (``"mlp"``, log std -1.5) did not improve
+* ``policy = "residual"``: the action mean is ``network(obs) + eq. 13 (obs)``, so training starts from a
+  hand-coded policy instead of from the zero policy. A plain MLP policy (``"mlp"``, log std -1.5) did not improve
   on the zero policy in 170k steps; its validation success fell from 0.80 to 0.65.
 * ``log_std_init = -2`` (std 0.14): the null-space velocity is ``action * qdot_max``; Gaussian noise of
   std 1 (SB3's default) or even 0.37 drives joints into their limits and fails many tasks the zero policy
@@ -93,8 +93,8 @@ class PPOConfig:
     """Initial log standard deviation of the Gaussian actions (-2: std 0.14)."""
     policy: str = "residual"
     """'mlp': the network's output is the action mean; 'residual': it is added to the eq. (13) joint-limit
-    avoidance computed from the observation (the output layer starts near 0, so training starts from the
-    baseline)."""
+    avoidance computed from the observation (the output layer starts near 0, so training starts from that
+    prior)."""
     prior_critical_fraction: float = 0.85
     """'residual' only: ``a`` of the eq. (13) prior, the fraction of each joint's range beyond which it pushes
     the joint back (the paper's and the baseline's: 0.9; 0.85 gave the best validation results, as a

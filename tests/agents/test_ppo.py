@@ -108,7 +108,7 @@ def test_episode_metrics_follow_their_definitions():
 
 
 @pytest.mark.parametrize("fraction", [0.9, 0.85])
-def test_residual_policy_starts_from_the_baseline_and_survives_saving(tmp_path, fraction):
+def test_residual_policy_starts_from_its_eq13_prior_and_survives_saving(tmp_path, fraction):
     import torch
 
     venv = DummyVecEnv(
