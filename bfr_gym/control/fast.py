@@ -33,7 +33,6 @@ from typing import Any, Protocol, TypeVar, cast
 
 import numba
 import numpy as np
-from llvmlite import ir
 from numba.core import types
 from numba.extending import intrinsic
 from numpy.typing import NDArray
@@ -74,8 +73,8 @@ def _borrowed_typing(typingctx: Any, array: Any) -> Any:
 
     def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
         result = context.make_array(array)(context, builder, value=args[0])  # a copy of the array's struct
-        result.meminfo = ir.Constant(result.meminfo.type, None)
-        result.parent = ir.Constant(result.parent.type, None)
+        result.meminfo = result.meminfo.type(None)  # an LLVM type called with None is its null constant
+        result.parent = result.parent.type(None)
         return result._getvalue()
 
     return array(array), codegen
