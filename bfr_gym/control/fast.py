@@ -17,8 +17,7 @@ and a constant task frame. Differences in *how*, not *what*:
   the forward kinematics of the last two configurations, so that the exact check of the next pose is
   also the next step's kinematics and the env's measurement;
 * small loops instead of BLAS (numba's matrix product would need SciPy, and these are 6 x 7);
-* the kernels Python calls hand borrowed arrays (:func:`borrowed`) to the rest, so that making views
-  counts no references.
+* the kernels work on borrowed arrays (:func:`borrowed`), so that making views counts no references.
 
 Measured on this 2-core machine (``scripts/bench.py``), per control step in the env's loop: 11.5 us
 with allocating array code, 6.7 us without allocations and with the cache, 4.0 us with one
@@ -64,9 +63,9 @@ def _borrowed_typing(typingctx: Any, array: Any) -> Any:
     scratch array, and those atomics took a third of its time (perf, on this machine). Views of a borrowed
     array carry no owner, so they count nothing.
 
-    Rules: only entry points (the kernels Python calls) borrow, once, into new names, and pass the borrowed
-    arrays down; only inputs and scratch are borrowed, never an output the caller reads back (a slice
-    assignment into a borrowed output argument of ``_step`` was lost in testing); none is ever returned.
+    Rules: a kernel borrows its inputs once, into new names, and passes the borrowed arrays down; only
+    inputs and scratch are borrowed, never an output the caller reads back (a slice assignment into a
+    borrowed output argument of ``_step`` was lost in testing); none is ever returned to Python.
     """
     if not isinstance(array, types.Array):
         return None
@@ -940,17 +939,19 @@ def deviation_into(
     upper: FloatArray,
 ) -> FloatArray:
     """The reference's ``deviation`` into ``deviation``, ``lower``, ``upper`` (6,); returns the cached
-    kinematics entry of ``q`` (see :func:`cached_kinematics`): for compiled callers, which pass borrowed
-    inputs (:func:`borrowed`)."""
-    entry = cached_kinematics(q, chain, work)
-    s = task_error_into(entry, t, task, frame_t, work)
-    e_lo, e_hi = work[_MEASURE_LO[0] : _MEASURE_LO[1]], work[_MEASURE_HI[0] : _MEASURE_HI[1]]
-    error_bounds_into(s, task, caps, e_lo, e_hi)
+    kinematics entry of ``q`` (see :func:`cached_kinematics`), a borrowed view of ``work``: for compiled
+    callers only."""
+    q_b, chain_b, task_b, frame_t_b = borrowed(q), borrowed(chain), borrowed(task), borrowed(frame_t)
+    caps_b, free_b, scratch = borrowed(caps), borrowed(free), borrowed(work)
+    entry = cached_kinematics(q_b, chain_b, scratch)
+    s = task_error_into(entry, t, task_b, frame_t_b, scratch)
+    e_lo, e_hi = scratch[_MEASURE_LO[0] : _MEASURE_LO[1]], scratch[_MEASURE_HI[0] : _MEASURE_HI[1]]
+    error_bounds_into(s, task_b, caps_b, e_lo, e_hi)
     lower[:], upper[:] = 0.0, 0.0
     for i in range(6):
-        deviation[i] = -work[_ERROR[0] + i]
-    for j in range(free.shape[0]):
-        lower[free[j]], upper[free[j]] = -e_hi[j], -e_lo[j]
+        deviation[i] = -scratch[_ERROR[0] + i]
+    for j in range(free_b.shape[0]):
+        lower[free_b[j]], upper[free_b[j]] = -e_hi[j], -e_lo[j]
     return entry
 
 
@@ -967,10 +968,7 @@ def deviation(
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
     """Same as the reference's ``deviation``: ``(deviation, lower, upper)``, (6,) each."""
     result, lower, upper = np.empty(6), np.empty(6), np.empty(6)
-    deviation_into(
-        borrowed(q), t, borrowed(chain), borrowed(task), borrowed(frame_t), borrowed(caps), borrowed(free),
-        borrowed(work), result, lower, upper,
-    )  # fmt: skip
+    deviation_into(q, t, chain, task, frame_t, caps, free, work, result, lower, upper)
     return result, lower, upper
 
 

@@ -70,10 +70,7 @@ def measure(
     [rad, rad/s] and time ``t`` [s]; ``limits`` (3, 7): velocity, lower and upper position limits."""
     values = np.zeros(MEASUREMENT_SIZE)
     deviation, lower, upper = values[_DEV : _DEV + 6], values[_LOW : _LOW + 6], values[_UP : _UP + 6]
-    entry = fast.deviation_into(
-        fast.borrowed(q), t, fast.borrowed(chain), fast.borrowed(task), fast.borrowed(frame_t),
-        fast.borrowed(caps), fast.borrowed(free), fast.borrowed(work), deviation, lower, upper,
-    )  # fmt: skip
+    entry = fast.deviation_into(q, t, chain, task, frame_t, caps, free, work, deviation, lower, upper)
     is_free = np.zeros(6, dtype=np.bool_)
     for j in range(free.shape[0]):
         is_free[free[j]] = True
