@@ -87,10 +87,10 @@ class Episode:
 def _end_reason(info: dict[str, Any], terminated: bool) -> str:
     if info.get("is_success"):
         return "success"
-    if info.get("joint_limit_reached") is not None:
+    if info.get("joint_limit_reached", -1) >= 0:
         return f"q{info['joint_limit_reached']} at its limit"
     if info.get("bound_stop"):
-        return "stopped at a bound"
+        return "stopped at a bound or the tracking tolerance"
     if info.get("collision"):
         return "collision"
     return "goal missed" if terminated else "time limit"

@@ -19,9 +19,12 @@ from bfr_gym.errors import ConfigurationError, InputError
 from bfr_gym.paths import LinePath, PathTiming
 from bfr_gym.robot import lwr4
 from bfr_gym.robot.kinematics import Kinematics
-from bfr_gym.validation import finite_array
+from bfr_gym.validation import finite_array, real_array
 
 FloatArray = NDArray[np.float64]
+#: Largest deviation a non-free axis may have (x, y, z [m], rx, ry, rz [rad]) before the exact check of the
+#: next pose scales ``qdot_n`` back, as it does at a free axis's bound.
+DEFAULT_TRACKING_TOLERANCE = 1e-3
 #: chain, limits, gains, task, frame_t, caps, free, constrained, workspace: see :mod:`bfr_gym.control.fast`.
 _Packed = tuple[
     FloatArray,
@@ -80,7 +83,12 @@ class BoundedRedundancyController:
     keeps it there. That proviso holds when the bounds move inwards slower than the joint velocity
     limits allow the tool to follow and the robot is away from singularities; where it fails,
     ``ControlStep.predicted_violation`` reports by how much. Tested tolerance: 1e-5 [m, rad].
-    Non-free directions track as eq. (6) does (``K_p`` pulls the error to zero).
+    Non-free directions track as eq. (6) does (``K_p`` pulls the error to zero), and the same exact check
+    keeps each of their deviations within ``tracking_tolerance``: self-motion that would push one out is
+    scaled back. The rotation deviation is eq. (7)'s rotation vector in the task frame, so a non-free
+    rotation axis is held in those coordinates even when two others are free and deviate by tenths of a
+    radian (composing two rotations drags the third component along; the check slows the self-motion
+    wherever K_p's pull-back could not keep that within the tolerance).
 
     Args:
         kinematics: Robot kinematics at the tool-centre point.
@@ -92,6 +100,7 @@ class BoundedRedundancyController:
         implementation: ``"auto"`` uses the compiled twin in :mod:`bfr_gym.control.fast` for tasks it
             supports (line paths, constant or goal-shrinking bounds, constant task frame) and this
             module's reference code otherwise; ``"reference"`` always uses the reference.
+        tracking_tolerance: Largest deviation of a non-free axis [m, rad], scalar or (6,), > 0; default 1e-3.
     """
 
     def __init__(
@@ -103,6 +112,7 @@ class BoundedRedundancyController:
         self_motion_limit: float | ArrayLike = 1.0,
         dt: float = 0.001,
         implementation: str = "auto",
+        tracking_tolerance: float | ArrayLike = DEFAULT_TRACKING_TOLERANCE,
     ) -> None:
         if not (isinstance(dt, (int, float)) and np.isfinite(dt) and dt > 0.0):
             raise ConfigurationError(f"dt must be a positive number of seconds, got {dt!r}")
@@ -110,12 +120,9 @@ class BoundedRedundancyController:
         self.timing = timing
         self.region = region
         self.dt = float(dt)
-        self.kp = _per_axis("kp", kp)
-        self.self_motion_limit = _per_axis("self_motion_limit", self_motion_limit)
-        if np.any(self.kp <= 0.0) or np.any(self.kp * self.dt >= 1.0):
-            raise ConfigurationError(f"kp must be > 0 and kp * dt < 1 (dt = {dt}); got {self.kp.tolist()}")
-        if np.any(self.self_motion_limit <= 0.0):
-            raise ConfigurationError(f"self_motion_limit must be > 0, got {self.self_motion_limit.tolist()}")
+        self.kp, self.self_motion_limit, self.tracking_tolerance = controller_gains(
+            kp, self_motion_limit, tracking_tolerance, self.dt
+        )
         self.lower_limits, self.upper_limits = kinematics.position_limits()
         self.velocity_limits = kinematics.velocity_limits()
         self._free = region.indices
@@ -147,7 +154,7 @@ class BoundedRedundancyController:
             return None
         tcp = lwr4.FLANGE_OFFSET + (self.kinematics.tool_length if self.kinematics.frame == "tcp" else 0.0)
         limits = np.vstack([self.velocity_limits, self.lower_limits, self.upper_limits])
-        gains = np.vstack([self.kp, self.self_motion_limit])
+        gains = np.vstack([self.kp, self.self_motion_limit, self.tracking_tolerance])
         task = np.concatenate(
             [path.start, path.end - path.start, path.quat, [self.timing.duration, gain, shrink, self.dt]]
         )
@@ -229,7 +236,8 @@ class BoundedRedundancyController:
         error_hat = error.copy()
         error_hat[free] = eq.dead_zone(error[free], lower_edge, upper_edge)  # eq. (8)
 
-        constrained = jacobian[self._constrained]
+        constrained_axes = self._constrained
+        constrained = jacobian[constrained_axes]
         self_motion = eq.free_self_motion(jacobian, constrained, damped_pseudo_inverse(constrained), qdot_n)  # (9)
         saturated = np.zeros(6)
         saturated[free] = eq.saturate(self_motion[free], xbar, -xbar)  # eq. (11)
@@ -247,17 +255,20 @@ class BoundedRedundancyController:
                 task[free] += correction
             return eq.joint_velocity(jacobian_pinv, jacobian, task, scale * qdot_n)  # eq. (5)
 
-        def excess(qdot: FloatArray) -> FloatArray:
-            """Signed amount by which the exact next error leaves its bounds, (k,) [m, rad]."""
+        def excess(qdot: FloatArray) -> tuple[FloatArray, float]:
+            """Signed amount by which the exact next error leaves its bounds, (k,) [m, rad], and the largest
+            of its magnitudes and of the amounts by which non-free axes leave their tracking tolerance."""
             position, rotation = kin.pose_at(q_ + dt * qdot)
-            next_error = self._task_error(position, rotation, t_next)[1][free]
-            return next_error - np.clip(next_error, e_lo_next, e_hi_next)
+            next_error = self._task_error(position, rotation, t_next)[1]
+            free_excess = next_error[free] - np.clip(next_error[free], e_lo_next, e_hi_next)
+            tracking = np.abs(next_error[constrained_axes]) - self.tracking_tolerance[constrained_axes]
+            return free_excess, max(float(np.abs(free_excess).max(initial=0.0)), float(tracking.max(initial=0.0)))
 
         def within_speed(qdot: FloatArray) -> bool:
             return bool(np.all(np.abs(qdot) <= self.velocity_limits))
 
         def feasible(qdot: FloatArray) -> bool:
-            return within_speed(qdot) and float(np.abs(excess(qdot)).max(initial=0.0)) <= CHECK_SLACK
+            return within_speed(qdot) and excess(qdot)[1] <= CHECK_SLACK
 
         def largest(fits: Callable[[float], bool]) -> float:
             """Largest value in [0, 1], to 2^-10, for which ``fits`` holds (it holds at 0)."""
@@ -274,7 +285,7 @@ class BoundedRedundancyController:
             """The linearised step-ahead clamp missed by the kinematics' curvature: Newton-correct it."""
             correction = np.zeros(free.size)
             for _ in range(NEWTON_CORRECTIONS):
-                correction += excess(qdot) / dt
+                correction += excess(qdot)[0] / dt
                 candidate = command(0.0, pullback, correction)
                 if not within_speed(candidate):
                     break
@@ -303,7 +314,7 @@ class BoundedRedundancyController:
                 qdot_c = command(scale)
             else:
                 qdot_c = newton_corrected(qdot_c, 1.0)
-        predicted = 0.0 if scale == 1.0 else float(np.abs(excess(qdot_c)).max(initial=0.0))
+        predicted = 0.0 if scale == 1.0 else excess(qdot_c)[1]
 
         q_next = q_ + dt * qdot_c
         at_limit = (q_next >= self.upper_limits) | (q_next <= self.lower_limits)
@@ -322,12 +333,43 @@ class BoundedRedundancyController:
         )
 
 
+def controller_gains(
+    kp: float | ArrayLike, self_motion_limit: float | ArrayLike, tracking_tolerance: float | ArrayLike, dt: float
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """``K_p`` [1/s], the saturation ``xbar`` [m/s, rad/s] and the tracking tolerance [m, rad], each a scalar
+    or (6,), as validated (6,) arrays for control period ``dt`` [s].
+
+    Raises:
+        ConfigurationError: unless each is real, finite and > 0, with ``kp * dt < 1``.
+    """
+    kp_, xbar, tolerance = (
+        _per_axis(name, value)
+        for name, value in (
+            ("kp", kp),
+            ("self_motion_limit", self_motion_limit),
+            ("tracking_tolerance", tracking_tolerance),
+        )
+    )
+    if np.any(kp_ <= 0.0) or np.any(kp_ * dt >= 1.0):
+        raise ConfigurationError(f"kp must be > 0 and kp * dt < 1 (dt = {dt} s) [1/s]; got {kp_.tolist()}")
+    if np.any(xbar <= 0.0):
+        raise ConfigurationError(f"self_motion_limit must be > 0 [m/s, rad/s], got {xbar.tolist()}")
+    if np.any(tolerance <= 0.0):
+        raise ConfigurationError(f"tracking_tolerance must be > 0 [m, rad], got {tolerance.tolist()}")
+    return kp_, xbar, tolerance
+
+
 def _per_axis(name: str, value: float | ArrayLike) -> FloatArray:
     """A gain given as a scalar or one value per task axis, as a finite (6,) array."""
-    array = np.asarray(value, dtype=float)
+    try:
+        array = real_array(name, value, np.shape(value))
+    except InputError as exc:
+        raise ConfigurationError(str(exc)) from exc
+    except ValueError as exc:  # numpy refuses a ragged sequence
+        raise ConfigurationError(f"{name} must be a scalar or have shape (6,), got {value!r}") from exc
     if array.shape not in ((), (6,)):
         raise ConfigurationError(f"{name} must be a scalar or have shape (6,) (x, y, z, rx, ry, rz), got {array.shape}")
-    return finite_array(name, np.broadcast_to(array, (6,)), (6,))
+    return np.array(np.broadcast_to(array, (6,)))
 
 
 def _indices(flags: NDArray[np.bool_]) -> tuple[int, ...]:

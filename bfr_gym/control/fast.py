@@ -314,7 +314,7 @@ def chain(tcp_offset: float) -> FloatArray:
 # Layout of the packed arrays (built once per controller by ``BoundedRedundancyController``):
 #   chain (15, 3): rows 0-6 joint offsets, 7-13 joint axes, 14 the TCP offset in the last body [m].
 #   limits (3, 7): velocity limits [rad/s], lower and upper position limits [rad].
-#   gains (2, 6): K_p [1/s], saturation limit xbar [m/s, rad/s].
+#   gains (3, 6): K_p [1/s], saturation limit xbar [m/s, rad/s], tracking tolerance of the non-free axes [m, rad].
 #   task (14,): start (3) [m], delta = end - start (3) [m], Q_d (4), duration [s], bound gain, shrink flag, dt [s].
 #   frame_t (3, 3): task frame transposed (task from world).
 #   caps (2, k): lower and upper deviation caps of the free axes [m, rad].
@@ -671,10 +671,13 @@ def _excess(
     task: FloatArray,
     frame_t: FloatArray,
     free: IntArray,
+    constrained: IntArray,
+    tracking_tolerance: FloatArray,
     work: FloatArray,
 ) -> float:
-    """Signed amount by which the exact next error leaves its bounds into ``excess`` (k,); returns its
-    largest magnitude. Overwrites ``error`` in ``work``."""
+    """Signed amount by which the exact next error leaves its bounds into ``excess`` (k,); returns the
+    largest magnitude of that and of the amount by which a non-free axis leaves its tracking tolerance
+    (6,) [m, rad]. Overwrites ``error`` in ``work``."""
     dt = task[13]
     candidate = work[_CANDIDATE[0] : _CANDIDATE[1]]
     for i in range(7):
@@ -687,6 +690,9 @@ def _excess(
         nxt = error[free[j]]
         excess[j] = nxt - min(max(nxt, e_lo_next[j]), e_hi_next[j])
         largest = max(largest, abs(excess[j]))
+    for j in range(constrained.shape[0]):
+        a = constrained[j]
+        largest = max(largest, abs(error[a]) - tracking_tolerance[a])
     return largest
 
 
@@ -808,7 +814,7 @@ def _step(
 
     def feasible(qdot: FloatArray) -> bool:
         return _within_speed(qdot, velocity_limits) and (
-            _excess(q, qdot, t_next, chain, task, frame_t, free, work) <= CHECK_SLACK
+            _excess(q, qdot, t_next, chain, task, frame_t, free, constrained, gains[2], work) <= CHECK_SLACK
         )
 
     def largest(vary_pullback: bool) -> float:
@@ -854,7 +860,7 @@ def _step(
             correction[:] = 0.0
             candidate = work[_Q_NEXT[0] : _Q_NEXT[1]]
             for _ in range(NEWTON_CORRECTIONS):
-                _excess(q, qdot_c, t_next, chain, task, frame_t, free, work)
+                _excess(q, qdot_c, t_next, chain, task, frame_t, free, constrained, gains[2], work)
                 for j in range(k):
                     correction[j] = correction[j] + excess[j] / dt
                 _command(0.0, newton_pullback, True, kp, free, candidate, work, implicit, constrained)
@@ -865,7 +871,7 @@ def _step(
                     break
     predicted = 0.0
     if scale != 1.0:
-        predicted = _excess(q, qdot_c, t_next, chain, task, frame_t, free, work)
+        predicted = _excess(q, qdot_c, t_next, chain, task, frame_t, free, constrained, gains[2], work)
     return s, scale, task_limited, predicted
 
 
@@ -910,16 +916,23 @@ def _outside(
     frame_t: FloatArray,
     caps: FloatArray,
     free: IntArray,
+    constrained: IntArray,
+    tracking_tolerance: FloatArray,
     tolerance: float,
     work: FloatArray,
 ) -> bool:
-    """Whether a free-direction deviation at ``(q, t)`` lies outside its bounds by more than ``tolerance``."""
+    """Whether a free-direction deviation at ``(q, t)`` lies outside its bounds, or a non-free one outside
+    its ``tracking_tolerance`` (6,), by more than ``tolerance`` [m, rad]."""
     s = task_error_into(cached_kinematics(q, chain, work), t, task, frame_t, work)
     e_lo, e_hi = work[_MEASURE_LO[0] : _MEASURE_LO[1]], work[_MEASURE_HI[0] : _MEASURE_HI[1]]
     error_bounds_into(s, task, caps, e_lo, e_hi)
     for j in range(free.shape[0]):
         deviation = -work[_ERROR[0] + free[j]]
         if deviation > -e_lo[j] + tolerance or deviation < -e_hi[j] - tolerance:
+            return True
+    for j in range(constrained.shape[0]):
+        a = constrained[j]
+        if abs(work[_ERROR[0] + a]) > tracking_tolerance[a] + tolerance:
             return True
     return False
 
@@ -992,17 +1005,17 @@ def advance_kinematic(
     """Up to ``steps`` control periods from control step ``first_step`` (time ``first_step * dt``) on the
     kinematic plant with ``qdot_n`` held.
 
-    Returns ``(q, last qdot_c, steps done, 1-based joint at its limit or 0, bound exceeded by more than
-    tolerance, stopped because the next step would leave the bounds by more than tolerance, sum of
-    self-motion scales, task velocity limited)``; stops before a step that would take a joint to its limit
-    or a deviation out of its bounds, as the reference env loop does.
+    Returns ``(q, last qdot_c, steps done, 1-based joint at its limit or 0, bound or tracking tolerance
+    exceeded by more than tolerance, stopped because the next step would leave them by more than tolerance,
+    sum of self-motion scales, task velocity limited)``; stops before a step that would take a joint to its
+    limit or a deviation out of its bounds or tracking tolerance, as the reference env loop does.
     """
     dt = task[13]
     q = q.copy()
     qdot, qdot_c, error = np.empty(7), np.zeros(7), np.empty(6)
     exceeded, limited, scale_sum = False, False, 0.0
     packed = _borrow_packed(chain, limits, gains, task, frame_t, caps, free, constrained, work)
-    chain_b, _, _, task_b, frame_t_b, caps_b, free_b, _, work_b = packed
+    chain_b, _, gains_b, task_b, frame_t_b, caps_b, free_b, constrained_b, work_b = packed
     q_b, qdot_n_b = borrowed(q), borrowed(qdot_n)  # q: this function's own copy, returned at the end
     for k in range(first_step, first_step + steps):
         _, scale, task_limited, predicted = _step(q_b, k * dt, qdot_n_b, *packed, qdot, error)
@@ -1017,7 +1030,9 @@ def advance_kinematic(
         for i in range(7):
             q[i] = q[i] + dt * qdot[i]
         qdot_c[:] = qdot
-        exceeded |= _outside(q_b, (k + 1) * dt, chain_b, task_b, frame_t_b, caps_b, free_b, tolerance, work_b)
+        exceeded |= _outside(
+            q_b, (k + 1) * dt, chain_b, task_b, frame_t_b, caps_b, free_b, constrained_b, gains_b[2], tolerance, work_b
+        )
     return q, qdot_c, steps, 0, exceeded, False, scale_sum, limited
 
 

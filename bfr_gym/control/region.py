@@ -100,6 +100,26 @@ def _rotation(value: ArrayLike) -> FloatArray:
     return rotation
 
 
+@dataclass(frozen=True)
+class _ConstantFrame:
+    """The same task frame at every ``s`` (a class, not a lambda, so that regions and envs pickle)."""
+
+    rotation: FloatArray
+
+    def __call__(self, s: float) -> FloatArray:
+        return self.rotation
+
+
+@dataclass(frozen=True)
+class _CheckedFrame:
+    """A user's frame function whose every value is checked to be a rotation."""
+
+    frame: Callable[[float], ArrayLike]
+
+    def __call__(self, s: float) -> FloatArray:
+        return _rotation(self.frame(s))
+
+
 class FreeRegion:
     """The region ``A(s)``: free axes, their bounds, and the task frame they are expressed in.
 
@@ -132,12 +152,10 @@ class FreeRegion:
         #: The task frame when it does not depend on ``s``, else None.
         self.constant_frame: FloatArray | None = None
         if callable(frame):
-            user_frame = frame
-            self._frame: Callable[[float], FloatArray] = lambda s: _rotation(user_frame(s))
+            self._frame: Callable[[float], FloatArray] = _CheckedFrame(frame)
         else:
-            constant = np.eye(3) if frame is None else _rotation(frame)
-            self.constant_frame = constant
-            self._frame = lambda s: constant
+            self.constant_frame = np.eye(3) if frame is None else _rotation(frame)
+            self._frame = _ConstantFrame(self.constant_frame)
         for s in np.linspace(0.0, 1.0, 11):
             self.bounds(float(s), 0.0)
             self.frame(float(s))

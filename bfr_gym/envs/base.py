@@ -7,29 +7,26 @@ inside its bounds whatever the action, so exploration is safe for the path const
 
 from __future__ import annotations
 
-import itertools
 import math
-import os
+from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any, cast
-
-if "MUJOCO_GL" not in os.environ and not os.environ.get("DISPLAY"):
-    os.environ["MUJOCO_GL"] = "egl"  # headless rendering; must precede the first `import mujoco`
+from typing import Any, NamedTuple, cast
 
 import gymnasium as gym
 import mujoco
 import numpy as np
 from gymnasium import spaces
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
-from bfr_gym.control.controller import BoundedRedundancyController
-from bfr_gym.envs import fast_observation, observation
+from bfr_gym.control.controller import DEFAULT_TRACKING_TOLERANCE, BoundedRedundancyController, controller_gains
+from bfr_gym.envs import fast_observation, observation, overlay, rendering
 from bfr_gym.envs.plant import PLANT_NAMES, make_plant
 from bfr_gym.envs.task import Task
 from bfr_gym.errors import ConfigurationError, InputError
 from bfr_gym.robot.kinematics import Kinematics
 from bfr_gym.robot.lwr4 import DEFAULT_TOOL_LENGTH
-from bfr_gym.robot.mjcf import TIMESTEP, lwr4_mjcf
+from bfr_gym.robot.mjcf import MAX_TOOL_LENGTH, TIMESTEP, lwr4_mjcf
+from bfr_gym.validation import real_array, real_number
 
 FloatArray = NDArray[np.float64]
 
@@ -54,37 +51,72 @@ class RewardWeights:
     deviation: float = 0.1
     action: float = 0.05
 
+    def __post_init__(self) -> None:
+        for name in self.__dataclass_fields__:  # floats, so that every reward term has one type
+            value = real_number(f"reward_weights.{name}", getattr(self, name), low=-math.inf, low_inclusive=True)
+            object.__setattr__(self, name, value)
+
+    @classmethod
+    def of(cls, value: RewardWeights | Mapping[str, float] | None) -> RewardWeights:
+        """``value`` as weights: None gives the defaults; a mapping may set any of the fields by name."""
+        if value is None:
+            return cls()
+        if isinstance(value, cls):
+            return value
+        fields = tuple(cls.__dataclass_fields__)
+        if not isinstance(value, Mapping) or not set(value) <= set(fields):
+            raise ConfigurationError(
+                f"reward_weights must be RewardWeights or a mapping of {fields} to numbers, got {value!r}"
+            )
+        return cls(**value)
+
+
+class EnvSnapshot(NamedTuple):
+    """An episode's state (:meth:`BoundedRedundancyEnv.snapshot`); the controller keeps none between steps."""
+
+    task: Task
+    plant_state: FloatArray
+    control_step: int
+    trace_length: int
+    needs_reset: bool
+
 
 class BoundedRedundancyEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     """Base class: subclasses provide :meth:`_make_task`. See :class:`LineTrackingEnv` for the docs."""
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 25}  # noqa: RUF012 (Gymnasium's convention)
+    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 25}  # noqa: RUF012 (Gymnasium's convention)
 
     def __init__(
         self,
         *,
         tool_length: float = DEFAULT_TOOL_LENGTH,
-        kp: float = 100.0,
-        self_motion_limit: float = 1.0,
-        null_space_speed: float | None = None,
+        kp: float | ArrayLike = 100.0,
+        self_motion_limit: float | ArrayLike = 1.0,
+        tracking_tolerance: float | ArrayLike = DEFAULT_TRACKING_TOLERANCE,
+        null_space_speed: float | ArrayLike | None = None,
         plant: str = "kinematic",
         control_rate: float = 500.0,
         action_rate: float = 25.0,
-        reward_weights: RewardWeights | None = None,
+        reward_weights: RewardWeights | Mapping[str, float] | None = None,
         render_mode: str | None = None,
         render_size: tuple[int, int] = (480, 640),
         controller_implementation: str = "auto",
     ) -> None:
-        if plant not in PLANT_NAMES:
+        # Every kwarg is checked here, so that a bad one fails at gymnasium.make, not at reset or step.
+        if not isinstance(plant, str) or plant not in PLANT_NAMES:
             raise ConfigurationError(f"unknown plant {plant!r}; accepted are {PLANT_NAMES}")
-        if render_mode not in (None, *self.metadata["render_modes"]):
+        rendering.check_render_mode(render_mode, self.metadata["render_modes"])
+        if controller_implementation not in ("auto", "reference"):
             raise ConfigurationError(
-                f"unknown render_mode {render_mode!r}; accepted are None or {self.metadata['render_modes']}"
+                f"controller_implementation must be 'auto' or 'reference', got {controller_implementation!r}"
             )
-        if not (np.isfinite(control_rate) and control_rate >= 500.0):
-            raise ConfigurationError(f"control_rate must be >= 500 Hz, got {control_rate!r}")
-        substeps = control_rate / action_rate if action_rate > 0 else 0.0
-        if not (np.isfinite(substeps) and substeps >= 1 and abs(substeps - round(substeps)) < 1e-9):
+        tool_length = real_number(
+            "tool_length", tool_length, low=0.0, low_inclusive=True, high=MAX_TOOL_LENGTH, unit="m"
+        )
+        control_rate = real_number("control_rate", control_rate, low=500.0, low_inclusive=True, high=1e5, unit="Hz")
+        action_rate = real_number("action_rate", action_rate, low=0.0, high=control_rate, unit="Hz")
+        substeps = control_rate / action_rate
+        if abs(substeps - round(substeps)) >= 1e-9:
             raise ConfigurationError(
                 f"action_rate must divide control_rate ({control_rate} Hz) into a whole number of steps, "
                 f"got {action_rate!r}"
@@ -94,32 +126,33 @@ class BoundedRedundancyEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             raise ConfigurationError(f"the dynamic plant needs control_rate dividing {1 / TIMESTEP:.0f} Hz")
         self.control_steps_per_action = round(substeps)
         self.agent_dt = self.control_dt * self.control_steps_per_action
-        self.kp, self.self_motion_limit = kp, self_motion_limit
+        self.kp, self.self_motion_limit, self.tracking_tolerance = controller_gains(
+            kp, self_motion_limit, tracking_tolerance, self.control_dt
+        )
         self.controller_implementation = controller_implementation
-        self.reward_weights = reward_weights or RewardWeights()
+        self.reward_weights = RewardWeights.of(reward_weights)
         self.render_mode = render_mode
-        self._render_size = render_size
-        self.metadata = {**self.metadata, "render_fps": round(action_rate)}
+        self._render_size = rendering.check_render_size(render_size)
+        # The instance lists only the modes that work here: Gymnasium's checker makes each one it lists.
+        self.metadata = {**self.metadata, "render_modes": rendering.render_modes(), "render_fps": round(action_rate)}
 
         self.kinematics = Kinematics(tool_length)
         self.model = mujoco.MjModel.from_xml_string(lwr4_mjcf(tool_length))
         self.data = mujoco.MjData(self.model)
-        self.plant = make_plant(plant, self.model, self.data)
         self.lower_limits, self.upper_limits = self.kinematics.position_limits()
         self.velocity_limits = self.kinematics.velocity_limits()
-        speed = self.velocity_limits if null_space_speed is None else np.broadcast_to(null_space_speed, (7,))
-        if not np.all(np.isfinite(speed)) or np.any(np.asarray(speed) <= 0.0):
-            raise ConfigurationError(f"null_space_speed must be > 0 [rad/s], got {null_space_speed!r}")
+        self.plant = make_plant(plant, self.model, self.data, self.velocity_limits)
         #: ``qdot_n = action * null_space_speed`` [rad/s], (7,).
-        self.null_space_speed = np.array(speed, dtype=float)
+        self.null_space_speed = self.velocity_limits if null_space_speed is None else _speeds(null_space_speed)
 
         self.action_space = cast(spaces.Space[NDArray[np.float32]], spaces.Box(-1.0, 1.0, (7,), np.float32))
         self.observation_space = cast(spaces.Space[NDArray[np.float32]], observation.observation_space())
         self._site = self.model.site("tcp").id
-        self._renderer: mujoco.Renderer | None = None
+        self._renderer: rendering.View | None = None  # opened by the first render()
         self.task: Task | None = None
         self.controller: BoundedRedundancyController | None = None
         self._control_step = 0
+        self._needs_reset = True
 
     @property
     def _time(self) -> float:
@@ -141,6 +174,10 @@ class BoundedRedundancyEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[NDArray[np.float32], dict[str, Any]]:
+        if options is not None and (not isinstance(options, dict) or options):
+            raise InputError(
+                f"reset() takes no options (the task comes from the env's kwargs and the seed), got {options!r}"
+            )
         super().reset(seed=seed)
         self.task = self._make_task()
         self.controller = BoundedRedundancyController(
@@ -151,16 +188,25 @@ class BoundedRedundancyEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             self_motion_limit=self.self_motion_limit,
             dt=self.control_dt,
             implementation=self.controller_implementation,
+            tracking_tolerance=self.tracking_tolerance,
         )
         self.plant.reset(self.task.q0)
         self._duration = self.task.timing.duration
         self._control_step = 0
+        self._needs_reset = False
         self._trace: list[FloatArray] = [np.array(self.data.site_xpos[self._site])]
-        return self._measure(cost=0.0, collision=False)
+        obs, info = self._measure(cost=0.0, collision=False)
+        # The same keys, types and shapes as every step's info (vector envs stack them).
+        info.update(joint_limit_reached=-1, bound_stop=False, self_motion_scale=1.0, task_velocity_limited=False)
+        info["is_success"] = False
+        info.update(dict.fromkeys(self._get_rew(info, np.zeros(7), succeeded=False, failed=False), 0.0))
+        if self.render_mode == "human":  # Gymnasium's human mode redraws by itself after every reset and step
+            self.render()
+        return obs, info
 
     def step(self, action: NDArray[np.float32]) -> tuple[NDArray[np.float32], float, bool, bool, dict[str, Any]]:
-        if self.controller is None or self.task is None:
-            raise gym.error.ResetNeeded("call reset() before step()")
+        if self._needs_reset or self.controller is None:
+            raise gym.error.ResetNeeded("call reset() before step(): the episode has not started or has terminated")
         clipped = self._clipped_action(action)
         qdot_n = clipped * self.null_space_speed
         advance = self.plant.advance(
@@ -171,7 +217,7 @@ class BoundedRedundancyEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self._trace.append(np.array(self.data.site_xpos[self._site]))
 
         obs, info = self._measure(cost=cost, collision=collision)
-        info["joint_limit_reached"] = limit_joint
+        info["joint_limit_reached"] = -1 if limit_joint is None else limit_joint
         info["bound_stop"] = advance.bound_stop
         info["self_motion_scale"] = advance.mean_scale
         info["task_velocity_limited"] = advance.task_velocity_limited
@@ -188,34 +234,49 @@ class BoundedRedundancyEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             or (not at_goal and self._time >= duration + SETTLE_TIME)
         )
         terminated = at_goal or failed
+        self._needs_reset = terminated
+        info["is_success"] = bool(at_goal and not failed)
+        terms = self._get_rew(info, clipped, succeeded=info["is_success"], failed=failed)
+        info.update(terms)
+        if self.render_mode == "human":
+            self.render()
+        return obs, float(sum(terms.values())), bool(terminated), False, info
 
+    def snapshot(self) -> EnvSnapshot:
+        """The state of the running episode, for :meth:`restore`: lets planners and attackers try actions
+        and come back (a copy of the env would do the same, at the cost of copying the model)."""
+        if self.task is None:
+            raise gym.error.ResetNeeded("call reset() before snapshot()")
+        return EnvSnapshot(self.task, self.plant.save(), self._control_step, len(self._trace), self._needs_reset)
+
+    def restore(self, snapshot: EnvSnapshot) -> None:
+        """Return to a :meth:`snapshot` of the same episode (the task must be the one it was taken in)."""
+        if snapshot.task is not self.task:
+            raise InputError("restore() takes a snapshot of the current episode; this one is of another task")
+        self.plant.load(snapshot.plant_state)
+        self._control_step, self._needs_reset = snapshot.control_step, snapshot.needs_reset
+        del self._trace[snapshot.trace_length :]
+
+    def _get_rew(self, info: dict[str, Any], action: FloatArray, *, succeeded: bool, failed: bool) -> dict[str, float]:
+        """The reward's terms (their sum is the reward; each goes into ``info`` under its name, which must
+        start with ``reward_``): override to shape the reward. ``action`` is the clipped action (7,)."""
         weights = self.reward_weights
-        terms = {
-            "reward_completion": weights.success if at_goal and not failed else (weights.failure if failed else 0.0),
+        return {
+            "reward_completion": weights.success if succeeded else (weights.failure if failed else 0.0),
             "reward_margin": self.agent_dt * weights.margin * info["joint_margin"],
             "reward_deviation": -self.agent_dt * weights.deviation * info["bound_usage"],
-            "reward_action": -self.agent_dt * weights.action * float((clipped * clipped).sum() / clipped.size),
+            "reward_action": -self.agent_dt * weights.action * float((action * action).sum() / action.size),
         }
-        info.update(terms)
-        if terminated:
-            info["is_success"] = bool(at_goal and not failed)
-        reward = float(sum(terms.values()))
-        return obs, reward, bool(terminated), False, info
 
     def render(self) -> NDArray[np.uint8] | None:  # type: ignore[override]
-        if self.render_mode != "rgb_array":
+        """``rgb_array``: the frame, (height, width, 3) uint8 (``render_size``); ``human``: redraw the window
+        (at most ``render_fps`` times per second) and return None. What is drawn: :mod:`bfr_gym.envs.overlay`."""
+        if self.render_mode is None:
             return None
         if self._renderer is None:
-            height, width = self._render_size
-            self._renderer = mujoco.Renderer(self.model, height, width)
-            self._camera = mujoco.MjvCamera()
-            mujoco.mjv_defaultFreeCamera(self.model, self._camera)
-            self._camera.lookat[:] = (0.15, 0.0, 0.45)
-            self._camera.distance, self._camera.azimuth, self._camera.elevation = 1.8, 155.0, -22.0
-        self._renderer.update_scene(self.data, self._camera)
-        self._draw_path(self._renderer.scene)
-        image: NDArray[np.uint8] = self._renderer.render()
-        return image
+            fps = self.metadata["render_fps"]
+            self._renderer = rendering.open_view(self.render_mode, self.model, self.data, self._render_size, fps)
+        return self._renderer.show(self.data, self.task, self._draw_path())
 
     def close(self) -> None:
         if self._renderer is not None:
@@ -228,15 +289,19 @@ class BoundedRedundancyEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         """``clip(action, -1, 1)`` as float64 (7,); a wrong shape or NaN raises. ``qdot_n`` is this times
         ``null_space_speed`` [rad/s]."""
         try:
-            values = np.asarray(action, dtype=np.float64)
-        except (TypeError, ValueError) as exc:
-            raise InputError(f"action must be a numeric array of shape (7,), got {action!r}") from exc
+            values = np.asarray(action)
+        except (TypeError, ValueError) as exc:  # ragged sequences
+            raise InputError(f"action must be a real array of shape (7,), got {action!r}") from exc
+        if values.dtype.kind not in "iuf":  # bool, complex, strings and objects are no velocities
+            raise InputError(f"action must hold real numbers (int or float), got dtype {values.dtype}: {action!r}")
         if values.shape != (7,):
             raise InputError(f"action must have shape (7,), got shape {values.shape}")
-        if not math.isfinite(np.add.reduce(values)):  # one reduction on the hot path; the details only on error
-            bad = np.flatnonzero(~np.isfinite(values))
+        finite = np.isfinite(values)
+        if not finite.all():
+            bad = np.flatnonzero(~finite)
             raise InputError(f"action must be finite; entries {bad.tolist()} are {values[bad].tolist()}")
-        result: FloatArray = np.minimum(np.maximum(values, -1.0), 1.0)  # = clip for finite values, without its wrapper
+        # Huge finite values are clipped like any other (= np.clip for finite values, without its wrapper).
+        result: FloatArray = np.minimum(np.maximum(values.astype(np.float64), -1.0), 1.0)
         return result
 
     def _measure(self, cost: float, collision: bool) -> tuple[NDArray[np.float32], dict[str, Any]]:
@@ -260,6 +325,7 @@ class BoundedRedundancyEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             "cost": float(cost),
             "collision": bool(collision),
             "progress": float(values[m["progress"].start]),
+            "tracking_error": values[m["tracking_error"]],
             "ee_pos": values[m["ee_pos"]],
             "ee_quat": values[m["ee_quat"]],
             "target_pos": values[m["target_pos"]],
@@ -278,10 +344,12 @@ class BoundedRedundancyEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         s, target_pos, target_quat, _ = self.task.timing.target(self._time)
         ee_quat = np.zeros(4)
         mujoco.mju_mat2Quat(ee_quat, self.data.site_xmat[self._site])
+        tracking = np.where(free, 0.0, np.abs(deviation))
         return {
             "deviation": deviation,
             "bound_lower": lower,
             "bound_upper": upper,
+            "tracking_error": np.array([tracking[:3].max(), tracking[3:].max()]),
             "bound_usage": float(usage.max(initial=0.0)),
             "joint_margin": float(observation.joint_margins(q, self.lower_limits, self.upper_limits).min()),
             "cost": float(cost),
@@ -324,33 +392,23 @@ class BoundedRedundancyEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             }
         )
 
-    def _draw_path(self, scene: mujoco.MjvScene) -> None:
-        """Add the desired line (green), the target (red dot) and the TCP trace (yellow) to ``scene``."""
-        assert self.task is not None
-        path = self.task.timing.path
-        points = [path.position(float(s)) for s in np.linspace(0.0, 1.0, 21)]
-        segments = [(a, b, 0.004, (0.1, 0.8, 0.2, 0.8)) for a, b in itertools.pairwise(points)]
-        trace = [*self._trace[:: max(1, len(self._trace) // 100)], self._trace[-1]]
-        segments += [(a, b, 0.003, (1.0, 0.85, 0.1, 1.0)) for a, b in itertools.pairwise(trace)]
-        identity = np.eye(3).ravel()
-        for start, end, width, rgba in segments:
-            if scene.ngeom >= scene.maxgeom:
-                return
-            geom = scene.geoms[scene.ngeom]
-            mujoco.mjv_initGeom(geom, mujoco.mjtGeom.mjGEOM_CAPSULE, np.zeros(3), np.zeros(3), identity, np.array(rgba))
-            mujoco.mjv_connector(geom, mujoco.mjtGeom.mjGEOM_CAPSULE, width, np.asarray(start), np.asarray(end))
-            scene.ngeom += 1
-        if scene.ngeom < scene.maxgeom:
-            target = self.task.timing.target(self._time)[1]
-            mujoco.mjv_initGeom(
-                scene.geoms[scene.ngeom],
-                mujoco.mjtGeom.mjGEOM_SPHERE,
-                np.array([0.012, 0, 0]),
-                target,
-                identity,
-                np.array([0.9, 0.1, 0.1, 1.0]),
-            )
-            scene.ngeom += 1
+    def _draw_path(self) -> list[overlay.Shape]:
+        """What is drawn over the robot: path, target, TCP trace and bounds (none before ``reset``)."""
+        if self.task is None:
+            return []
+        position, rotation = self.data.site_xpos[self._site], self.data.site_xmat[self._site].reshape(3, 3)
+        return overlay.task_shapes(self.task, self._time, self._trace, position, rotation)
 
 
-__all__ = ["BOUND_TOLERANCE", "BoundedRedundancyEnv", "RewardWeights"]
+def _speeds(value: float | ArrayLike) -> FloatArray:
+    """``null_space_speed`` as (7,) positive speeds [rad/s] from a scalar or one per joint."""
+    try:
+        array = real_array("null_space_speed", value, np.shape(value))
+    except ValueError as exc:
+        raise ConfigurationError(f"null_space_speed must be a scalar or (7,) [rad/s]: {exc}") from exc
+    if array.shape not in ((), (7,)) or np.any(array <= 0.0):
+        raise ConfigurationError(f"null_space_speed must be > 0 [rad/s], a scalar or one per joint (7,); got {value!r}")
+    return np.array(np.broadcast_to(array, (7,)))
+
+
+__all__ = ["BOUND_TOLERANCE", "BoundedRedundancyEnv", "EnvSnapshot", "RewardWeights"]

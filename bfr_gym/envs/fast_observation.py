@@ -27,6 +27,7 @@ for _name, _size in (
     ("deviation", 6),
     ("bound_lower", 6),
     ("bound_upper", 6),
+    ("tracking_error", 2),
     ("bound_usage", 1),
     ("joint_margin", 1),
     ("progress", 1),
@@ -40,7 +41,7 @@ for _name, _size in (
 MEASUREMENT_SIZE: Final = _start
 
 # Offsets as plain ints for the compiled code.
-_DEV, _LOW, _UP = (MEASUREMENT[n].start for n in ("deviation", "bound_lower", "bound_upper"))
+_DEV, _LOW, _UP, _TRACK = (MEASUREMENT[n].start for n in ("deviation", "bound_lower", "bound_upper", "tracking_error"))
 _USAGE, _MARGIN, _S = (MEASUREMENT[n].start for n in ("bound_usage", "joint_margin", "progress"))
 _EE_POS, _EE_QUAT, _TARGET_POS, _TARGET_QUAT = (
     MEASUREMENT[n].start for n in ("ee_pos", "ee_quat", "target_pos", "target_quat")
@@ -82,6 +83,8 @@ def measure(
         obs[_O_DEV + i] = normalised
         if is_free[i]:
             usage = max(usage, abs(normalised))
+        else:  # largest non-free deviation, position then rotation
+            values[_TRACK + i // 3] = max(values[_TRACK + i // 3], abs(deviation[i]))
     margin = np.inf
     for i in range(7):
         low, high = limits[1, i], limits[2, i]

@@ -1,4 +1,4 @@
-"""``bfr_gym/LineTracking-v0``: the paper's case study as an environment."""
+"""``bfr_gym/LineTracking-v1``: the paper's case study as an environment."""
 
 from __future__ import annotations
 
@@ -11,11 +11,11 @@ from numpy.typing import ArrayLike
 from bfr_gym import case_study
 from bfr_gym.control.rotations import matrix_from_quat, quat_from_matrix
 from bfr_gym.envs.base import BoundedRedundancyEnv
-from bfr_gym.envs.task import BoundsSpec, Task, make_region
+from bfr_gym.envs.task import MAX_SPEED, BoundsSpec, Task, check_in_workspace, make_region
 from bfr_gym.errors import ConfigurationError
 from bfr_gym.paths import LinePath, PathTiming
 from bfr_gym.robot.ik import solve_ik, solve_ik_from_any
-from bfr_gym.validation import finite_array
+from bfr_gym.validation import boolean, real_array, real_number
 
 #: Bound caps per axis when none are given: the paper's values (y, not in the paper, like x).
 DEFAULT_CAPS: Final = {"x": 0.1, "y": 0.1, "z": 0.05, "rx": 0.2, "ry": 0.4, "rz": 0.6}
@@ -38,8 +38,8 @@ class LineTrackingEnv(BoundedRedundancyEnv):
 
     ## Action Space
     ``Box(-1, 1, (7,), float32)``: ``qdot_n = clip(action, -1, 1) * null_space_speed`` [rad/s], held for
-    one agent period. Default ``null_space_speed``: the joint velocity limits. A non-finite action or one
-    of another shape raises ``ValueError``.
+    one agent period. Default ``null_space_speed``: the joint velocity limits. An action of another shape,
+    with NaN/inf, or not of real numbers raises ``ValueError``; huge finite values are clipped.
 
     ## Observation Space
     ``Box(-1, 1, (62,), float32)``; the table is in :mod:`bfr_gym.envs.observation`: normalised joint
@@ -58,10 +58,11 @@ class LineTrackingEnv(BoundedRedundancyEnv):
     ## Episode End
     Terminated with ``is_success=True`` once the path's time is over and the pose error is within
     1 mm / 0.01 rad; with ``is_success=False`` when a joint reaches its position limit (as the paper
-    aborts), when the next control step would leave a free direction's bounds by more than 1e-5 even
-    without self-motion (``info["bound_stop"]``: the path needs more than the joint velocity limits
-    there, so the controller stops the arm rather than break the bound), the robot touches itself or the
-    floor, or the goal is missed 0.5 s after the path's end.
+    aborts), when the next control step would leave a free direction's bounds or a non-free direction's
+    tracking tolerance by more than 1e-5 even without self-motion (``info["bound_stop"]``: the path needs
+    more than the joint velocity limits there, or the arm is at a singularity, so the controller stops the
+    arm rather than break the bound), the robot touches itself or the floor, or the goal is missed 0.5 s
+    after the path's end. ``step()`` after termination raises ``gymnasium.error.ResetNeeded``.
     Truncated by ``max_episode_steps`` (250 at 25 Hz).
 
     ## Arguments
@@ -69,11 +70,17 @@ class LineTrackingEnv(BoundedRedundancyEnv):
     ``"ry"``), ``bounds`` (symmetric caps (k,) or (lower, upper) [m, rad]; default: the paper's),
     ``shrink_to_goal`` (bounds ``min(2 ||p(s) - p(1)||, cap)``, default True), ``start``, ``end`` [m],
     ``orientation`` (quaternion w, x, y, z), ``speed`` [m/s], ``q0`` [rad], ``tool_length`` [m], ``kp``
-    [1/s], ``self_motion_limit`` [m/s, rad/s], ``null_space_speed`` [rad/s], ``plant`` (``"kinematic"`` or
+    [1/s], ``self_motion_limit`` [m/s, rad/s], ``tracking_tolerance`` (largest deviation of a non-free axis,
+    scalar or per axis (6,) [m, rad]; default 1e-3), ``null_space_speed`` [rad/s], ``plant`` (``"kinematic"`` or
     ``"dynamic"``), ``control_rate`` (>= 500 Hz, default 500), ``action_rate`` (default 25 Hz),
-    ``reward_weights``, ``render_mode`` (``"rgb_array"``).
+    ``reward_weights``, ``render_mode`` (``"rgb_array"`` or ``"human"``), ``render_size`` ((height, width) [pixels]).
 
     ## Version History
+    * v1: non-free axes held within ``tracking_tolerance`` (1 mm / 1 mrad by default) by the exact check of
+      the next pose, reported as ``info["tracking_error"]`` and counted in ``cost``; the dynamic plant's
+      joints never exceed their velocity or position limits; every info key has one type in every step
+      (``joint_limit_reached`` is -1 for none, ``is_success`` is in every step's info); ``step()`` after
+      termination raises ``ResetNeeded``; kwargs, actions and ``reset`` options are checked strictly.
     * v0: initial release.
     """
 
@@ -91,14 +98,25 @@ class LineTrackingEnv(BoundedRedundancyEnv):
     ) -> None:
         kwargs.setdefault("tool_length", case_study.TOOL_LENGTH)
         super().__init__(**kwargs)
-        quat = quat_from_matrix(case_study.ORIENTATION) if orientation is None else orientation
-        timing = PathTiming(LinePath(start, end, quat), speed)
-        region = make_region(free_axes, bounds, timing, shrink_to_goal, default_caps=DEFAULT_CAPS)
+        default_quat = quat_from_matrix(case_study.ORIENTATION)
+        quat = default_quat if orientation is None else real_array("orientation", orientation, (4,))
+        points = [real_array(name, value, (3,)) for name, value in (("start", start), ("end", end))]
+        for name, point in zip(("start", "end"), points, strict=True):
+            check_in_workspace(name, point, self.kinematics.tool_length)
+        speed = real_number("speed", speed, low=0.0, high=MAX_SPEED, unit="m/s")
+        timing = PathTiming(LinePath(points[0], points[1], quat), speed)
+        shrink = boolean("shrink_to_goal", shrink_to_goal)
+        region = make_region(free_axes, bounds, timing, shrink, default_caps=DEFAULT_CAPS)
         rotation = matrix_from_quat(timing.path.quaternion(0.0))
         if q0 is None:
             start_q = solve_ik(self.kinematics, timing.path.position(0.0), rotation, case_study.START_SEED)
         else:
-            start_q = finite_array("q0", q0, (7,))
+            start_q = real_array("q0", q0, (7,))
+            if np.any(start_q <= self.lower_limits) or np.any(start_q >= self.upper_limits):
+                raise ConfigurationError(
+                    f"q0 must lie strictly inside the joint limits +-{np.degrees(self.upper_limits).round(0).tolist()} "
+                    f"deg, got {np.degrees(start_q).round(2).tolist()} deg"
+                )
             position, _ = self.kinematics.pose_at(start_q)
             if np.linalg.norm(position - timing.path.position(0.0)) > START_TOLERANCE:
                 raise ConfigurationError(f"q0 puts the TCP at {position.round(4).tolist()}, not on the path start")

@@ -7,7 +7,10 @@
   (``ctrl = q_cmd + (kv / kp) qdot_c`` gives ``tau = kp (q_cmd - q) + kv (qdot_c - qdot)``), limited to
   the effort limits, with gravity compensated on every link (``gravcomp``). The controller runs on
   ``q_cmd``, as on a position-controlled arm, so its guarantee holds for the commanded pose; the
-  measured pose deviates from it by the servo's tracking error.
+  measured pose deviates from it by the servo's tracking error. The drives enforce the robot's limits as
+  a real joint controller does: after every physics step a joint's speed is clamped to its velocity limit
+  and a joint at its position limit stops there (its outward speed is removed), so the simulated joints
+  never exceed either (a servo tracking a bang-bang command otherwise overshoots both).
 """
 
 from __future__ import annotations
@@ -35,9 +38,11 @@ class Advance(NamedTuple):
         steps: Control periods executed.
         limit_joint: 1-based joint whose next command would reach its position limit (the motion stops
             before it), or None.
-        bound_exceeded: A free-direction deviation left its bounds by more than the tolerance.
-        bound_stop: The motion stopped before a step whose deviation would leave its bounds by more than the
-            tolerance even without self-motion (the path needs more than the joint velocity limits there).
+        bound_exceeded: A free-direction deviation left its bounds, or a non-free one its tracking tolerance,
+            by more than the tolerance.
+        bound_stop: The motion stopped before a step whose deviation would leave its bounds or tracking
+            tolerance by more than the tolerance even without self-motion (the path needs more than the
+            joint velocity limits there, or the arm is at a singularity).
         collision: The robot touches itself or the floor.
         mean_scale: Mean fraction of ``qdot_n`` kept by the controller.
         task_velocity_limited: The task part alone hit a joint velocity limit at some step.
@@ -53,9 +58,13 @@ class Advance(NamedTuple):
 
 
 def _exceeds(controller: BoundedRedundancyController, q: FloatArray, t: float, tolerance: float) -> bool:
+    """A free deviation outside its bounds, or a non-free one outside its tracking tolerance, by more than
+    ``tolerance`` [m, rad]."""
     deviation, lower, upper = controller.deviation(q, t)
     free = controller.region.mask
-    return bool(np.any((deviation[free] > upper[free] + tolerance) | (deviation[free] < lower[free] - tolerance)))
+    outside = (deviation > upper + tolerance) | (deviation < lower - tolerance)
+    off_track = np.abs(deviation) > controller.tracking_tolerance + tolerance
+    return bool(np.any(np.where(free, outside, off_track)))
 
 
 def advance_stepwise(
@@ -92,6 +101,16 @@ def advance_stepwise(
     )
 
 
+#: What :meth:`Plant.save` keeps of MuJoCo's state: everything that determines the next physics step.
+_STATE = mujoco.mjtState.mjSTATE_FULLPHYSICS
+
+
+def _physics_state(model: mujoco.MjModel, data: mujoco.MjData) -> FloatArray:
+    state = np.empty(mujoco.mj_stateSize(model, _STATE))
+    mujoco.mj_getState(model, data, state, _STATE)
+    return state
+
+
 class Plant(Protocol):
     """Owns the simulated joint state inside ``data``."""
 
@@ -103,6 +122,14 @@ class Plant(Protocol):
 
     def command_configuration(self) -> FloatArray:
         """Configuration the controller works on [rad], (7,)."""
+        ...
+
+    def save(self) -> FloatArray:
+        """Everything the plant's future depends on, as a flat array (for :meth:`load`)."""
+        ...
+
+    def load(self, state: FloatArray) -> None:
+        """Return to a state from :meth:`save`, with kinematics and contacts evaluated."""
         ...
 
     def apply(self, joint_velocity: FloatArray, dt: float) -> None:
@@ -135,6 +162,14 @@ class KinematicPlant:
     def command_configuration(self) -> FloatArray:
         return np.array(self.data.qpos)
 
+    def save(self) -> FloatArray:
+        return _physics_state(self.model, self.data)
+
+    def load(self, state: FloatArray) -> None:
+        mujoco.mj_setState(self.model, self.data, state, _STATE)
+        mujoco.mj_kinematics(self.model, self.data)
+        mujoco.mj_collision(self.model, self.data)
+
     def apply(self, joint_velocity: FloatArray, dt: float) -> None:
         self.data.qpos[:] += dt * joint_velocity
         self.data.qvel[:] = joint_velocity
@@ -165,10 +200,12 @@ class KinematicPlant:
 class DynamicPlant:
     """MuJoCo dynamics with position servos tracking the integrated command."""
 
-    def __init__(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
+    def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, speed_limits: FloatArray) -> None:
         self.model, self.data = model, data
         self._feedforward = np.array(SERVO_KV) / np.array(SERVO_KP)
         self._q_cmd = np.zeros(model.nq)
+        self._lower, self._upper = model.jnt_range[:, 0].copy(), model.jnt_range[:, 1].copy()
+        self._speed_limits = speed_limits
 
     def reset(self, q: FloatArray) -> None:
         mujoco.mj_resetData(self.model, self.data)
@@ -180,6 +217,14 @@ class DynamicPlant:
     def command_configuration(self) -> FloatArray:
         return self._q_cmd.copy()
 
+    def save(self) -> FloatArray:
+        return np.concatenate([_physics_state(self.model, self.data), self._q_cmd])
+
+    def load(self, state: FloatArray) -> None:
+        mujoco.mj_setState(self.model, self.data, state[: -self.model.nq], _STATE)
+        self._q_cmd = np.array(state[-self.model.nq :])
+        mujoco.mj_forward(self.model, self.data)
+
     def apply(self, joint_velocity: FloatArray, dt: float) -> None:
         substeps = round(dt / self.model.opt.timestep)
         if substeps < 1 or abs(substeps * self.model.opt.timestep - dt) > 1e-12:
@@ -188,8 +233,21 @@ class DynamicPlant:
             )
         self._q_cmd = self._q_cmd + dt * joint_velocity
         self.data.ctrl[:] = self._q_cmd + self._feedforward * joint_velocity
-        mujoco.mj_step(self.model, self.data, nstep=substeps)
-        mujoco.mj_forward(self.model, self.data)  # contacts and site poses at the new state
+        data = self.data
+        for _ in range(substeps):
+            mujoco.mj_step(self.model, data)
+            self._enforce_joint_limits()
+        mujoco.mj_forward(self.model, data)  # contacts and site poses at the new state
+
+    def _enforce_joint_limits(self) -> None:
+        """The drives' speed limits and the joints' end stops, as hard constraints after a physics step."""
+        qpos, qvel = self.data.qpos, self.data.qvel
+        np.clip(qvel, -self._speed_limits, self._speed_limits, out=qvel)
+        below, above = qpos < self._lower, qpos > self._upper
+        if below.any() or above.any():
+            np.clip(qpos, self._lower, self._upper, out=qpos)
+            qvel[below] = np.maximum(qvel[below], 0.0)
+            qvel[above] = np.minimum(qvel[above], 0.0)
 
     def advance(
         self, controller: BoundedRedundancyController, qdot_n: FloatArray, first_step: int, steps: int, tolerance: float
@@ -197,10 +255,11 @@ class DynamicPlant:
         return advance_stepwise(self, controller, qdot_n, first_step, steps, tolerance, True)
 
 
-def make_plant(name: str, model: mujoco.MjModel, data: mujoco.MjData) -> Plant:
-    """The plant called ``name`` (``"kinematic"`` or ``"dynamic"``)."""
+def make_plant(name: str, model: mujoco.MjModel, data: mujoco.MjData, speed_limits: FloatArray) -> Plant:
+    """The plant called ``name`` (``"kinematic"`` or ``"dynamic"``); ``speed_limits`` [rad/s] (7,) are the
+    joints' velocity limits (the kinematic plant's commands respect them already)."""
     if name == "kinematic":
         return KinematicPlant(model, data)
     if name == "dynamic":
-        return DynamicPlant(model, data)
+        return DynamicPlant(model, data, speed_limits)
     raise ConfigurationError(f"unknown plant {name!r}; accepted are {PLANT_NAMES}")

@@ -1,4 +1,4 @@
-"""``bfr_gym/RandomLine-v0``: a new straight-line task every episode."""
+"""``bfr_gym/RandomLine-v1``: a new straight-line task every episode."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ from bfr_gym.control.region import AXIS_NAMES
 from bfr_gym.control.rotations import quat_from_matrix, rotation_about
 from bfr_gym.envs.base import BoundedRedundancyEnv
 from bfr_gym.envs.observation import joint_margins
-from bfr_gym.envs.task import Task, make_region
+from bfr_gym.envs.task import SHOULDER, Task, make_region
 from bfr_gym.errors import ConfigurationError
 from bfr_gym.paths import LinePath, PathTiming
 from bfr_gym.robot.ik import solve_ik_batch, solve_ik_from_any
@@ -37,8 +37,7 @@ IK_SEEDS: Final = 12
 DISTINCT_BRANCH: Final = 0.2
 MIN_START_MARGIN: Final = 0.05
 MAX_ATTEMPTS: Final = 2000  # about 4 % of draws are accepted: 2000 failures in a row is ~1e-37
-#: Shoulder (a2) position [m] and the range of wrist distances from it the arm can reach [m].
-SHOULDER: Final = np.array([0.0, 0.0, 0.3105])
+#: Range of wrist distances from the shoulder (:data:`bfr_gym.envs.task.SHOULDER`) the arm can reach [m].
 WRIST_REACH: Final = (0.40, 0.78)
 
 
@@ -76,26 +75,32 @@ class RandomLineEnv(BoundedRedundancyEnv):
     baseline; that is the headroom for learning.
 
     ## Action Space
-    As ``LineTracking-v0``: ``Box(-1, 1, (7,), float32)``, ``qdot_n = clip(action, -1, 1) * null_space_speed``.
+    As ``LineTracking-v1``: ``Box(-1, 1, (7,), float32)``, ``qdot_n = clip(action, -1, 1) * null_space_speed``.
 
     ## Observation Space
-    As ``LineTracking-v0``: ``Box(-1, 1, (62,), float32)`` (table in :mod:`bfr_gym.envs.observation`);
+    As ``LineTracking-v1``: ``Box(-1, 1, (62,), float32)`` (table in :mod:`bfr_gym.envs.observation`);
     deviations and bounds are in the tool frame described above.
 
     ## Rewards
-    As ``LineTracking-v0`` (:class:`bfr_gym.envs.base.RewardWeights`).
+    As ``LineTracking-v1`` (:class:`bfr_gym.envs.base.RewardWeights`).
 
     ## Episode End
-    As ``LineTracking-v0``; ``max_episode_steps`` is 300 at 25 Hz (the longest path lasts 11.25 s).
+    As ``LineTracking-v1``; ``max_episode_steps`` is 300 at 25 Hz (the longest path lasts 11.25 s).
 
     ## Starting State
     Drawn as above; the same seed gives the same task.
 
     ## Arguments
-    ``tool_length`` [m], ``kp``, ``self_motion_limit``, ``null_space_speed``, ``plant``, ``control_rate``,
-    ``action_rate``, ``reward_weights``, ``render_mode``, as for ``LineTracking-v0``.
+    ``tool_length`` [m], ``kp``, ``self_motion_limit``, ``tracking_tolerance``, ``null_space_speed``, ``plant``,
+    ``control_rate``, ``action_rate``, ``reward_weights``, ``render_mode``, ``render_size``, as for
+    ``LineTracking-v1``.
 
     ## Version History
+    * v1: non-free axes held within ``tracking_tolerance`` (1 mm / 1 mrad by default) by the exact check of
+      the next pose, reported as ``info["tracking_error"]`` and counted in ``cost``; the dynamic plant's
+      joints never exceed their velocity or position limits; every info key has one type in every step
+      (``joint_limit_reached`` is -1 for none, ``is_success`` is in every step's info); ``step()`` after
+      termination raises ``ResetNeeded``; kwargs, actions and ``reset`` options are checked strictly.
     * v0: initial release.
     """
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Final
 
 import numpy as np
 from numpy.typing import NDArray
@@ -13,6 +14,37 @@ from bfr_gym.errors import ConfigurationError
 from bfr_gym.paths import PathTiming
 
 FloatArray = NDArray[np.float64]
+#: Largest bound a free position axis [m] or rotation axis [rad] may have: more than the arm's reach, and
+#: a rotation vector's length never exceeds pi.
+MAX_POSITION_BOUND: Final = 1.0
+MAX_ROTATION_BOUND: Final = np.pi
+#: Lowest height of a path point above the floor [m], and the fastest path speed accepted [m/s].
+MIN_HEIGHT: Final = 0.02
+MAX_SPEED: Final = 1.0
+#: Shoulder (joint 2) position [m] and the longest reach from it to the flange at full stretch [m].
+SHOULDER: Final = np.array([0.0, 0.0, 0.3105])
+SHOULDER_TO_FLANGE: Final = 0.4 + 0.39 + 0.078
+
+
+def check_in_workspace(name: str, point: FloatArray, tool_length: float) -> None:
+    """Refuse a path point (3,) [m] under the floor or beyond the arm's reach with a ``tool_length`` [m] tool.
+
+    Raises:
+        ConfigurationError: saying which limit the point breaks.
+    """
+    if point[2] < MIN_HEIGHT:
+        raise ConfigurationError(
+            f"{name} = {point.round(4).tolist()} m lies below the floor clearance: z must be >= {MIN_HEIGHT} m"
+        )
+    reach = SHOULDER_TO_FLANGE + tool_length
+    distance = float(np.linalg.norm(point - SHOULDER))
+    if distance > reach:
+        raise ConfigurationError(
+            f"{name} = {point.round(4).tolist()} m is {distance:.3f} m from the shoulder {SHOULDER.tolist()}, "
+            f"beyond the arm's reach of {reach:.3f} m"
+        )
+
+
 #: Bounds a user may give: symmetric caps ``(k,)`` or ``(lower (k,), upper (k,))`` [m, rad].
 BoundsSpec = Sequence[float] | tuple[Sequence[float], Sequence[float]] | NDArray[np.float64]
 
@@ -62,7 +94,10 @@ def make_region(
         upper = -lower
     else:
         try:
-            array = np.asarray(bounds, dtype=float)
+            array = np.asarray(bounds)
+            if array.dtype.kind not in "iuf":
+                raise TypeError("not real numbers")
+            array = array.astype(float)
         except (TypeError, ValueError) as exc:
             raise ConfigurationError(f"bounds must be numbers: caps ({k},) or (lower, upper), got {bounds!r}") from exc
         if array.shape == (k,):
@@ -76,6 +111,12 @@ def make_region(
                 f"bounds for axes {names} must have shape ({k},) (symmetric caps) or (2, {k}) (lower, upper); "
                 f"got shape {array.shape}"
             )
+    caps = np.array([MAX_POSITION_BOUND if a in ("x", "y", "z") else MAX_ROTATION_BOUND for a in names])
+    if not (np.all(np.isfinite(lower)) and np.all(np.isfinite(upper))) or np.any(np.maximum(-lower, upper) > caps):
+        raise ConfigurationError(
+            f"bounds for axes {names} must be finite and at most {MAX_POSITION_BOUND} m (x, y, z) or pi rad "
+            f"(rx, ry, rz) from the path; got lower={lower.tolist()}, upper={upper.tolist()}"
+        )
     if not k:
         return FreeRegion(names, None, frame)
     schedule = GoalShrinkingBounds(timing.path, lower, upper) if shrink_to_goal else ConstantBounds(lower, upper)

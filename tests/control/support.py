@@ -62,12 +62,15 @@ class LoopRecord:
     bound_upper: FloatArray  # (N, 6)
     q: FloatArray  # (N + 1, 7), the start included
     free: NDArray[np.bool_]
+    tracking_tolerance: FloatArray  # (6,)
 
     @property
     def violation(self) -> FloatArray:
-        """Amount by which each step's free-direction deviation left its bounds, (N,) [m, rad], >= 0."""
-        excess = np.maximum(self.deviation - self.bound_upper, self.bound_lower - self.deviation)[:, self.free]
-        result: FloatArray = np.maximum(excess.max(axis=1, initial=0.0), 0.0)
+        """Amount by which each step's free-direction deviation left its bounds, or a non-free one its
+        tracking tolerance, (N,) [m, rad], >= 0."""
+        excess = np.maximum(self.deviation - self.bound_upper, self.bound_lower - self.deviation)
+        off_track = np.abs(self.deviation) - self.tracking_tolerance
+        result: FloatArray = np.maximum(np.where(self.free, excess, off_track).max(axis=1, initial=0.0), 0.0)
         return result
 
     @property
@@ -113,4 +116,5 @@ def run_loop(
         bound_upper=np.array(uppers) if uppers else empty,
         q=np.array(qs),
         free=controller.region.mask.copy(),
+        tracking_tolerance=controller.tracking_tolerance,
     )

@@ -82,7 +82,10 @@ def test_without_free_axes_the_command_is_eqs_5_to_7(implementation):
     qdot_n = np.array([0.3, -0.2, 0.1, 0.4, -0.1, 0.2, 0.3])
     for t in (0.0, 0.5, 1.9, 2.5):  # at the start, during and after the motion (duration 2 s)
         offset = (0.0002, -0.0001, 0.0003, 0.001, -0.002, 0.0005)
-        controller = make_controller("none", offset=offset, at_time=t, implementation=implementation)
+        # The offset (up to 2 mrad) is beyond the default tracking tolerance: widen it to see eqs. 5-7 alone.
+        controller = make_controller(
+            "none", offset=offset, at_time=t, implementation=implementation, tracking_tolerance=0.01
+        )
         assert controller.implementation == ("fast" if implementation == "auto" else "reference")
         step = controller.compute(Q_WORK, t, qdot_n)
         expected, error = independent_command(controller, Q_WORK, t, qdot_n)

@@ -92,8 +92,10 @@ def test_compute_and_deviation_equal_the_reference(seed, axes, shrink, magnitude
         reference.kinematics.update(q)
         damped = np.linalg.svd(reference.kinematics.jacobian(), compute_uv=False)[-1] < SINGULAR_VALUE_THRESHOLD
         # Relative to the command's size: near the velocity limits a Newton-corrected step divides round-off
-        # in the predicted pose (~1e-15 m) by dt, which reaches 1e-12 at speeds of ~2 rad/s.
-        tolerance = (DAMPED_EQUIVALENCE if damped else EQUIVALENCE) * max(1.0, np.abs(a.joint_velocity).max())
+        # in the predicted pose (~1e-15 m) by dt, which reaches 1e-12 at speeds of ~2 rad/s; and relative to
+        # the kept self-motion, whose huge entries (|qdot_n| ~ 1e3 rad/s) mostly cancel in the projection.
+        size = max(1.0, np.abs(a.joint_velocity).max(), a.self_motion_scale * np.abs(qdot_n).max())
+        tolerance = (DAMPED_EQUIVALENCE if damped else EQUIVALENCE) * size
         np.testing.assert_allclose(b.joint_velocity, a.joint_velocity, atol=tolerance, rtol=0)
         for field in ("error", "bound_lower", "bound_upper"):
             np.testing.assert_allclose(getattr(b, field), getattr(a, field), atol=EQUIVALENCE, rtol=0)
@@ -140,7 +142,7 @@ def test_ik_matches_the_reference():
     assert solved >= 15
 
 
-@pytest.mark.parametrize("env_id", ["bfr_gym/LineTracking-v0", "bfr_gym/RandomLine-v0"])
+@pytest.mark.parametrize("env_id", ["bfr_gym/LineTracking-v1", "bfr_gym/RandomLine-v1"])
 def test_env_rollouts_equal_with_either_implementation(env_id):
     envs = [gym.make(env_id, controller_implementation=name) for name in ("auto", "reference")]
     assert envs[0].unwrapped.controller is None

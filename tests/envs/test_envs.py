@@ -5,7 +5,7 @@ import warnings
 import gymnasium as gym
 import numpy as np
 import pytest
-import torch._dynamo  # noqa: F401  (before the first mujoco.Renderer: see NOTES.md §3)
+import torch._dynamo  # noqa: F401  (before the first mujoco.Renderer: docs/facts.md, "Libraries")
 from gymnasium.utils.env_checker import check_env as gym_check_env
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -19,6 +19,7 @@ INFO_KEYS = {
     "deviation": (6,),
     "bound_lower": (6,),
     "bound_upper": (6,),
+    "tracking_error": (2,),
     "ee_pos": (3,),
     "ee_quat": (4,),
     "target_pos": (3,),
@@ -27,7 +28,7 @@ INFO_KEYS = {
 
 
 def test_env_ids_are_registered():
-    assert bfr_gym.ENV_IDS == ("bfr_gym/LineTracking-v0", "bfr_gym/RandomLine-v0")
+    assert bfr_gym.ENV_IDS == ("bfr_gym/LineTracking-v1", "bfr_gym/RandomLine-v1")
     for env_id in bfr_gym.ENV_IDS:
         assert env_id in gym.registry
 
@@ -80,7 +81,7 @@ def test_same_seed_same_rollout(env_id):
 
 
 def test_different_seeds_give_different_random_tasks():
-    env = gym.make("bfr_gym/RandomLine-v0").unwrapped
+    env = gym.make("bfr_gym/RandomLine-v1").unwrapped
     starts = []
     for seed in range(5):
         env.reset(seed=seed)
@@ -112,20 +113,47 @@ def test_info_has_every_documented_key(env_id):
 
 @pytest.mark.parametrize("env_id", bfr_gym.ENV_IDS)
 @pytest.mark.parametrize("vectorization_mode", ["sync", "async"])
-def test_make_vec_runs(env_id, vectorization_mode):
-    envs = gym.make_vec(env_id, num_envs=2, vectorization_mode=vectorization_mode)
+def test_make_vec_runs_through_many_episodes(env_id, vectorization_mode):
+    """2,000 steps of 4 envs: dozens of episodes end, at different times, with different outcomes (the info
+    of an ended episode once had None where the others had ints, which broke Gymnasium's stacking)."""
+    envs = gym.make_vec(env_id, num_envs=4, vectorization_mode=vectorization_mode)
     obs, _ = envs.reset(seed=1)
-    assert obs.shape == (2, 62)
+    envs.action_space.seed(1)
+    assert obs.shape == (4, 62)
+    episodes = 0
+    for _ in range(2000):
+        obs, rewards, terminated, truncated, info = envs.step(envs.action_space.sample())
+        episodes += int((terminated | truncated).sum())
+    assert rewards.shape == (4,) and info["joint_limit_reached"].dtype.kind == "i"
+    assert info["tracking_error"].shape == (4, 2)
+    assert episodes >= 20
+    envs.close()  # returns (async workers are shut down)
+
+
+def _signature(info):
+    return {key: (type(value).__name__, np.shape(value), getattr(value, "dtype", None)) for key, value in info.items()}
+
+
+@pytest.mark.parametrize("env_id", bfr_gym.ENV_IDS)
+def test_info_keys_types_and_shapes_are_the_same_in_every_step(env_id):
+    """Reset, running steps and the last step (here a failure at a joint limit or a success) alike."""
+    env = gym.make(env_id)
+    env.action_space.seed(0)
+    _, info = env.reset(seed=0)
+    expected = _signature(info)
     for _ in range(3):
-        obs, rewards, *_ = envs.step(envs.action_space.sample())
-    assert rewards.shape == (2,)
-    envs.close()
+        env.reset()
+        done = False
+        while not done:
+            *_, terminated, truncated, info = env.step(env.action_space.sample())
+            assert _signature(info) == expected
+            done = terminated or truncated
 
 
 def make_random_line():
     import bfr_gym  # noqa: F401  (workers start fresh: registering happens on import)
 
-    return gym.make("bfr_gym/RandomLine-v0")
+    return gym.make("bfr_gym/RandomLine-v1")
 
 
 def test_sb3_subproc_vec_env_runs():
@@ -158,15 +186,15 @@ def test_rgb_array_rendering(env_id):
     ],
 )
 def test_bad_action_raises(action, message):
-    env = gym.make("bfr_gym/LineTracking-v0")
+    env = gym.make("bfr_gym/LineTracking-v1")
     env.reset(seed=0)
     with pytest.raises(ValueError, match=message):
         env.step(action)
 
 
 def test_out_of_range_action_is_clipped_not_refused():
-    first = rollout("bfr_gym/LineTracking-v0", 0, [np.full(7, 5.0, np.float32)])
-    second = rollout("bfr_gym/LineTracking-v0", 0, [np.ones(7, np.float32)])
+    first = rollout("bfr_gym/LineTracking-v1", 0, [np.full(7, 5.0, np.float32)])
+    second = rollout("bfr_gym/LineTracking-v1", 0, [np.ones(7, np.float32)])
     np.testing.assert_array_equal(first[-1][0], second[-1][0])
 
 
@@ -176,7 +204,7 @@ ACTION_PATTERNS = st.sampled_from(["random", "bang-bang", "max", "min", "alterna
 @settings(max_examples=15, deadline=None)
 @given(seed=st.integers(0, 10_000), pattern=ACTION_PATTERNS)
 def test_no_action_sequence_leaves_the_bounds(seed, pattern):
-    env = gym.make("bfr_gym/RandomLine-v0")
+    env = gym.make("bfr_gym/RandomLine-v1")
     rng = np.random.default_rng(seed)
     env.reset(seed=seed)
     for step in range(100):
@@ -193,7 +221,25 @@ def test_no_action_sequence_leaves_the_bounds(seed, pattern):
         deviation, lower, upper = info["deviation"], info["bound_lower"], info["bound_upper"]
         assert np.all(deviation[free] <= upper[free] + BOUND_TOLERANCE)
         assert np.all(deviation[free] >= lower[free] - BOUND_TOLERANCE)
+        tolerance = env.unwrapped.tracking_tolerance
+        assert np.all(np.abs(deviation[~free]) <= tolerance[~free] + BOUND_TOLERANCE)
         assert info["cost"] == 0.0
         if terminated or truncated:
             break
     env.close()
+
+
+def test_two_free_rotations_deviate_by_tenths_while_the_third_is_held():
+    """Composing rotations about rx and rz drags eq. 7's ry component along (by about rx * rz / 2); the exact
+    check holds ry within its tracking tolerance while both free axes go to their 0.5 rad bounds."""
+    env = gym.make("bfr_gym/LineTracking-v1", free_axes=["rx", "rz"], bounds=[0.5, 0.5], shrink_to_goal=False)
+    env.reset(seed=0)
+    action = np.array([-1, 1, -1, 1, -1, 1, -1], dtype=np.float32)
+    smallest_free, worst_held = 0.0, 0.0
+    for _ in range(40):
+        *_, terminated, _, info = env.step(action)
+        rx, ry, rz = info["deviation"][3:]
+        smallest_free, worst_held = max(smallest_free, min(abs(rx), abs(rz))), max(worst_held, abs(ry))
+        assert info["cost"] == 0.0 and not terminated
+    assert smallest_free > 0.45  # both free rotations far out at once
+    assert worst_held <= 1e-3 + BOUND_TOLERANCE

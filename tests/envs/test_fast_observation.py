@@ -10,10 +10,10 @@ import bfr_gym  # noqa: F401
 @pytest.mark.parametrize(
     ("env_id", "kwargs"),
     [
-        ("bfr_gym/RandomLine-v0", {}),
-        ("bfr_gym/LineTracking-v0", {"free_axes": "none"}),
-        ("bfr_gym/LineTracking-v0", {"free_axes": "full", "shrink_to_goal": False}),
-        ("bfr_gym/LineTracking-v0", {"free_axes": "ry", "plant": "dynamic"}),
+        ("bfr_gym/RandomLine-v1", {}),
+        ("bfr_gym/LineTracking-v1", {"free_axes": "none"}),
+        ("bfr_gym/LineTracking-v1", {"free_axes": "full", "shrink_to_goal": False}),
+        ("bfr_gym/LineTracking-v1", {"free_axes": "ry", "plant": "dynamic"}),
     ],
 )
 def test_measurement_equals_the_reference(env_id, kwargs):

@@ -1,4 +1,4 @@
-"""LineTracking-v0 configuration: what is accepted and what is refused."""
+"""LineTracking-v1 configuration: what is accepted and what is refused."""
 
 import gymnasium as gym
 import numpy as np
@@ -23,31 +23,33 @@ def test_presets_and_explicit_axes():
         ({"free_axes": "ry", "bounds": [[0.1], [0.2]]}, r"lower <= 0 <= upper"),
         ({"free_axes": "ry", "bounds": [0.1, 0.2]}, r"shape \(1,\)"),
         ({"free_axes": "ry", "bounds": [float("nan")]}, "finite"),
-        ({"start": [3.0, 0.0, 0.4]}, "unreachable|no inverse-kinematics"),
-        ({"end": [0.25, 2.5, 0.4]}, "unreachable"),
+        ({"start": [3.0, 0.0, 0.4]}, "start .* beyond the arm's reach"),
+        ({"end": [0.25, 2.5, 0.4]}, "end .* beyond the arm's reach"),
+        ({"start": [0.25, -0.5, -0.3]}, r"below the floor clearance: z must be >= 0.02 m"),
+        ({"start": [0.7, 0.0, 0.9], "end": [0.7, 0.3, 0.9]}, "unreachable|no inverse-kinematics"),
         ({"q0": np.zeros(7)}, "not on the path start"),
         ({"q0": np.zeros(5)}, r"shape \(7,\)"),
         ({"tool_length": -0.1}, "tool_length"),
         ({"plant": "soft"}, r"unknown plant 'soft'.*'kinematic', 'dynamic'"),
-        ({"control_rate": 100.0}, ">= 500 Hz"),
+        ({"control_rate": 100.0}, r"control_rate must be a finite number in \[500, 100000\] Hz"),
         ({"action_rate": 33.0}, "whole number"),
-        ({"speed": 0.0}, "speed must be a positive"),
+        ({"speed": 0.0}, r"speed must be a finite number in \(0, 1\] m/s"),
     ],
 )
 def test_bad_configuration_raises_at_construction(kwargs, message):
     with pytest.raises(BfrGymError, match=message):
-        gym.make("bfr_gym/LineTracking-v0", **kwargs)
+        gym.make("bfr_gym/LineTracking-v1", **kwargs)
 
 
 def test_task_does_not_depend_on_seed():
-    env = gym.make("bfr_gym/LineTracking-v0")
+    env = gym.make("bfr_gym/LineTracking-v1")
     first, _ = env.reset(seed=1)
     second, _ = env.reset(seed=2)
     np.testing.assert_array_equal(first, second)
 
 
 def test_dynamic_plant_tracks_the_line_and_reports_constraints():
-    env = gym.make("bfr_gym/LineTracking-v0", free_axes="ry", plant="dynamic")
+    env = gym.make("bfr_gym/LineTracking-v1", free_axes="ry", plant="dynamic")
     env.reset(seed=0)
     worst_tracking = 0.0
     for _ in range(50):
@@ -59,7 +61,7 @@ def test_dynamic_plant_tracks_the_line_and_reports_constraints():
 
 
 def test_unknown_render_mode_is_refused():
-    with pytest.raises(BfrGymError, match=r"unknown render_mode 'ansi'.*\['rgb_array'\]"):
+    with pytest.raises(BfrGymError, match=r"unknown render_mode 'ansi'.*'rgb_array'\]"):
         LineTrackingEnv(render_mode="ansi")
 
 
@@ -69,7 +71,7 @@ def test_a_path_too_fast_for_the_joints_stops_at_the_bound_instead_of_leaving_it
     (a failure, ``bound_stop``) before any step would leave a bound by more than the tolerance."""
     from agents.baselines import JointLimitAvoidancePolicy
 
-    env = gym.make("bfr_gym/LineTracking-v0", free_axes="full", speed=0.5, controller_implementation=implementation)
+    env = gym.make("bfr_gym/LineTracking-v1", free_axes="full", speed=0.5, controller_implementation=implementation)
     obs, _ = env.reset(seed=0)
     policy = JointLimitAvoidancePolicy.for_env(env)
     limited = False
@@ -80,5 +82,5 @@ def test_a_path_too_fast_for_the_joints_stops_at_the_bound_instead_of_leaving_it
         if terminated or truncated:
             break
     assert terminated and info["bound_stop"] and limited
-    assert info["is_success"] is False and info["joint_limit_reached"] is None
+    assert info["is_success"] is False and info["joint_limit_reached"] == -1
     assert info["reward_completion"] < 0.0

@@ -1,0 +1,81 @@
+"""Render the README's pictures of the two environments (``render_mode="rgb_array"``).
+
+Each picture shows one moment of an episode driven by the eq. (13) baseline (``agents/baselines.py``): the
+robot, the path (green tube, goal ball), the target (red ball), the TCP trace (yellow), the position bounds
+(blue box at the target, blue lines along the path) and the rotation bounds (magenta sectors at the TCP,
+the tool's direction as a white ray); see ``bfr_gym/envs/overlay.py``.
+
+* ``render_line_tracking.png``: LineTracking with ``free_axes="full"`` (the paper's Fig. 3 case: x, z,
+  rx, ry, rz free) when the target is at ``--progress`` of the line;
+* ``render_random_line.png``: the RandomLine task drawn by ``--seed`` at ``--progress`` of its line.
+
+The PNGs are reduced to 256 colours, which keeps a 480 x 640 frame near 35 kB.
+
+    .venv/bin/python scripts/render_frames.py --out docs
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from numpy.typing import NDArray
+from PIL import Image
+
+import bfr_gym
+from agents.baselines import JointLimitAvoidancePolicy
+
+
+def env_id(name: str) -> str:
+    """The registered id whose name contains ``name`` (the version suffix may change)."""
+    return next(i for i in bfr_gym.ENV_IDS if name in i)
+
+
+def frame_at(make_id: str, progress: float, seed: int, size: tuple[int, int], **kwargs: Any) -> NDArray[np.uint8]:
+    """The frame (height, width, 3) uint8 once the target has passed ``progress`` of the path (or the
+    episode has ended), running the eq. (13) baseline from ``reset(seed=seed)``."""
+    env = gym.make(make_id, render_mode="rgb_array", render_size=size, **kwargs)
+    policy = JointLimitAvoidancePolicy.for_env(env)
+    obs, info = env.reset(seed=seed)
+    done = False
+    while info.get("progress", 0.0) < progress and not done:
+        obs, _, terminated, truncated, info = env.step(policy.predict(obs)[0])
+        done = terminated or truncated
+    frame = env.render()
+    env.close()
+    assert isinstance(frame, np.ndarray)
+    return frame
+
+
+def save_png(frame: NDArray[np.uint8], path: Path) -> int:
+    """Write ``frame`` as a 256-colour PNG; returns its size [bytes]."""
+    image = Image.fromarray(frame).quantize(colors=256, method=Image.Quantize.MEDIANCUT)
+    image.save(path, optimize=True)
+    return path.stat().st_size
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--out", type=Path, default=Path("docs"), help="folder for the PNGs (default: docs)")
+    parser.add_argument("--height", type=int, default=480, help="frame height [pixels] (default: 480)")
+    parser.add_argument("--width", type=int, default=640, help="frame width [pixels] (default: 640)")
+    parser.add_argument("--progress", type=float, default=0.5, help="share of the path done (default: 0.5)")
+    parser.add_argument("--seed", type=int, default=5, help="seed of the RandomLine task (default: 5)")
+    args = parser.parse_args(argv)
+
+    args.out.mkdir(parents=True, exist_ok=True)
+    size = (args.height, args.width)
+    frames = {
+        "render_line_tracking.png": frame_at(env_id("LineTracking"), args.progress, 0, size, free_axes="full"),
+        "render_random_line.png": frame_at(env_id("RandomLine"), args.progress, args.seed, size),
+    }
+    for name, frame in frames.items():
+        print(f"{args.out / name}: {save_png(frame, args.out / name) / 1000:.0f} kB")
+
+
+if __name__ == "__main__":
+    main()
