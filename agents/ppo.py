@@ -2,7 +2,7 @@
 (:class:`PPOConfig`), model construction, the residual policy, the training envs, and loading a saved
 policy with a check that it fits the environment.
 
-Why these defaults (RandomLine-v0: episodes of 100-300 agent steps at 25 Hz, reward about +10 on success
+Why these defaults (RandomLine-v1: episodes of 100-300 agent steps at 25 Hz, reward about +10 on success
 and -10 on failure plus small per-step shaping, observations of 62 entries in [-1, 1], actions of 7
 entries in [-1, 1] scaled to the joint velocity limits). Measured on this 2-core machine, see
 ``agents/policies/README.md`` for the runs:
@@ -51,7 +51,7 @@ from bfr_gym.robot.lwr4 import position_limits, velocity_limits
 
 #: Policies shipped with the package, by env id (trained by scripts/train.py; see agents/policies/README.md).
 SHIPPED_POLICIES: Final = {
-    "bfr_gym/RandomLine-v0": Path(__file__).resolve().parent / "policies" / "random_line_ppo.zip"
+    "bfr_gym/RandomLine-v1": Path(__file__).resolve().parent / "policies" / "random_line_ppo.zip"
 }
 
 
@@ -334,7 +334,7 @@ class CostPenalty(gym.Wrapper[Any, Any, Any, Any]):
 
 
 class RetryReset(gym.Wrapper[Any, Any, Any, Any]):
-    """Draw again when an unseeded ``reset`` finds no feasible task (RandomLine-v0 gives up after a fixed
+    """Draw again when an unseeded ``reset`` finds no feasible task (RandomLine-v1 gives up after a fixed
     number of draws and raises ``ConfigurationError``; its RNG has moved on, so the next try draws anew).
 
     A seeded reset is not retried: the same seed would fail the same way.

@@ -34,7 +34,7 @@ import rerun.blueprint as rrb
 from stable_baselines3.common.callbacks import BaseCallback
 
 from agents.evaluation import Episode, run_episode
-from agents.files import temporary_path
+from agents.files import temporary_path, unused_path
 from bfr_gym import recording
 
 #: Timeline of the training curves: environment steps so far.
@@ -187,7 +187,8 @@ class TrainingRecorder:
         """Flush and finalise the recording and move it to ``path`` (idempotent).
 
         Args:
-            keep_previous_as: Where an existing file at ``path`` goes first; ``None`` replaces it.
+            keep_previous_as: Where an existing file at ``path`` goes first (``_2``, ``_3``, ... appended if
+                that name is taken, so an earlier kept file stays); ``None`` replaces it.
         """
         if self.closed:
             return
@@ -195,7 +196,7 @@ class TrainingRecorder:
         self.stream.flush()
         self.stream.disconnect()  # finalises the file sink
         if keep_previous_as is not None and self.path.exists():
-            self.path.replace(keep_previous_as)
+            self.path.replace(unused_path(keep_previous_as))
         self.tmp.replace(self.path)
 
 
@@ -235,8 +236,10 @@ class TrainingCallback(BaseCallback):
         checkpoint_every: Likewise for checkpoints (0: never).
         save_checkpoint: Called with the step count; writes a checkpoint.
         report: Where progress lines go (``print``).
-        save_best: Called with the step count after an evaluation that beats every earlier one of this run
-            (higher success rate, or the same with a higher mean joint margin); writes the best model.
+        save_best: Called with the step count after an evaluation that beats every earlier one (higher success
+            rate, or the same with a higher mean joint margin); writes the best model.
+        best: (success rate, mean joint margin, step) to beat from an earlier run on the same validation tasks
+            (``None``: the first evaluation is the best so far).
     """
 
     def __init__(
@@ -249,13 +252,14 @@ class TrainingCallback(BaseCallback):
         save_checkpoint: Callable[[int], object],
         report: Callable[[str], None] = print,
         save_best: Callable[[int], object] | None = None,
+        best: tuple[float, float, int] | None = None,
     ) -> None:
         super().__init__()
         self.recorder, self.eval_env, self.eval_seeds = recorder, eval_env, list(eval_seeds)
         self.eval_every, self.checkpoint_every = eval_every, checkpoint_every
         self.save_checkpoint, self.report, self.save_best = save_checkpoint, report, save_best
         #: (success rate, mean joint margin, step) of the best evaluation so far, or None.
-        self.best: tuple[float, float, int] | None = None
+        self.best = best
         self.finished = _Finished()
         self.current: list[_EpisodeStats] = []
         self.last_eval_step = self.last_checkpoint_step = 0

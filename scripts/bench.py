@@ -28,7 +28,7 @@ import numpy as np
 import pinocchio as pin
 
 import bfr_gym
-from agents.files import write_json
+from agents.files import remove_stale_temporaries, write_json
 from bfr_gym import case_study
 
 #: Gymnasium's 7-DoF MuJoCo arm, the yardstick.
@@ -143,7 +143,7 @@ def env_steps_per_s(env_ids: list[str], budget_s: float, rounds: int = 5) -> dic
 def _make_random_line() -> gym.Env[Any, Any]:
     import bfr_gym  # noqa: F401  (worker processes register the ids on import)
 
-    return gym.make("bfr_gym/RandomLine-v0")
+    return gym.make("bfr_gym/RandomLine-v1")
 
 
 def _busy_work(seconds: float) -> int:
@@ -168,7 +168,7 @@ def parallel_ceiling_2(budget_s: float) -> float:
 
 
 def vec_steps_per_s(budget_s: float, rounds: int = 5) -> tuple[float, float]:
-    """Total steps per second of 1 and of 2 SubprocVecEnv worker processes on RandomLine-v0 (random actions,
+    """Total steps per second of 1 and of 2 SubprocVecEnv worker processes on RandomLine-v1 (random actions,
     resets included): medians over ``rounds`` rounds in which the two take turns."""
     from stable_baselines3.common.vec_env import SubprocVecEnv
 
@@ -220,6 +220,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.budget <= 0:
         parser.error("--budget must be positive")
     args.out.mkdir(parents=True, exist_ok=True)
+    for leftover in remove_stale_temporaries(args.out):
+        print(leftover, flush=True)
     budget = args.budget
     machine = platform.processor() or platform.machine()
     print(f"machine: {machine}, {os.cpu_count()} cores, Python {sys.version.split()[0]}")
@@ -278,7 +280,7 @@ def main(argv: list[str] | None = None) -> int:
             f"{two / one:.2f}",
             f"{one:.0f} -> {two:.0f} steps/s (target >= 1.7); 2 independent busy processes give {ceiling:.2f}",
         ),
-        ("ppo_steps_per_s", f"{ppo:.0f}", "SB3 PPO on RandomLine-v0, 1 env"),
+        ("ppo_steps_per_s", f"{ppo:.0f}", "SB3 PPO on RandomLine-v1, 1 env"),
     ]
     width = max(len(r[0]) for r in rows)
     print()

@@ -41,12 +41,16 @@ from matplotlib.figure import Figure
 import bfr_gym
 from agents import seeds
 from agents.evaluation import POLICY_NAMES, Episode, EvaluationSetup, Job, run_jobs, summarise
-from agents.files import write_atomically, write_json, write_text
+from agents.files import remove_stale_temporaries, write_atomically, write_json, write_text
 from agents.ppo import SHIPPED_POLICIES, load_policy
 from bfr_gym import recording
 from bfr_gym.errors import BfrGymError
 
 APP_ID: Final = "bfr_gym_evaluate"
+#: The environment of the default --env, whose shipped policy is the default --model.
+DEFAULT_ENV: Final = "bfr_gym/RandomLine-v1"
+#: The checkout this script lies in, if it runs from one (paths inside it are shown relative to it).
+CHECKOUT: Final = Path(__file__).resolve().parents[1]
 #: Timeline of the per-task series in ``eval.rrd``: the task's index.
 TASK: Final = "task"
 LABELS: Final = {"zero": "zero (q̇_n = 0)", "baseline": "eq. 13 baseline", "ppo": "learned (PPO)"}
@@ -62,6 +66,12 @@ METRIC_LABELS: Final = {
     "mean_final_orientation_error": "final orientation error [rad]",
     "mean_return": "mean return",
 }
+
+
+def shown_path(path: Path) -> str:
+    """``path`` relative to the checkout when inside it (a source or editable install), else as it is (the
+    package installed into site-packages)."""
+    return str(path.relative_to(CHECKOUT)) if path.is_relative_to(CHECKOUT) else str(path)
 
 
 def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
@@ -84,7 +94,7 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         ),
     )
     parser.add_argument(
-        "--env", default="bfr_gym/RandomLine-v0", choices=bfr_gym.ENV_IDS, help="environment id (default: %(default)s)"
+        "--env", default=DEFAULT_ENV, choices=bfr_gym.ENV_IDS, help="environment id (default: %(default)s)"
     )
     parser.add_argument(
         "--env-kwargs",
@@ -99,7 +109,7 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         default=None,
         metavar="PATH.zip",
         help="learned policy (a stable-baselines3 PPO .zip, e.g. from scripts/train.py); default: the shipped "
-        f"policy {SHIPPED_POLICIES['bfr_gym/RandomLine-v0'].relative_to(Path(__file__).resolve().parents[1])}. "
+        f"policy {shown_path(SHIPPED_POLICIES[DEFAULT_ENV])}. "
         "One whose observation or action space differs from the env's is refused",
     )
     parser.add_argument("--episodes", type=int, default=100, metavar="N", help="held-out tasks (default: %(default)s)")
@@ -397,7 +407,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"evaluate.py: error: {exc}", file=sys.stderr)
         return 2
     kinematics = env.unwrapped.kinematics  # type: ignore[attr-defined]
-    model_path: Path = args.model if args.model is not None else SHIPPED_POLICIES["bfr_gym/RandomLine-v0"]
+    model_path: Path = args.model if args.model is not None else SHIPPED_POLICIES[DEFAULT_ENV]
     try:
         load_policy(model_path, env, args.env)
     except BfrGymError as exc:
@@ -408,6 +418,8 @@ def main(argv: list[str] | None = None) -> int:
 
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
+    for leftover in remove_stale_temporaries(out):
+        print(leftover, flush=True)
     task_seeds = seeds.held_out_seeds(args.episodes, args.seed - seeds.TEST_SEED_START)
     setup = EvaluationSetup(args.env, args.env_kwargs, str(model_path))
     print(

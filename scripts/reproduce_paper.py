@@ -10,7 +10,8 @@ The three scenarios of :mod:`bfr_gym.case_study` run on the kinematic plant (1 k
 
 Outputs in ``--out``: ``fig1.png``, ``fig2.png``, ``fig3.png`` (matplotlib), ``paper.rrd`` (rerun, all three
 scenarios under ``paper/<scenario>``) and ``summary.json``. Each file is written to a temporary name and
-renamed into place, so an interrupted run never leaves a half-written file. The exit status is 0 when every
+renamed into place, so an interrupted run never leaves a half-written file (the next run clears the temporary
+files of one killed outright). The exit status is 0 when every
 scenario has the paper's outcome and 1 otherwise.
 
     .venv/bin/python scripts/reproduce_paper.py --out runs/paper
@@ -33,7 +34,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.gridspec import SubplotSpec
 
-from agents.files import write_atomically, write_json
+from agents.files import remove_stale_temporaries, write_atomically, write_json
 from bfr_gym import case_study, recording
 from bfr_gym.control.region import AXIS_NAMES
 from bfr_gym.control.rollout import Rollout, run_kinematic
@@ -310,6 +311,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
+    for leftover in remove_stale_temporaries(out):
+        print(leftover, flush=True)
     start = time.perf_counter()
 
     results: dict[str, Result] = {}

@@ -5,26 +5,31 @@ path deviations inside their bounds whatever it does. Outputs in ``--out``:
 
 * ``model.zip``: the trained policy (``PPO.load``; ``scripts/evaluate.py --model``).
 * ``summary.json``: ``env_id``, ``timesteps``, ``wall_time_s``, ``final_eval_success_rate``, ``seed``,
-  ``interrupted``, and the settings (``n_envs``, ``env_kwargs``, ``hyperparameters``, ``resumed_from``).
+  ``interrupted``, and the settings (``n_envs``, ``env_kwargs``, ``hyperparameters``, ``resumed_from``,
+  ``validation``).
 * ``train.rrd``: rerun recording of the training curves and of the periodic evaluation rollouts in 3-D
   (entities: :mod:`agents.training_log`). ``rerun train.rrd`` to look at it.
 * ``best_model.zip``: the policy at the periodic evaluation with the highest validation success rate (ties:
-  the higher mean joint margin); ``summary.json`` says which step (``best_eval``).
+  the higher mean joint margin); ``summary.json`` says which step (``best_eval``), ``best_model.json`` also on
+  which validation tasks. A ``--resume`` run into the same folder replaces it only with a better evaluation on
+  the same tasks; one scored on other tasks is kept as ``best_model_until_<steps>.zip`` before the first save.
 * ``checkpoints/ppo_<steps>.zip`` every ``--checkpoint-every`` steps.
 
 Ctrl-C (or SIGTERM) saves ``checkpoints/ppo_<steps>_interrupted.zip``, ``model.zip``, ``summary.json`` (``interrupted``
 true) and a closed ``train.rrd``, then exits with status 130; ``--resume`` continues from any checkpoint.
-Every file is written under a temporary name and renamed into place.
+Every file is written under a temporary name and renamed into place; temporary files left by a run killed
+outright are cleared by the next run in the folder (a recording is kept as ``train_unfinished_<pid>.rrd``).
 
     .venv/bin/python scripts/train.py --out runs/ppo    # the defaults: 400k steps, 2 envs, about 8 min on 2 cores
 """
 
 from __future__ import annotations
 
-import torch._dynamo  # first: before any mujoco.Renderer exists (see NOTES.md §3); also binds `torch`
+import torch._dynamo  # first: before any mujoco.Renderer exists (docs/facts.md, "Libraries"); also binds `torch`
 
 # isort: split
 import argparse
+import dataclasses
 import json
 import os
 import signal
@@ -41,7 +46,8 @@ from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv
 
 import bfr_gym
 from agents import seeds
-from agents.files import write_atomically, write_json
+from agents.best_model import BestModelFile, Score, Validation, previous_score
+from agents.files import remove_stale_temporaries, unused_path, write_atomically, write_json
 from agents.ppo import (
     TRAINING_REWARD_FIELDS,
     PPOConfig,
@@ -84,7 +90,7 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         ),
     )
     parser.add_argument(
-        "--env", default="bfr_gym/RandomLine-v0", choices=bfr_gym.ENV_IDS, help="environment id (default: %(default)s)"
+        "--env", default="bfr_gym/RandomLine-v1", choices=bfr_gym.ENV_IDS, help="environment id (default: %(default)s)"
     )
     parser.add_argument(
         "--env-kwargs",
@@ -92,7 +98,7 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         default={},
         metavar="JSON",
         help='keyword arguments of gymnasium.make as a JSON object, e.g. \'{"free_axes": "ry"}\' for '
-        "LineTracking-v0 (default: none)",
+        "LineTracking-v1 (default: none)",
     )
     parser.add_argument(
         "--n-envs",
@@ -131,7 +137,8 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         default=None,
         metavar="CHECKPOINT.zip",
         help="continue training this model (a checkpoint or model.zip) with its hyper-parameters; the step count "
-        "continues (reset_num_timesteps=False)",
+        "continues (reset_num_timesteps=False); --out's best_model.zip is replaced only by a better evaluation on the "
+        "same validation tasks (one scored on other tasks is first kept as best_model_until_<steps>.zip)",
     )
     parser.add_argument(
         "--hyperparams",
@@ -275,6 +282,9 @@ def main(argv: list[str] | None = None) -> int:
         eval_env.close()
         return 2
     (out / "checkpoints").mkdir(parents=True, exist_ok=True)
+    for folder in (out, out / "checkpoints"):
+        for leftover in remove_stale_temporaries(folder):
+            print(leftover, flush=True)
     torch.set_num_threads(max(1, (os.cpu_count() or 1) - args.n_envs))
     start = time.perf_counter()
 
@@ -305,6 +315,33 @@ def _interrupt(signum: int, frame: object) -> None:
     raise KeyboardInterrupt
 
 
+def best_model_file(args: argparse.Namespace, steps_at_start: int) -> tuple[BestModelFile, Score | None]:
+    """Where this run's best model goes, and the score it must beat: on ``--resume``, that of the folder's
+    ``best_model.zip`` if it was scored on the same validation tasks (else that file is kept under another
+    name before this run's first save); a fresh run keeps an earlier run's file under another name too."""
+    out: Path = args.out
+    validation = Validation(args.env, args.env_kwargs, seeds.VALIDATION_SEED_START, args.eval_episodes)
+    path = out / "best_model.zip"
+    if not args.eval_episodes:
+        return BestModelFile(path, validation), None
+    if args.resume is None:
+        if not path.exists():
+            return BestModelFile(path, validation), None
+        earlier = unused_path(out / "best_model_of_an_earlier_run.zip")
+        print(f"{path} is from an earlier run; this run first moves it to {earlier.name}", flush=True)
+        return BestModelFile(path, validation, keep_previous_as=earlier), None
+    score, line = previous_score(path, validation)
+    keep = None
+    if score is not None:
+        line += "; this run replaces it only with a better evaluation"
+    elif line:
+        keep = unused_path(out / f"best_model_until_{steps_at_start:09d}.zip")
+        line += f"; this run keeps its own best and first moves that file to {keep.name}"
+    if line:
+        print(line, flush=True)
+    return BestModelFile(path, validation, keep_previous_as=keep), score
+
+
 def train(
     args: argparse.Namespace,
     model: PPO,
@@ -325,6 +362,12 @@ def train(
         print(f"[checkpoint @ {step:,} steps] {path}", flush=True)
         return path
 
+    best_file, previous_best = best_model_file(args, steps_at_start)
+
+    def save_best(step: int) -> None:
+        assert callback.best is not None  # consider_best sets it before calling this
+        best_file.save(lambda tmp: model.save(tmp), Score(*callback.best))
+
     callback = TrainingCallback(
         recorder,
         eval_env,
@@ -333,7 +376,8 @@ def train(
         checkpoint_every=args.checkpoint_every,
         save_checkpoint=save_checkpoint,
         report=lambda line: print(line, flush=True),
-        save_best=lambda step: save_model(out / "best_model.zip"),
+        save_best=save_best,
+        best=None if previous_best is None else previous_best.as_tuple(),
     )
     interrupted = False
     final_rate: float | None = None
@@ -382,6 +426,7 @@ def train(
         "env_kwargs": args.env_kwargs,
         "hyperparameters": None if config is None else config.as_dict(),
         "resumed_from": None if args.resume is None else str(args.resume),
+        "validation": dataclasses.asdict(best_file.validation),
         "best_eval": None
         if callback.best is None
         else dict(zip(("success_rate", "mean_joint_margin", "timesteps"), callback.best, strict=True)),

@@ -6,6 +6,7 @@ import sys
 from pathlib import Path
 
 import bfr_gym
+from tests.scripts.support import ended_pid, leave_temporary
 
 SCRIPT = Path(__file__).resolve().parents[2] / "scripts" / "bench.py"
 KEYS = {
@@ -20,6 +21,7 @@ KEYS = {
 
 
 def test_bench_writes_the_schema(tmp_path):
+    leave_temporary(tmp_path, "summary.json", ended_pid(), b'{"half')  # from a killed run
     result = subprocess.run(
         [sys.executable, str(SCRIPT), "--out", str(tmp_path), "--budget", "0.05"],
         capture_output=True,
@@ -36,6 +38,7 @@ def test_bench_writes_the_schema(tmp_path):
     for key in KEYS - {"env_steps_per_s", "ratio_vs_pusher"}:
         assert summary[key] > 0, key
     assert "controller_step_us" in result.stdout and "vec_scaling_2" in result.stdout
+    assert [p.name for p in tmp_path.iterdir()] == ["summary.json"]
 
 
 def test_bench_help_explains_the_options():

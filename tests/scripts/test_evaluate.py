@@ -13,6 +13,7 @@ from rerun.chunk import RrdReader
 
 from agents import seeds
 from agents.ppo import SHIPPED_POLICIES
+from tests.scripts.support import ended_pid, leave_temporary
 
 REPO = Path(__file__).resolve().parents[2]
 SCRIPT = REPO / "scripts" / "evaluate.py"
@@ -40,6 +41,7 @@ def load_module():
 @pytest.fixture(scope="module")
 def run(tmp_path_factory):
     out = tmp_path_factory.mktemp("evaluate")
+    leave_temporary(out, "eval.rrd", ended_pid())  # a killed run's, empty
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")]))
     completed = subprocess.run(
         [sys.executable, str(SCRIPT), "--episodes", "3", "--record", "1", "--workers", "2", "--out", str(out)],
@@ -53,7 +55,7 @@ def run(tmp_path_factory):
 
 
 def test_the_shipped_policy_exists_and_is_small():
-    path = SHIPPED_POLICIES["bfr_gym/RandomLine-v0"]
+    path = SHIPPED_POLICIES["bfr_gym/RandomLine-v1"]
     assert path.is_file()
     assert path.stat().st_size < 1_000_000
     note = path.with_suffix(".json")
@@ -65,9 +67,10 @@ def test_summary_schema(run):
     completed, out = run
     assert completed.returncode == 0, completed.stdout + completed.stderr
     assert {p.name for p in out.iterdir()} == {"summary.json", "comparison.md", "evaluation.png", "eval.rrd"}
+    assert "a temporary file left by an ended run" in completed.stdout
     summary = json.loads((out / "summary.json").read_text())
     assert {"env_id", "episodes", "seed", "policies"} <= set(summary)
-    assert summary["env_id"] == "bfr_gym/RandomLine-v0"
+    assert summary["env_id"] == "bfr_gym/RandomLine-v1"
     assert summary["episodes"] == 3 and summary["seed"] == seeds.TEST_SEED_START
     assert set(summary["policies"]) == set(POLICIES)
     for metrics in summary["policies"].values():
@@ -117,7 +120,7 @@ def test_a_policy_for_other_spaces_is_refused(tmp_path, capsys):
     module = load_module()
     assert module.main(["--model", str(foreign), "--episodes", "1", "--out", str(tmp_path / "out")]) == 2
     error = capsys.readouterr().err
-    assert "does not fit bfr_gym/RandomLine-v0" in error
+    assert "does not fit bfr_gym/RandomLine-v1" in error
     assert "(3,)" in error and "(62,)" in error  # both observation sizes named
     assert not (tmp_path / "out").exists()
 
@@ -130,12 +133,25 @@ def test_a_training_seed_is_refused(capsys):
     assert "lower seeds are used for training" in capsys.readouterr().err
 
 
-def test_help_explains_every_option(capsys):
-    module = load_module()
+def help_text(module, capsys) -> str:
     with pytest.raises(SystemExit) as exit_info:
         module.main(["--help"])
     assert exit_info.value.code == 0
-    text = " ".join(capsys.readouterr().out.split())  # argparse re-wraps lines
+    return " ".join(capsys.readouterr().out.split())  # argparse re-wraps lines
+
+
+def test_help_names_the_shipped_policy_inside_and_outside_the_checkout(monkeypatch, capsys):
+    module = load_module()
+    assert "policy agents/policies/random_line_ppo.zip." in help_text(module, capsys)  # a checkout
+    installed = Path("/usr/lib/python3/site-packages/agents/policies/random_line_ppo.zip")  # pip install .
+    monkeypatch.setitem(module.SHIPPED_POLICIES, module.DEFAULT_ENV, installed)
+    text = help_text(module, capsys).replace(" ", "")  # argparse breaks a long path anywhere
+    assert f"policy{installed}." in text
+
+
+def test_help_explains_every_option(capsys):
+    module = load_module()
+    text = help_text(module, capsys)
     for option in (
         "--env", "--env-kwargs", "--model", "--episodes", "--seed", "--workers", "--record", "--out", "--spawn",
         "random_line_ppo.zip", "mean_joint_margin", "MEAN over its steps", "violations", "10,000,000",

@@ -12,6 +12,7 @@ import pytest
 from rerun.chunk import RrdReader
 
 from agents.files import write_atomically
+from tests.scripts.support import ended_pid, leave_temporary
 
 REPO = Path(__file__).resolve().parents[2]
 SCRIPT = REPO / "scripts" / "reproduce_paper.py"
@@ -41,6 +42,7 @@ def run_script(*args: str) -> subprocess.CompletedProcess[str]:
 @pytest.fixture(scope="module")
 def run(tmp_path_factory):
     out = tmp_path_factory.mktemp("paper")
+    leave_temporary(out, "fig1.png", ended_pid(), b"\x89PNG")  # from a killed run
     completed = run_script("--out", str(out))
     return completed, out
 
@@ -72,7 +74,8 @@ def test_script_reports_progress_and_a_table(run):
     for k, name in enumerate(SCENARIOS, start=1):
         assert any(line.startswith(f"[{k}/3] {name}") for line in lines)
         assert any(line.startswith(f"{name} ") and line.rstrip().endswith("same") for line in lines)
-    assert {p.name for p in out.iterdir()} == OUTPUTS  # no temporary files left behind
+    assert {p.name for p in out.iterdir()} == OUTPUTS  # no temporary files left behind, the killed run's neither
+    assert "a temporary file left by an ended run" in completed.stdout
 
 
 def test_summary_schema(summary):

@@ -3,6 +3,7 @@
 import importlib.util
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -11,6 +12,8 @@ from pathlib import Path
 
 import pytest
 from rerun.chunk import RrdReader
+
+from tests.scripts.support import ended_pid, leave_temporary
 
 REPO = Path(__file__).resolve().parents[2]
 SCRIPT = REPO / "scripts" / "train.py"
@@ -55,8 +58,13 @@ def entity_paths(path: Path) -> set[str]:
 
 @pytest.fixture(scope="module")
 def run(tmp_path_factory):
-    """Two envs in subprocesses, 128 steps, an evaluation and a checkpoint every 64."""
+    """Two envs in subprocesses, 128 steps, an evaluation and a checkpoint every 64; in a folder where a killed
+    run left temporary files."""
     out = tmp_path_factory.mktemp("train")
+    (out / "checkpoints").mkdir()
+    dead = ended_pid()
+    leave_temporary(out, "summary.json", dead, b'{"half')
+    leave_temporary(out / "checkpoints", "ppo_000000064.zip", dead)
     completed = run_script(
         "--out", str(out), "--timesteps", "128", "--n-envs", "2", "--seed", "3", "--eval-every", "64",
         "--eval-episodes", "1", "--checkpoint-every", "64", *TINY,
@@ -67,9 +75,10 @@ def run(tmp_path_factory):
 def test_outputs_and_summary(run):
     completed, out = run
     assert completed.returncode == 0, completed.stdout + completed.stderr
-    assert {p.name for p in out.iterdir()} == {
+    assert {p.name for p in out.iterdir()} == {  # the killed run's temporary files are gone
         "model.zip",
         "best_model.zip",
+        "best_model.json",
         "summary.json",
         "train.rrd",
         "checkpoints",
@@ -77,14 +86,20 @@ def test_outputs_and_summary(run):
     assert sorted(p.name for p in (out / "checkpoints").iterdir()) == ["ppo_000000064.zip", "ppo_000000128.zip"]
     summary = json.loads((out / "summary.json").read_text())
     assert set(summary) >= SUMMARY_KEYS
-    assert summary["env_id"] == "bfr_gym/RandomLine-v0"
+    assert summary["env_id"] == "bfr_gym/RandomLine-v1"
     assert summary["timesteps"] == 128 and summary["seed"] == 3 and summary["interrupted"] is False
     assert isinstance(summary["wall_time_s"], float) and summary["wall_time_s"] > 0
     assert 0.0 <= summary["final_eval_success_rate"] <= 1.0
     assert summary["hyperparameters"]["n_steps"] == 32
     assert "[eval @ 64 steps] success rate" in completed.stdout
+    assert completed.stdout.count("a temporary file left by an ended run") == 2
     best = summary["best_eval"]
     assert best["timesteps"] in (64, 128) and 0.0 <= best["success_rate"] <= 1.0
+    assert summary["validation"] == {
+        "env_id": summary["env_id"], "env_kwargs": {}, "first_seed": 5_000_000, "episodes": 1,
+    }  # fmt: skip
+    record = json.loads((out / "best_model.json").read_text())
+    assert {k: record[k] for k in best} == best and record["validation"] == summary["validation"]
 
 
 def test_best_model_is_the_best_validation_evaluation():
@@ -133,6 +148,98 @@ def test_resume_continues_the_step_count(run, tmp_path):
     assert summary["resumed_from"] == str(out / "model.zip")
     assert summary["final_eval_success_rate"] is None
     assert "/training/ppo/value_loss" in entity_paths(tmp_path / "train.rrd")
+
+
+def resume_into(out, *args: str) -> subprocess.CompletedProcess[str]:
+    """Resume ``out/model.zip`` (128 steps) into ``out`` to 192 steps, evaluating every rollout of 32 steps."""
+    return run_script(
+        "--out", str(out), "--resume", str(out / "model.zip"), "--timesteps", "192", "--n-envs", "1",
+        "--eval-every", "32", "--checkpoint-every", "0", "--no-progress-bar", *args,
+    )  # fmt: skip
+
+
+def test_resume_keeps_an_earlier_better_best_model(run, tmp_path):
+    out = tmp_path / "run"
+    shutil.copytree(run[1], out)
+    old = (out / "best_model.zip").read_bytes()
+    record = json.loads((out / "best_model.json").read_text())
+    record["success_rate"] = 2.0  # better than any evaluation can be
+    (out / "best_model.json").write_text(json.dumps(record))
+
+    completed = resume_into(out, "--eval-episodes", "1")
+
+    assert completed.returncode == 0, completed.stdout + completed.stderr
+    assert "on the same validation tasks; this run replaces it only with a better evaluation" in completed.stdout
+    assert completed.stdout.count("[eval @") == 2  # at 160 and 192 steps
+    assert (out / "best_model.zip").read_bytes() == old
+    assert json.loads((out / "best_model.json").read_text()) == record
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["best_eval"] == {k: record[k] for k in ("success_rate", "mean_joint_margin", "timesteps")}
+    assert not list(out.glob("best_model_until_*"))
+
+
+def test_resume_on_other_validation_tasks_keeps_the_old_best_model_aside(run, tmp_path):
+    out = tmp_path / "run"
+    shutil.copytree(run[1], out)
+    old = (out / "best_model.zip").read_bytes()
+    old_record = json.loads((out / "best_model.json").read_text())
+
+    completed = resume_into(out, "--eval-episodes", "2")
+
+    assert completed.returncode == 0, completed.stdout + completed.stderr
+    assert "was scored on other validation tasks: episodes 2 here, 1 there" in completed.stdout
+    assert "first moves that file to best_model_until_000000128.zip" in completed.stdout
+    assert (out / "best_model_until_000000128.zip").read_bytes() == old
+    assert json.loads((out / "best_model_until_000000128.json").read_text()) == old_record
+    record = json.loads((out / "best_model.json").read_text())
+    assert record["validation"]["episodes"] == 2 and record["timesteps"] in (160, 192)
+    assert (out / "train_until_000000128.rrd").is_file()  # the first run's recording, kept likewise
+
+
+def test_a_fresh_run_into_the_same_folder_keeps_the_earlier_best_model_aside(run, tmp_path):
+    out = tmp_path / "run"
+    shutil.copytree(run[1], out)
+    old = (out / "best_model.zip").read_bytes()
+    completed = run_script(
+        "--out", str(out), "--timesteps", "64", "--n-envs", "1", "--eval-every", "64", "--eval-episodes", "1",
+        "--checkpoint-every", "0", "--no-progress-bar", *TINY,
+    )  # fmt: skip
+    assert completed.returncode == 0, completed.stdout + completed.stderr
+    assert "is from an earlier run; this run first moves it to best_model_of_an_earlier_run.zip" in completed.stdout
+    assert (out / "best_model_of_an_earlier_run.zip").read_bytes() == old
+    assert (out / "best_model.zip").read_bytes() != old
+
+
+@pytest.mark.filterwarnings("ignore:RRD file has no footer")  # a killed recorder never wrote its footer
+def test_a_run_killed_outright_leaves_nothing_the_next_run_does_not_clear(tmp_path):
+    """SIGKILL cannot be caught: the next run removes the temporary files and keeps the recording."""
+    args = [
+        "--out", str(tmp_path), "--timesteps", "1000000", "--n-envs", "1", "--eval-every", "32",
+        "--eval-episodes", "1", "--checkpoint-every", "0", "--no-progress-bar", *TINY,
+    ]  # fmt: skip
+    process = subprocess.Popen(
+        [sys.executable, str(SCRIPT), *args], cwd=REPO, env=environment(), stdout=subprocess.PIPE, text=True
+    )
+    assert process.stdout is not None
+    deadline = time.monotonic() + 240
+    for line in process.stdout:
+        if line.startswith("[eval @") or time.monotonic() > deadline:
+            break
+    process.kill()
+    process.communicate(timeout=60)
+    left = tmp_path / f".train.{process.pid}.tmp.rrd"
+    assert left.is_file()
+
+    completed = run_script(
+        "--out", str(tmp_path), "--timesteps", "32", "--n-envs", "1", "--eval-episodes", "0", "--no-progress-bar",
+        *TINY,
+    )  # fmt: skip
+
+    assert completed.returncode == 0, completed.stdout + completed.stderr
+    kept = tmp_path / f"train_unfinished_{process.pid}.rrd"
+    assert f"as {kept}" in completed.stdout
+    assert not list(tmp_path.rglob(".*tmp*"))
+    assert "/training/eval/success_rate" in entity_paths(kept)  # what the killed run recorded
 
 
 def test_ctrl_c_leaves_a_checkpoint_and_a_readable_recording(tmp_path):
