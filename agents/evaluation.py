@@ -4,12 +4,13 @@ Imports neither torch nor rerun, so evaluation workers and tests can use it with
 
 Metrics of one episode (:class:`Episode`), as ``scripts/evaluate.py`` and ``scripts/train.py`` report them:
 
-* ``success``: ``info["is_success"]`` of the last step (False when the episode was truncated).
+* ``success``: ``info["is_success"]`` of the last step (False when the episode was truncated); a summary
+  gives its rate with the 95 % Wilson interval (``success_ci_low``, ``success_ci_high``).
 * ``joint_margin``: the mean over the episode's steps of ``info["joint_margin"]`` (the normalised distance
   of the joint nearest to its limit: 1 at mid-range, 0 at a limit); ``min_joint_margin`` is the smallest
   single-step value.
 * ``max_bound_usage``: the largest ``info["bound_usage"]`` (deviation / bound in the free axes; 1 at a bound).
-* ``violations``: steps with ``info["cost"] > 0`` (a free-direction deviation outside its bound).
+* ``violations``: steps with ``info["cost"] > 0`` (a deviation outside its bound or tracking tolerance).
 * ``final_position_error`` [m], ``final_orientation_error`` [rad]: pose of the last step against the goal
   (the target at the path's end), so an aborted episode reports how far it stopped short.
 """
@@ -25,6 +26,7 @@ import gymnasium as gym
 import numpy as np
 from numpy.typing import NDArray
 
+from agents.statistics import wilson_interval
 from bfr_gym.envs.observation import SLICES
 
 FloatArray = NDArray[np.float64]
@@ -164,8 +166,11 @@ def summarise(episodes: Sequence[Episode]) -> dict[str, float | int]:
     """The per-policy entry of ``evaluate.py``'s ``summary.json`` (definitions in the module docstring)."""
     if not episodes:
         raise ValueError("no episodes to summarise")
+    interval = wilson_interval(sum(e.success for e in episodes), len(episodes))
     return {
         "success_rate": float(np.mean([e.success for e in episodes])),
+        "success_ci_low": interval.low,
+        "success_ci_high": interval.high,
         "mean_joint_margin": float(np.mean([e.joint_margin for e in episodes])),
         "min_joint_margin": float(min(e.min_joint_margin for e in episodes)),
         "max_bound_usage": float(max(e.max_bound_usage for e in episodes)),

@@ -27,6 +27,7 @@ import os
 import sys
 import time
 from collections.abc import Sequence
+from dataclasses import asdict
 from pathlib import Path
 from typing import Any, Final, cast
 
@@ -43,6 +44,7 @@ from agents import seeds
 from agents.evaluation import POLICY_NAMES, Episode, EvaluationSetup, Job, run_jobs, summarise
 from agents.files import remove_stale_temporaries, write_atomically, write_json, write_text
 from agents.ppo import SHIPPED_POLICIES, load_policy
+from agents.statistics import PairedComparison, paired_comparison
 from bfr_gym import recording
 from bfr_gym.errors import BfrGymError
 
@@ -112,7 +114,14 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         f"policy {shown_path(SHIPPED_POLICIES[DEFAULT_ENV])}. "
         "One whose observation or action space differs from the env's is refused",
     )
-    parser.add_argument("--episodes", type=int, default=100, metavar="N", help="held-out tasks (default: %(default)s)")
+    parser.add_argument("--episodes", type=int, default=500, metavar="N", help="held-out tasks (default: %(default)s)")
+    parser.add_argument(
+        "--policies",
+        type=lambda text: tuple(name.strip() for name in text.split(",") if name.strip()),
+        default=POLICY_NAMES,
+        metavar="NAMES",
+        help=f"comma-separated policies to run, from {', '.join(POLICY_NAMES)} (default: all)",
+    )
     parser.add_argument(
         "--seed",
         type=int,
@@ -144,6 +153,10 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     args = parser.parse_args(argv)
     if not isinstance(args.env_kwargs, dict):
         parser.error('--env-kwargs takes a JSON object, e.g. \'{"free_axes": "ry"}\'')
+    unknown = [name for name in args.policies if name not in POLICY_NAMES]
+    if unknown or not args.policies or len(set(args.policies)) != len(args.policies):
+        parser.error(f"--policies takes distinct names from {', '.join(POLICY_NAMES)}, got {','.join(args.policies)}")
+    args.policies = tuple(name for name in POLICY_NAMES if name in args.policies)  # report order
     if args.episodes < 1 or args.workers < 1 or args.record < 0:
         parser.error("--episodes and --workers must be >= 1, --record >= 0")
     if args.seed < seeds.TEST_SEED_START:
@@ -188,6 +201,18 @@ def _format(key: str, value: float) -> str:
     return f"{value:.3f}"
 
 
+def paired_with_baseline(results: dict[str, list[Episode]]) -> dict[str, PairedComparison]:
+    """Every other policy's successes against eq. 13's on the same tasks (none without the baseline)."""
+    if "baseline" not in results:
+        return {}
+    baseline = [e.success for e in results["baseline"]]
+    return {
+        name: paired_comparison([e.success for e in episodes], baseline)
+        for name, episodes in results.items()
+        if name != "baseline"
+    }
+
+
 def comparison_markdown(
     env_id: str,
     model: str | None,
@@ -206,15 +231,23 @@ def comparison_markdown(
         "|---|" + "---:|" * len(keys),
     ]
     for name, metrics in summary.items():
-        lines.append(f"| {LABELS[name]} | " + " | ".join(_format(k, metrics[k]) for k in keys) + " |")
+        cells = [_format(k, metrics[k]) for k in keys]
+        cells[0] += f" [{metrics['success_ci_low']:.3f}, {metrics['success_ci_high']:.3f}]"
+        lines.append(f"| {LABELS[name]} | " + " | ".join(cells) + " |")
     lines += [
         "",
+        "Success rate: with its 95 % confidence interval (Wilson). "
         "Joint margin: normalised distance of the joint nearest to its limit (1 at mid-range, 0 at the limit); "
         "per episode the mean over its steps, then averaged over episodes (min: smallest single step). "
         "Bound usage: deviation / bound in the free axes (1 at the bound). Violations: steps with `cost > 0`. "
         "Final errors: last step against the goal (end of the path).",
         "",
     ]
+    for name, paired in paired_with_baseline(results).items():
+        lines.append(
+            f"* {LABELS[name]} vs eq. 13 baseline, task by task: {paired.wins} won, {paired.losses} lost, "
+            f"{paired.ties} tied (exact sign test p = {paired.p_value:.3g})"
+        )
     if "ppo" in results:
         ppo = results["ppo"]
         for other in ("baseline", "zero"):
@@ -265,7 +298,7 @@ def make_figure(summary: dict[str, dict[str, Any]], results: dict[str, list[Epis
     _distributions(ax_dist, margins, labels, colours)
     _pairs(ax_pair, results)
     n = len(results[names[0]])
-    fig.suptitle(f"{n} held-out tasks: zero policy, eq. 13 baseline and learned policy", fontsize=13)
+    fig.suptitle(f"{n} held-out tasks: " + ", ".join(LABELS[name] for name in names), fontsize=13)
     return fig
 
 
@@ -285,8 +318,9 @@ def _distributions(ax: Axes, margins: list[Any], labels: list[str], colours: lis
 
 
 def _pairs(ax: Axes, results: dict[str, list[Episode]]) -> None:
-    other = "baseline" if "baseline" in results else "zero"
-    mine = "ppo" if "ppo" in results else "zero"
+    names = list(results)
+    other = "baseline" if "baseline" in results else names[0]
+    mine = names[-1]
     a = np.array([e.joint_margin for e in results[other]])
     b = np.array([e.joint_margin for e in results[mine]])
     success = np.array([e.success for e in results[mine]])
@@ -407,9 +441,12 @@ def main(argv: list[str] | None = None) -> int:
         print(f"evaluate.py: error: {exc}", file=sys.stderr)
         return 2
     kinematics = env.unwrapped.kinematics  # type: ignore[attr-defined]
-    model_path: Path = args.model if args.model is not None else SHIPPED_POLICIES[DEFAULT_ENV]
+    model_path: Path | None = None
+    if "ppo" in args.policies:
+        model_path = args.model if args.model is not None else SHIPPED_POLICIES[DEFAULT_ENV]
     try:
-        load_policy(model_path, env, args.env)
+        if model_path is not None:
+            load_policy(model_path, env, args.env)
     except BfrGymError as exc:
         print(f"evaluate.py: error: {exc}", file=sys.stderr)
         return 2
@@ -421,15 +458,17 @@ def main(argv: list[str] | None = None) -> int:
     for leftover in remove_stale_temporaries(out):
         print(leftover, flush=True)
     task_seeds = seeds.held_out_seeds(args.episodes, args.seed - seeds.TEST_SEED_START)
-    setup = EvaluationSetup(args.env, args.env_kwargs, str(model_path))
+    setup = EvaluationSetup(args.env, args.env_kwargs, None if model_path is None else str(model_path))
     print(
-        f"evaluating {', '.join(POLICY_NAMES)} on {args.env}: {args.episodes} tasks from seed {args.seed:,}, "
-        f"{args.workers} worker(s); learned policy {model_path}",
+        f"evaluating {', '.join(args.policies)} on {args.env}: {args.episodes} tasks from seed {args.seed:,}, "
+        f"{args.workers} worker(s)" + ("" if model_path is None else f"; learned policy {model_path}"),
         flush=True,
     )
-    results = evaluate(setup, task_seeds, args.record, args.workers, POLICY_NAMES)
+    results = evaluate(setup, task_seeds, args.record, args.workers, args.policies)
     summary = {name: summarise(episodes) for name, episodes in results.items()}
-    markdown = comparison_markdown(args.env, str(model_path), args.seed, summary, results)
+    markdown = comparison_markdown(
+        args.env, None if model_path is None else str(model_path), args.seed, summary, results
+    )
     fig = make_figure(summary, results)
     write_atomically(out / "evaluation.png", lambda tmp: fig.savefig(tmp, format="png", dpi=100))
     write_text(out / "comparison.md", markdown)
@@ -440,9 +479,10 @@ def main(argv: list[str] | None = None) -> int:
             "env_id": args.env,
             "episodes": args.episodes,
             "seed": args.seed,
-            "model": str(model_path),
+            "model": None if model_path is None else str(model_path),
             "wall_time_s": round(time.perf_counter() - start, 3),
             "policies": summary,
+            "paired_vs_baseline": {name: asdict(p) for name, p in paired_with_baseline(results).items()},
         },
     )
     print()

@@ -20,6 +20,8 @@ SCRIPT = REPO / "scripts" / "evaluate.py"
 POLICIES = ("zero", "baseline", "ppo")
 METRICS = {
     "success_rate",
+    "success_ci_low",
+    "success_ci_high",
     "mean_joint_margin",
     "min_joint_margin",
     "max_bound_usage",
@@ -76,10 +78,13 @@ def test_summary_schema(run):
     for metrics in summary["policies"].values():
         assert set(metrics) == METRICS
         assert isinstance(metrics["violations"], int) and metrics["violations"] == 0  # the controller's guarantee
-        assert 0.0 <= metrics["success_rate"] <= 1.0
+        assert 0.0 <= metrics["success_ci_low"] <= metrics["success_rate"] <= metrics["success_ci_high"] <= 1.0
         assert 0.0 <= metrics["min_joint_margin"] <= metrics["mean_joint_margin"] <= 1.0
         assert metrics["mean_final_position_error"] >= 0.0 and metrics["mean_final_orientation_error"] >= 0.0
     assert "[   9/9]" in completed.stdout  # progress lines
+    assert set(summary["paired_vs_baseline"]) == {"zero", "ppo"}
+    for paired in summary["paired_vs_baseline"].values():
+        assert paired["wins"] + paired["losses"] + paired["ties"] == 3 and 0.0 <= paired["p_value"] <= 1.0
 
 
 def test_comparison_table(run):
@@ -153,7 +158,24 @@ def test_help_explains_every_option(capsys):
     module = load_module()
     text = help_text(module, capsys)
     for option in (
-        "--env", "--env-kwargs", "--model", "--episodes", "--seed", "--workers", "--record", "--out", "--spawn",
+        "--env", "--env-kwargs", "--model", "--episodes", "--policies", "--seed", "--workers", "--record", "--out",
+        "--spawn",
         "random_line_ppo.zip", "mean_joint_margin", "MEAN over its steps", "violations", "10,000,000",
     ):  # fmt: skip
         assert option in text, option
+
+
+def test_policies_choose_the_rows_and_the_learned_policy_is_only_loaded_when_chosen(tmp_path, capsys):
+    module = load_module()
+    out = tmp_path / "out"
+    assert module.main(["--policies", "baseline", "--model", str(tmp_path / "missing.zip"), "--episodes", "2",
+                        "--workers", "1", "--record", "0", "--out", str(out)]) == 0  # fmt: skip
+    summary = json.loads((out / "summary.json").read_text())
+    assert set(summary["policies"]) == {"baseline"} and summary["model"] is None
+    assert summary["paired_vs_baseline"] == {}
+
+
+def test_unknown_policies_are_refused(capsys):
+    with pytest.raises(SystemExit):
+        load_module().parse_args(["--policies", "baseline,magic"])
+    assert "--policies takes distinct names from zero, baseline, ppo" in capsys.readouterr().err
