@@ -8,9 +8,10 @@
   the effort limits, with gravity compensated on every link (``gravcomp``). The controller runs on
   ``q_cmd``, as on a position-controlled arm, so its guarantee holds for the commanded pose; the
   measured pose deviates from it by the servo's tracking error. The drives enforce the robot's limits as
-  a real joint controller does: after every physics step a joint's speed is clamped to its velocity limit
-  and a joint at its position limit stops there (its outward speed is removed), so the simulated joints
-  never exceed either (a servo tracking a bang-bang command otherwise overshoots both).
+  a real joint controller does: in every physics step a joint's speed, and so its motion in that step, is
+  clamped to its velocity limit, and a joint at its position limit stops there (its outward speed is
+  removed), so the simulated joints never exceed either (a servo tracking a bang-bang command otherwise
+  overshoots both).
 """
 
 from __future__ import annotations
@@ -235,14 +236,19 @@ class DynamicPlant:
         self.data.ctrl[:] = self._q_cmd + self._feedforward * joint_velocity
         data = self.data
         for _ in range(substeps):
+            before = data.qpos.copy()
             mujoco.mj_step(self.model, data)
-            self._enforce_joint_limits()
+            self._enforce_joint_limits(before)
         mujoco.mj_forward(self.model, data)  # contacts and site poses at the new state
 
-    def _enforce_joint_limits(self) -> None:
-        """The drives' speed limits and the joints' end stops, as hard constraints after a physics step."""
+    def _enforce_joint_limits(self, before: FloatArray) -> None:
+        """The drives' speed limits and the joints' end stops, as hard constraints on the physics step that
+        started at ``before`` [rad] (7,): a clamped speed also shortens the step's motion, which MuJoCo's
+        integrator took as ``qpos = before + h qvel`` with the unclamped speed."""
         qpos, qvel = self.data.qpos, self.data.qvel
-        np.clip(qvel, -self._speed_limits, self._speed_limits, out=qvel)
+        if np.any(np.abs(qvel) > self._speed_limits):
+            np.clip(qvel, -self._speed_limits, self._speed_limits, out=qvel)
+            qpos[:] = before + self.model.opt.timestep * qvel
         below, above = qpos < self._lower, qpos > self._upper
         if below.any() or above.any():
             np.clip(qpos, self._lower, self._upper, out=qpos)
