@@ -201,7 +201,7 @@ def test_out_of_range_action_is_clipped_not_refused():
 ACTION_PATTERNS = st.sampled_from(["random", "bang-bang", "max", "min", "alternating"])
 
 
-@settings(max_examples=15, deadline=None)
+@settings(max_examples=15, deadline=None, derandomize=True, database=None)  # the same examples in every CI run
 @given(seed=st.integers(0, 10_000), pattern=ACTION_PATTERNS)
 def test_no_action_sequence_leaves_the_bounds(seed, pattern):
     env = gym.make("bfr_gym/RandomLine-v1")
