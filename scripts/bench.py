@@ -63,15 +63,21 @@ def controller_step_us(budget_s: float) -> tuple[float, float, float]:
     setup = case_study.build("ry")
     controller = setup.controller
     assert controller.packed is not None
-    q, t, qdot_n = setup.q0, 1.0, np.full(7, 0.5)
+    t, qdot_n, packed = 1.0, np.full(7, 0.5), controller.packed
     first_step, steps = round(t / controller.dt), 20
+    # The state the loop reaches at t (a start configuration would be off the path there, and stop at once).
+    q, _, done = fast.advance_kinematic(setup.q0, 0, qdot_n, first_step, 1e-5, *packed)[:3]
+    if done != first_step:
+        raise RuntimeError(f"the ry case stopped after {done} of {first_step} control steps")
     reference = type(controller)(
         controller.kinematics, controller.timing, controller.region, kp=controller.kp, implementation="reference"
     )
-    packed = controller.packed
 
     def loop() -> object:
-        return fast.advance_kinematic(q, first_step, qdot_n, steps, 1e-5, *packed)
+        result = fast.advance_kinematic(q, first_step, qdot_n, steps, 1e-5, *packed)
+        if result[2] != steps:  # a measurement of fewer steps than it divides by would be no measurement
+            raise RuntimeError(f"the measured loop stopped after {result[2]} of {steps} steps")
+        return result
 
     in_loop = median_call_us(loop, budget_s, batch=20) / steps
     call = median_call_us(lambda: controller.compute(q, t, qdot_n), budget_s)
