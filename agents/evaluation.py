@@ -17,6 +17,7 @@ Metrics of one episode (:class:`Episode`), as ``scripts/evaluate.py`` and ``scri
 
 from __future__ import annotations
 
+import dataclasses
 import multiprocessing
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
@@ -26,6 +27,7 @@ import gymnasium as gym
 import numpy as np
 from numpy.typing import NDArray
 
+from agents.planner import ReplayPolicy, SearchPlanner
 from agents.statistics import wilson_interval
 from bfr_gym.envs.observation import SLICES
 
@@ -84,6 +86,8 @@ class Episode:
     #: Per step: ``info["joint_margin"]``, (steps,).
     margins: FloatArray
     trajectory: EpisodeTrajectory | None = None
+    #: The search planner's verdict on the task (False: no policy can succeed); None for other policies.
+    feasible: bool | None = None
 
 
 def _end_reason(info: dict[str, Any], terminated: bool) -> str:
@@ -183,8 +187,11 @@ def summarise(episodes: Sequence[Episode]) -> dict[str, float | int]:
 
 # -- evaluating several policies on the same tasks, optionally in worker processes ------------------------
 
-#: Names of the policies ``scripts/evaluate.py`` compares, in report order.
-POLICY_NAMES: Final = ("zero", "baseline", "ppo")
+#: Names of the policies ``scripts/evaluate.py`` compares, in report order; ``search`` is the planner of
+#: :mod:`agents.planner`, an upper-bound reference that sees the simulator, not a policy.
+POLICY_NAMES: Final = ("zero", "baseline", "ppo", "search")
+#: What ``scripts/evaluate.py`` runs unless told otherwise.
+DEFAULT_POLICIES: Final = ("zero", "baseline", "ppo")
 
 
 @dataclass(frozen=True)
@@ -222,8 +229,17 @@ class Evaluator:
 
             self.policies["ppo"] = PPO.load(setup.model_path, device="cpu")
 
+        self._setup = setup
+        self._planner: SearchPlanner | None = None
+
     def run(self, job: Job) -> tuple[Job, Episode]:
-        return job, run_episode(self.env, self.policies[job.policy], job.seed, record=job.record)
+        if job.policy != "search":
+            return job, run_episode(self.env, self.policies[job.policy], job.seed, record=job.record)
+        if self._planner is None:
+            self._planner = SearchPlanner(self._setup.env_id, self._setup.env_kwargs)
+        plan = self._planner.plan(job.seed)  # on its own env; the replay below is the episode reported
+        episode = run_episode(self.env, ReplayPolicy(plan.actions), job.seed, record=job.record)
+        return job, dataclasses.replace(episode, feasible=plan.feasible)
 
 
 _WORKER: Evaluator | None = None

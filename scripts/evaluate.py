@@ -1,20 +1,23 @@
-"""Compare the zero policy, the eq. (13) joint-limit avoidance baseline and a learned PPO policy on the same
-held-out tasks of a bfr_gym environment.
+"""Compare the zero policy, the eq. (13) joint-limit avoidance baseline, a learned PPO policy and, on request,
+the search planner (an upper bound that sees the simulator, not a policy) on the same held-out tasks.
 
-Tasks: ``--episodes`` consecutive seeds from ``--seed`` (default the first held-out seed, 10,000,000; the
-training and validation seeds lie below it: :mod:`agents.seeds`). Outputs in ``--out``:
+Tasks: ``--episodes`` (500) consecutive seeds from ``--seed`` (default the first held-out seed, 10,000,000;
+the training and validation seeds lie below it: :mod:`agents.seeds`). ``--policies`` chooses the rows.
+Outputs in ``--out``:
 
-* ``summary.json``: ``env_id``, ``episodes``, ``seed``, ``model`` and per policy ``success_rate``,
-  ``mean_joint_margin``, ``min_joint_margin``, ``max_bound_usage``, ``violations``,
-  ``mean_final_position_error``, ``mean_final_orientation_error``, ``mean_return`` (definitions:
-  :mod:`agents.evaluation`; the joint margin of an episode is the mean over its steps of
-  ``info["joint_margin"]``).
+* ``summary.json``: ``env_id``, ``episodes``, ``seed``, ``model``, per policy ``success_rate`` with its 95 %
+  Wilson interval (``success_ci_low``, ``success_ci_high``), ``mean_joint_margin``, ``min_joint_margin``,
+  ``max_bound_usage``, ``violations``, ``mean_final_position_error``, ``mean_final_orientation_error``,
+  ``mean_return`` (definitions: :mod:`agents.evaluation`); ``paired_vs_baseline`` (per policy the tasks won,
+  lost and tied against eq. 13, and the exact sign test's p); ``infeasible_tasks`` (with the planner: the
+  tasks it proved infeasible for any policy).
 * ``comparison.md``: the same as a table, and where the policies' outcomes differ.
 * ``evaluation.png``: success rates and mean joint margins as bars, the per-task margins as distributions
-  and learned-vs-baseline per task.
+  and one policy against the baseline per task.
 * ``eval.rrd``: rerun recording: per-task metrics, and the first ``--record`` tasks in 3-D for every policy.
 
-    .venv/bin/python scripts/evaluate.py --out runs/eval              # the shipped policy, 100 tasks
+    .venv/bin/python scripts/evaluate.py --out runs/eval              # the shipped policy, 500 tasks
+    .venv/bin/python scripts/evaluate.py --policies baseline,search   # eq. 13 against the planner's upper bound
     .venv/bin/python scripts/evaluate.py --model runs/ppo/model.zip --episodes 200
 """
 
@@ -41,7 +44,7 @@ from matplotlib.figure import Figure
 
 import bfr_gym
 from agents import seeds
-from agents.evaluation import POLICY_NAMES, Episode, EvaluationSetup, Job, run_jobs, summarise
+from agents.evaluation import DEFAULT_POLICIES, POLICY_NAMES, Episode, EvaluationSetup, Job, run_jobs, summarise
 from agents.files import remove_stale_temporaries, write_atomically, write_json, write_text
 from agents.ppo import SHIPPED_POLICIES, load_policy
 from agents.statistics import PairedComparison, paired_comparison
@@ -55,9 +58,14 @@ DEFAULT_ENV: Final = "bfr_gym/RandomLine-v1"
 CHECKOUT: Final = Path(__file__).resolve().parents[1]
 #: Timeline of the per-task series in ``eval.rrd``: the task's index.
 TASK: Final = "task"
-LABELS: Final = {"zero": "zero (q̇_n = 0)", "baseline": "eq. 13 baseline", "ppo": "learned (PPO)"}
-COLOURS: Final = {"zero": "tab:gray", "baseline": "tab:blue", "ppo": "tab:orange"}
-_RGB: Final = {"zero": (128, 128, 128), "baseline": (31, 119, 180), "ppo": (255, 127, 14)}
+LABELS: Final = {
+    "zero": "zero (q̇_n = 0)",
+    "baseline": "eq. 13 baseline",
+    "ppo": "learned (PPO)",
+    "search": "search planner (upper bound, sees the simulator)",
+}
+COLOURS: Final = {"zero": "tab:gray", "baseline": "tab:blue", "ppo": "tab:orange", "search": "tab:green"}
+_RGB: Final = {"zero": (128, 128, 128), "baseline": (31, 119, 180), "ppo": (255, 127, 14), "search": (44, 160, 44)}
 METRIC_LABELS: Final = {
     "success_rate": "success rate",
     "mean_joint_margin": "mean joint margin",
@@ -80,8 +88,10 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(
         prog="evaluate.py",
         description=(
-            "Run the zero policy, the eq. (13) joint-limit avoidance baseline and a learned PPO policy on the same "
-            "held-out tasks and write summary.json, comparison.md, evaluation.png and eval.rrd (rerun) to --out."
+            "Run the zero policy, the eq. (13) joint-limit avoidance baseline and a learned PPO policy (or the "
+            "--policies chosen, the search planner among them) on the same held-out tasks and write summary.json, "
+            "comparison.md, evaluation.png and eval.rrd (rerun) to --out. Success rates come with 95 % confidence "
+            "intervals, and every policy is compared with eq. 13 task by task (wins, losses, exact sign test)."
         ),
         epilog=(
             "Metrics per policy: success_rate (info['is_success'] at the episode's end); mean_joint_margin (per "
@@ -118,9 +128,13 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     parser.add_argument(
         "--policies",
         type=lambda text: tuple(name.strip() for name in text.split(",") if name.strip()),
-        default=POLICY_NAMES,
+        default=DEFAULT_POLICIES,
         metavar="NAMES",
-        help=f"comma-separated policies to run, from {', '.join(POLICY_NAMES)} (default: all)",
+        help=f"comma-separated policies to run, from {', '.join(POLICY_NAMES)} (default: "
+        f"{','.join(DEFAULT_POLICIES)}); search is the planner of agents/planner.py: it rolls the simulator out "
+        "to find a successful action sequence per task, an upper bound for policies (about 95 s more for 500 "
+        "tasks with 2 workers), and it proves some tasks infeasible for any policy, which are then reported "
+        "separately",
     )
     parser.add_argument(
         "--seed",
@@ -213,6 +227,11 @@ def paired_with_baseline(results: dict[str, list[Episode]]) -> dict[str, PairedC
     }
 
 
+def infeasible_seeds(results: dict[str, list[Episode]]) -> list[int]:
+    """Tasks the search planner proved infeasible for any policy (none without the planner)."""
+    return [e.seed for e in results.get("search", []) if e.feasible is False]
+
+
 def comparison_markdown(
     env_id: str,
     model: str | None,
@@ -260,6 +279,17 @@ def comparison_markdown(
                 f"* learned vs {LABELS[other]}: succeeds where it fails on {len(won)} task(s) {won[:10]}, fails where "
                 f"it succeeds on {len(lost)} {lost[:10]}; higher mean joint margin on {higher} of {n} tasks."
             )
+    infeasible = infeasible_seeds(results)
+    if "search" in results:
+        feasible = [k for k, e in enumerate(results["search"]) if e.seed not in infeasible]
+        line = (
+            f"* proven infeasible for any policy (the search planner's wrist-reach check): {len(infeasible)} task(s) "
+        )
+        line += f"{infeasible}"
+        if feasible:
+            rates = (f"{LABELS[n]} {np.mean([runs[k].success for k in feasible]):.3f}" for n, runs in results.items())
+            line += f"; success on the other {len(feasible)}: " + ", ".join(rates)
+        lines.append(line)
     failures = {name: [e for e in episodes if not e.success] for name, episodes in results.items()}
     for name, failed in failures.items():
         reasons: dict[str, int] = {}
@@ -482,6 +512,7 @@ def main(argv: list[str] | None = None) -> int:
             "model": None if model_path is None else str(model_path),
             "wall_time_s": round(time.perf_counter() - start, 3),
             "policies": summary,
+            "infeasible_tasks": infeasible_seeds(results) if "search" in results else None,
             "paired_vs_baseline": {name: asdict(p) for name, p in paired_with_baseline(results).items()},
         },
     )

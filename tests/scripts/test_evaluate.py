@@ -179,3 +179,19 @@ def test_unknown_policies_are_refused(capsys):
     with pytest.raises(SystemExit):
         load_module().parse_args(["--policies", "baseline,magic"])
     assert "--policies takes distinct names from zero, baseline, ppo" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    ("seed", "infeasible"),
+    [(10_000_006, []), (10_000_237, [10_000_237])],  # eq. 13 fails both; the second is proven infeasible
+)
+def test_the_search_planner_row_and_infeasible_tasks(tmp_path, seed, infeasible):
+    module = load_module()
+    out = tmp_path / "out"
+    argv = ["--policies", "baseline,search", "--seed", str(seed), "--episodes", "1", "--workers", "1", "--record", "0"]
+    assert module.main([*argv, "--out", str(out)]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["policies"]["baseline"]["success_rate"] == 0.0
+    assert summary["policies"]["search"]["success_rate"] == (0.0 if infeasible else 1.0)
+    assert summary["infeasible_tasks"] == infeasible
+    assert "proven infeasible for any policy" in (out / "comparison.md").read_text()

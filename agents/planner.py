@@ -1,0 +1,419 @@
+"""A search planner for one RandomLine task: an upper-bound reference, **not a policy**.
+
+:class:`SearchPlanner` sees the simulator: it rolls the env itself out, returns to earlier states with
+``env.unwrapped.snapshot()`` / ``restore()`` and keeps the first action sequence that succeeds. What it
+reaches shows how much of the eq. 13 baseline's gap a policy could close at most; it cannot be deployed,
+because a policy sees one observation at a time and cannot try the future. The env is deterministic, so
+replaying :attr:`Plan.actions` from ``reset(seed=seed)`` (with :class:`ReplayPolicy`) repeats the outcome.
+
+Search, in order, each candidate a rollout to the episode's end, from reset or from a snapshot:
+
+1. eq. 13 (``a``, ``K_n``) variants, the paper's (0.9, 10 1/s) first;
+2. *steering* policies held for the whole episode: eq. 13 projected into the null space of the full
+   Jacobian, plus a joint velocity ``J^# v`` that drives each free deviation towards a corner of its box
+   (``u`` in {-1, 0, 1} per free axis, times the bound), plus a self-motion speed ``c`` along the null
+   vector. Raw joint-space biases work less well: once one free axis sits at its bound, the controller
+   scales the whole ``q̇_n`` back, so the other free axes stop moving too;
+3. repair: from snapshots a few steps to 160 steps before the best rollouts' failures, switch to a random
+   steering policy (a beam of the rollouts that got furthest), until the per-task budget is spent.
+
+:func:`wrist_reach_check` proves some tasks infeasible for every policy (the elbow cannot bend enough).
+Randomness comes only from a ``numpy`` Generator seeded with the task seed; budgets count env steps, so
+a plan does not depend on the machine's speed unless the time cap (a safety net) is reached.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any, Final
+
+import gymnasium as gym
+import numpy as np
+from numpy.typing import NDArray
+
+from bfr_gym.control.equations import joint_limit_avoidance
+from bfr_gym.control.linalg import damped_pseudo_inverse
+from bfr_gym.control.rotations import matrix_from_quat
+from bfr_gym.envs.base import BOUND_TOLERANCE, BoundedRedundancyEnv, EnvSnapshot
+from bfr_gym.envs.observation import SLICES
+from bfr_gym.envs.task import SHOULDER
+from bfr_gym.robot.kinematics import Kinematics
+from bfr_gym.robot.lwr4 import DH_D, FLANGE_OFFSET, LWR4_JOINTS
+
+FloatArray = NDArray[np.float64]
+Observation = NDArray[np.float32]
+
+_UPPER_ARM, _FOREARM = DH_D[2], DH_D[4]  # shoulder to elbow, elbow to wrist centre [m]
+#: Wrist-centre distance from the shoulder at |q4| = its limit (elbow bent furthest) and at q4 = 0 [m].
+WRIST_MIN_DISTANCE: Final = math.sqrt(
+    _UPPER_ARM**2 + _FOREARM**2 + 2.0 * _UPPER_ARM * _FOREARM * math.cos(LWR4_JOINTS[3].position_limit)
+)
+WRIST_MAX_DISTANCE: Final = _UPPER_ARM + _FOREARM
+_SIGNS: Final = np.array(list(itertools.product((-1.0, 1.0), repeat=3)))  # box vertices (8, 3)
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    """Settings of :class:`SearchPlanner` (chosen on training seeds 0-999 and checked on validation seeds).
+
+    Attributes:
+        variants: Stage 1's eq. 13 ``(a, K_n [1/s])`` pairs, in order.
+        target_gain: Gain driving a free deviation towards its target corner [1/s].
+        swivel_speeds: Stage 2's self-motion speeds ``c`` along the null vector [rad/s, joint-space norm].
+        max_corners: Most corner targets per stage 2 pass (sampled when ``3^k`` is more).
+        backtracks: How many steps before a failure the repair restarts [agent steps].
+        beam_width: Rollouts kept between repair rounds.
+        repairs_per_backtrack: Random steering policies tried per backtrack point.
+        step_budget: Env steps per task (all rollouts together); deterministic, unlike time.
+        time_budget: Wall-clock cap per task [s], a safety net above ``step_budget``'s usual time.
+        feasibility_cells: Cells per free rotation axis in :func:`wrist_reach_check` (more: tighter).
+    """
+
+    variants: tuple[tuple[float, float], ...] = (
+        (0.9, 10.0), (0.5, 20.0), (0.0, 3.0), (0.9, 5.0), (0.6, 5.0), (0.85, 10.0), (0.3, 5.0), (0.85, 20.0),
+    )  # fmt: skip
+    target_gain: float = 5.0
+    swivel_speeds: tuple[float, ...] = (0.0, 1.0, -1.0)
+    max_corners: int = 27
+    backtracks: tuple[int, ...] = (4, 10, 20, 40, 80, 160)
+    beam_width: int = 4
+    repairs_per_backtrack: int = 8
+    step_budget: int = 30_000
+    time_budget: float = 60.0
+    feasibility_cells: int = 6
+
+
+@dataclass(frozen=True)
+class Plan:
+    """The planner's answer for one task.
+
+    Attributes:
+        seed: Task seed (``reset(seed=seed)``).
+        success: Replaying ``actions`` from that reset succeeds.
+        actions: The actions, (T, 7) float32: the successful sequence, else the attempt that got furthest.
+        feasible: True when solved, False when provably infeasible for any policy, None when unknown.
+        reason: What solved it, what proves it infeasible, or how the search ended.
+        rollouts: Rollouts tried (from reset or from a snapshot).
+        steps: Env steps taken by all rollouts together.
+        seconds: Wall time of :meth:`SearchPlanner.plan` [s].
+    """
+
+    seed: int
+    success: bool
+    actions: NDArray[np.float32]
+    feasible: bool | None
+    reason: str
+    rollouts: int
+    steps: int
+    seconds: float
+
+
+class ReplayPolicy:
+    """Replays a plan's actions in order, with stable-baselines3's ``predict`` signature (one episode:
+    ``episode_start`` true, or :meth:`reset`, starts again; past the end it returns zeros)."""
+
+    def __init__(self, actions: NDArray[np.floating[Any]]) -> None:
+        self.actions = np.asarray(actions, dtype=np.float32).reshape(-1, 7)
+        self.index = 0
+
+    def reset(self) -> None:
+        self.index = 0
+
+    def predict(
+        self, observation: Observation, state: Any = None, episode_start: Any = None, deterministic: bool = True
+    ) -> tuple[Observation, Any]:
+        if episode_start is not None and bool(np.any(episode_start)):
+            self.index = 0
+        if self.index >= len(self.actions):
+            return np.zeros(7, dtype=np.float32), state
+        self.index += 1
+        return self.actions[self.index - 1].copy(), state
+
+
+def wrist_reach_check(env: gym.Env[Any, Any], cells: int = 6) -> tuple[bool | None, str]:
+    """Whether the current task is provably infeasible because the elbow cannot bend enough.
+
+    The wrist centre ``W = p - z (0.078 m + tool_length)`` (``z`` the tool axis) lies
+    ``sqrt(0.4^2 + 0.39^2 + 2 0.4 0.39 cos q4)`` m from the shoulder, so ``|q4| < 120 deg`` needs that
+    distance above :data:`WRIST_MIN_DISTANCE` (0.3951 m). Infeasible when, at some agent step of the path,
+    :func:`wrist_distance_bounds` says no pose the bounds allow gets that far (or all are out of reach).
+    Conservative: it never calls a feasible task infeasible (tests check it against solved tasks).
+
+    Args:
+        env: A ``bfr_gym`` env (or a wrapper of one) after ``reset``.
+        cells: Cells per free rotation axis (more: tighter, slower).
+
+    Returns:
+        ``(False, why)`` when infeasible, else ``(None, why not proven)``.
+    """
+    base = env.unwrapped
+    assert isinstance(base, BoundedRedundancyEnv) and base.task is not None, "a reset bfr_gym env"
+    closest = math.inf
+    for k in range(int(base.task.timing.duration / base.agent_dt + 1e-9) + 1):  # states every episode has
+        t = k * base.agent_dt
+        far, near = wrist_distance_bounds(base, t, cells)
+        closest = min(closest, far)
+        if far < WRIST_MIN_DISTANCE:
+            return False, (
+                f"infeasible: at t = {t:.2f} s the wrist centre is at most {far:.5f} m from the shoulder, "
+                f"|q4| < {math.degrees(LWR4_JOINTS[3].position_limit):.0f} deg needs {WRIST_MIN_DISTANCE:.5f} m"
+            )
+        if near > WRIST_MAX_DISTANCE:
+            return False, f"infeasible: at t = {t:.2f} s the wrist centre is at least {near:.4f} m from the shoulder"
+    return None, f"not proven infeasible (the wrist centre can be {closest:.4f} m from the shoulder)"
+
+
+def wrist_distance_bounds(env: BoundedRedundancyEnv, t: float, cells: int = 6) -> tuple[float, float]:
+    """Upper and lower bound [m] on the wrist centre's distance from the shoulder over all poses allowed at
+    time ``t`` [s]: free axes within their bounds, the others within the tracking tolerance, both plus
+    twice the env's 1e-5.
+
+    Upper: the position box's vertices (the largest distance over the tool axes is convex in the position),
+    and per cell of the rotation box a cone around the cell centre's tool axis (``exp`` is 1-Lipschitz, so
+    the axis stays within the cell's radius). Lower: the triangle inequality.
+    """
+    assert env.task is not None
+    timing, region = env.task.timing, env.task.region
+    offset = FLANGE_OFFSET + env.kinematics.tool_length  # wrist centre to TCP [m]
+    s, p_d, quat_d, _ = timing.target(t)
+    z_d, frame = matrix_from_quat(quat_d)[:, 2], region.frame(s)
+    half = np.asarray(env.tracking_tolerance, dtype=float) + 2.0 * BOUND_TOLERANCE  # largest |deviation|
+    lower, upper = region.bounds(s, t)
+    half[region.indices] = np.maximum(-lower, upper) + 2.0 * BOUND_TOLERANCE
+    free_rot = region.mask[3:]
+    axes = [(np.arange(cells) + 0.5) / cells * 2.0 - 1.0 if free else np.zeros(1) for free in free_rot]
+    centres = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3) * half[3:]
+    radius = float(np.linalg.norm(np.where(free_rot, half[3:] / cells, half[3:])))
+    rotvec = centres @ frame.T  # world rotation vectors of the cell centres (m, 3)
+    turn = np.linalg.norm(rotvec, axis=1, keepdims=True)
+    unit = rotvec / np.maximum(turn, 1e-300)  # Rodrigues: the tool axis at the cell centres (m, 3)
+    axis = z_d * np.cos(turn) + np.cross(unit, z_d) * np.sin(turn) + unit * (unit @ z_d)[:, None] * (1 - np.cos(turn))
+    wrist = p_d - SHOULDER + (_SIGNS * half[:3]) @ frame.T  # W + offset z, per position vertex (8, 3)
+    norm = np.linalg.norm(wrist, axis=1, keepdims=True)
+    angle = np.arccos(np.clip(wrist @ axis.T / norm, -1.0, 1.0))  # between wrist and axis (8, m)
+    widest = np.maximum(math.pi - angle - radius, 0.0)  # smallest angle between W + offset z and -z
+    far = float(np.sqrt(norm**2 + offset**2 + 2.0 * offset * norm * np.cos(widest)).max())
+    tilt = offset * min(float(np.linalg.norm(half[3:])), math.pi)  # |offset (z - z_d)| at most
+    near = float(np.linalg.norm(p_d - offset * z_d - SHOULDER) - np.linalg.norm(half[:3])) - tilt
+    return far, near
+
+
+def _ending(info: dict[str, Any]) -> str:
+    """How a failed rollout ended, from its last ``info``."""
+    if info.get("joint_limit_reached", -1) > 0:
+        return f"q{info['joint_limit_reached']} at its limit"
+    return "a bound stop" if info.get("bound_stop") else "a collision" if info.get("collision") else "the goal missed"
+
+
+@dataclass(frozen=True)
+class _Steer:
+    """A steering policy (stage 1 when ``corner`` is None, else stage 2; see the module docstring).
+
+    ``critical_fraction``/``gain`` are eq. 13's ``a`` and ``K_n`` [1/s]; ``corner`` the target of each free
+    deviation as a fraction of its bound (k,); ``swivel`` the self-motion speed ``c`` [rad/s].
+    """
+
+    critical_fraction: float
+    gain: float
+    corner: tuple[float, ...] | None = None
+    swivel: float = 0.0
+    project: bool = True
+
+    def describe(self) -> str:
+        eq13 = f"eq. 13 a={self.critical_fraction} K_n={self.gain:g}"
+        if self.corner is None:
+            return eq13
+        kind = "null-space " if self.project else ""
+        return f"{kind}{eq13}, deviations to {self.corner} of their bounds, swivel {self.swivel:g} rad/s"
+
+
+@dataclass
+class _Rollout:
+    """Actions and the state before each of them; ``snapshots``/``observations`` have one entry more."""
+
+    actions: list[NDArray[np.float32]]
+    snapshots: list[EnvSnapshot]
+    observations: list[Observation]
+    margins: list[float]
+    info: dict[str, Any] = field(default_factory=dict)
+    success: bool = False
+
+    @property
+    def steps(self) -> int:
+        return len(self.actions)
+
+    def score(self) -> tuple[int, float]:
+        """Further first, then the mean joint margin of the last 10 steps: the rollout to build on."""
+        return self.steps, float(np.mean(self.margins[-10:])) if self.margins else 0.0
+
+
+class SearchPlanner:
+    """Finds an action sequence that solves one task by rollouts of the env (see the module docstring).
+
+    Args:
+        env_id: A ``bfr_gym`` id; its ``max_episode_steps`` bounds every rollout.
+        env_kwargs: Keyword arguments for ``gymnasium.make``.
+        config: Search settings and budgets.
+    """
+
+    def __init__(
+        self,
+        env_id: str = "bfr_gym/RandomLine-v1",
+        env_kwargs: dict[str, Any] | None = None,
+        config: PlannerConfig | None = None,
+    ) -> None:
+        import bfr_gym  # noqa: F401  (registers the ids, also in worker processes)
+
+        self.config = config or PlannerConfig()
+        self.env = gym.make(env_id, **(env_kwargs or {}))
+        base = self.env.unwrapped
+        assert isinstance(base, BoundedRedundancyEnv)
+        self.base = base
+        spec = self.env.spec
+        self.max_steps = spec.max_episode_steps if spec is not None and spec.max_episode_steps else 10**6
+        self.kinematics = Kinematics(base.kinematics.tool_length)  # own cache: the env's stays untouched
+        self.lower, self.upper, self.speed = base.lower_limits, base.upper_limits, base.null_space_speed
+
+    # -- one task ----------------------------------------------------------------------------------------
+
+    def plan(self, seed: int) -> Plan:
+        """Search for a successful action sequence for the task of ``reset(seed=seed)``."""
+        start = time.perf_counter()
+        self._deadline, self._rollouts, self._steps = start + self.config.time_budget, 0, 0
+        self._rng = np.random.default_rng(seed)
+        obs, _ = self.env.reset(seed=seed)
+        assert self.base.task is not None
+        self._region, self._root = self.base.task.region, _Rollout([], [self.base.snapshot()], [obs], [])
+        best, feasible, reason = self._search()
+        success = best.success and self._replay(seed, best.actions)  # deterministic: it must replay
+        if best.success and not success:
+            reason = f"the plan found ({reason}) does not replay from reset: a bug"
+        elif not reason:
+            reason = f"budget spent; the furthest attempt ({best.steps} steps) ended with {_ending(best.info)}"
+        actions = np.array(best.actions, dtype=np.float32).reshape(-1, 7)
+        return Plan(seed, success, actions, feasible, reason, self._rollouts, self._steps,
+                    time.perf_counter() - start)  # fmt: skip
+
+    def _search(self) -> tuple[_Rollout, bool | None, str]:
+        """The best rollout, feasibility and, when known, the reason."""
+        config, k = self.config, self.base.task_axes()
+        variants = [_Steer(a, gain, project=False) for a, gain in config.variants]
+        best = self._run(variants[0])
+        if best.success:
+            return best, True, variants[0].describe()
+        feasible, why = wrist_reach_check(self.base, config.feasibility_cells)
+        if feasible is False:
+            return best, False, why
+        for policy in [*variants[1:], *self._steering(len(k))]:
+            if self._spent():
+                return best, None, ""
+            rollout = self._run(policy)
+            if rollout.success:
+                return rollout, True, policy.describe()
+            best = max(best, rollout, key=_Rollout.score)
+        return self._repair(best)
+
+    def _steering(self, k: int) -> list[_Steer]:
+        """Stage 2: every corner (or a sample of them) with each swivel speed, the projected form first."""
+        corners = list(itertools.product((-1.0, 0.0, 1.0), repeat=k))
+        if len(corners) > self.config.max_corners:
+            picks = self._rng.choice(len(corners), self.config.max_corners, replace=False)
+            corners = [corners[i] for i in sorted(picks)]
+        a, gain = self.config.variants[0]
+        passes = [(0.0, True), (0.0, False), *((c, True) for c in self.config.swivel_speeds if c != 0.0)]
+        return [_Steer(a, gain, corner, c, project) for c, project in passes for corner in corners]
+
+    def _repair(self, best: _Rollout) -> tuple[_Rollout, bool | None, str]:
+        """Stage 3: beam over rollouts that switch to a random steering policy before the failure."""
+        config, beam, rounds = self.config, [best], 0
+        while not self._spent():
+            rounds += 1
+            candidates = []
+            for parent, back in itertools.product(beam, config.backtracks):
+                for _ in range(config.repairs_per_backtrack):
+                    if self._spent():
+                        return best, None, ""
+                    policy = self._random_steer()
+                    rollout = self._run(policy, parent, max(0, parent.steps - back))
+                    if rollout.success:
+                        return rollout, True, f"repair round {rounds}: {back} steps back, {policy.describe()}"
+                    candidates.append(rollout)
+            beam = sorted(candidates, key=_Rollout.score, reverse=True)[: config.beam_width]
+            best = max(best, beam[0], key=_Rollout.score)
+        return best, None, ""
+
+    def _random_steer(self) -> _Steer:
+        rng, k = self._rng, len(self.base.task_axes())
+        corner = tuple(float(x) for x in rng.choice([-1.0, 0.0, 1.0], size=k))
+        a = float(rng.choice([0.9, 0.7, 0.5, 0.3]))
+        swivel = float(rng.choice([0.0, 0.0, 1.0, -1.0, 2.0, -2.0]))
+        return _Steer(a, 10.0, corner, swivel, bool(rng.random() < 0.7))
+
+    def _spent(self) -> bool:
+        return self._steps >= self.config.step_budget or time.perf_counter() >= self._deadline
+
+    # -- rollouts --------------------------------------------------------------------------------------
+
+    def _run(self, policy: _Steer, parent: _Rollout | None = None, start: int = 0) -> _Rollout:
+        """Roll ``policy`` out to the episode's end from ``parent``'s state before step ``start``."""
+        parent = parent or self._root
+        rollout = _Rollout(parent.actions[:start], parent.snapshots[: start + 1],
+                           parent.observations[: start + 1], parent.margins[:start])  # fmt: skip
+        self.base.restore(rollout.snapshots[-1])
+        self._rollouts += 1
+        obs, terminated = rollout.observations[-1], False
+        while not terminated and rollout.steps < self.max_steps:
+            action = self._action(policy, obs)
+            obs, _, terminated, _, info = self.base.step(action)
+            self._steps += 1
+            rollout.actions.append(action)
+            rollout.snapshots.append(self.base.snapshot())
+            rollout.observations.append(obs)
+            rollout.margins.append(float(info["joint_margin"]))
+            rollout.info = info
+        rollout.success = bool(terminated and rollout.info.get("is_success", False))
+        return rollout
+
+    def _action(self, policy: _Steer, obs: Observation) -> NDArray[np.float32]:
+        """``q̇_n / q̇_max`` of ``policy``, scaled (not clipped) into [-1, 1] so that its direction is kept."""
+        if policy.corner is None:  # eq. 13 from the observation, exactly as agents.baselines computes it
+            q = obs[SLICES["joint_position"]].astype(np.float64) * self.upper
+            qdot = joint_limit_avoidance(q, self.lower, self.upper, policy.critical_fraction, policy.gain)
+            return np.clip(qdot / self.speed, -1.0, 1.0).astype(np.float32)
+        q, region = np.array(self.base.data.qpos), self._region
+        qdot = joint_limit_avoidance(q, self.lower, self.upper, policy.critical_fraction, policy.gain)
+        self.kinematics.update(q)
+        frame_t, world = region.frame(float(obs[SLICES["progress"]][0])).T, self.kinematics.jacobian()
+        jacobian = np.vstack([frame_t @ world[:3], frame_t @ world[3:]])  # task frame, as the deviations
+        pinv = damped_pseudo_inverse(jacobian)
+        null = np.eye(7) - pinv @ jacobian
+        if policy.project:  # keep eq. 13 off the free axes: they are steered below
+            qdot = null @ qdot
+        free = region.indices
+        if free.size:
+            scaled = obs[SLICES["deviation"]].astype(np.float64)
+            lower, upper = (obs[SLICES[n]].astype(np.float64)[free] for n in ("bound_lower", "bound_upper"))
+            deviation = scaled[free] * np.where(scaled[free] >= 0.0, upper, -lower)
+            corner = np.array(policy.corner)
+            target = np.where(corner >= 0.0, corner * upper, -corner * lower)
+            velocity = np.zeros(6)
+            velocity[free] = self.config.target_gain * (target - deviation)
+            qdot = qdot + pinv @ velocity
+        if policy.swivel:  # along the null vector, signed so that it turns q3 positively
+            direction = null[:, 2]
+            qdot = qdot + policy.swivel * direction / max(float(np.linalg.norm(direction)), 1e-9)
+        action = qdot / self.speed
+        return (action / max(1.0, float(np.abs(action).max()))).astype(np.float32)
+
+    def _replay(self, seed: int, actions: list[NDArray[np.float32]]) -> bool:
+        """Replay ``actions`` from ``reset(seed=seed)`` through the wrapped env: does it succeed?"""
+        self.env.reset(seed=seed)
+        info: dict[str, Any] = {}
+        for action in actions:
+            _, _, terminated, truncated, info = self.env.step(action)
+            if terminated or truncated:
+                break
+        return bool(info.get("is_success", False))
