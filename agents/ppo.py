@@ -383,7 +383,7 @@ def make_training_env(
         name: value for name, value in (("margin", margin_reward), ("failure", failure_reward)) if value is not None
     }
     if overrides:
-        from bfr_gym.envs.base import RewardWeights
+        from bfr_gym.envs.reward import RewardWeights
 
         weights = kwargs.get("reward_weights") or RewardWeights()
         kwargs["reward_weights"] = dataclasses.replace(weights, **overrides)

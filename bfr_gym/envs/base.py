@@ -7,9 +7,7 @@ inside its bounds whatever the action, so exploration is safe for the path const
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
-from dataclasses import dataclass
 from typing import Any, NamedTuple, cast
 
 import gymnasium as gym
@@ -21,6 +19,7 @@ from numpy.typing import ArrayLike, NDArray
 from bfr_gym.control.controller import DEFAULT_TRACKING_TOLERANCE, BoundedRedundancyController, controller_gains
 from bfr_gym.envs import fast_observation, observation, overlay, rendering
 from bfr_gym.envs.plant import PLANT_NAMES, make_plant
+from bfr_gym.envs.reward import RewardWeights
 from bfr_gym.envs.task import Task
 from bfr_gym.errors import ConfigurationError, InputError
 from bfr_gym.robot.kinematics import Kinematics
@@ -37,38 +36,6 @@ GOAL_POSITION_TOLERANCE = 1e-3
 GOAL_ORIENTATION_TOLERANCE = 1e-2
 #: Time after the path's end allowed for reaching the goal tolerance [s].
 SETTLE_TIME = 0.5
-
-
-@dataclass(frozen=True)
-class RewardWeights:
-    """Reward per agent step ``r = dt_a (margin * joint_margin - deviation * bound_usage
-    - action * mean(a^2))``, plus ``success`` at a successful end or ``failure`` (negative) at a joint
-    limit, a collision, or a missed goal. ``dt_a`` is the agent period [s]."""
-
-    success: float = 10.0
-    failure: float = -10.0
-    margin: float = 1.0
-    deviation: float = 0.1
-    action: float = 0.05
-
-    def __post_init__(self) -> None:
-        for name in self.__dataclass_fields__:  # floats, so that every reward term has one type
-            value = real_number(f"reward_weights.{name}", getattr(self, name), low=-math.inf, low_inclusive=True)
-            object.__setattr__(self, name, value)
-
-    @classmethod
-    def of(cls, value: RewardWeights | Mapping[str, float] | None) -> RewardWeights:
-        """``value`` as weights: None gives the defaults; a mapping may set any of the fields by name."""
-        if value is None:
-            return cls()
-        if isinstance(value, cls):
-            return value
-        fields = tuple(cls.__dataclass_fields__)
-        if not isinstance(value, Mapping) or not set(value) <= set(fields):
-            raise ConfigurationError(
-                f"reward_weights must be RewardWeights or a mapping of {fields} to numbers, got {value!r}"
-            )
-        return cls(**value)
 
 
 class EnvSnapshot(NamedTuple):
@@ -411,4 +378,4 @@ def _speeds(value: float | ArrayLike) -> FloatArray:
     return np.array(np.broadcast_to(array, (7,)))
 
 
-__all__ = ["BOUND_TOLERANCE", "BoundedRedundancyEnv", "EnvSnapshot", "RewardWeights"]
+__all__ = ["BOUND_TOLERANCE", "BoundedRedundancyEnv", "EnvSnapshot"]

@@ -49,7 +49,7 @@ class LineTrackingEnv(BoundedRedundancyEnv):
     ## Rewards
     Per step ``dt_a (margin * joint_margin - deviation * bound_usage - action * mean(a^2))``; +``success``
     at a successful end, ``failure`` (< 0) on a joint limit, a bound stop, a collision or a missed goal
-    (:class:`bfr_gym.envs.base.RewardWeights`). The terms are in ``info`` (``reward_*``).
+    (:class:`bfr_gym.envs.reward.RewardWeights`). The terms are in ``info`` (``reward_*``).
 
     ## Starting State
     ``q0`` if given (its TCP must lie on P1), else the inverse-kinematics solution at P1 nearest to

@@ -82,7 +82,7 @@ class RandomLineEnv(BoundedRedundancyEnv):
     deviations and bounds are in the tool frame described above.
 
     ## Rewards
-    As ``LineTracking-v1`` (:class:`bfr_gym.envs.base.RewardWeights`).
+    As ``LineTracking-v1`` (:class:`bfr_gym.envs.reward.RewardWeights`).
 
     ## Episode End
     As ``LineTracking-v1``; ``max_episode_steps`` is 300 at 25 Hz (the longest path lasts 11.25 s).

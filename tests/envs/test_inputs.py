@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import bfr_gym
-from bfr_gym.envs.base import RewardWeights
+from bfr_gym.envs.reward import RewardWeights
 from bfr_gym.errors import BfrGymError
 
 LINE = "bfr_gym/LineTracking-v1"
