@@ -9,7 +9,7 @@ import sys
 import time
 import warnings
 from collections.abc import Sequence
-from typing import ParamSpec, Protocol, TypeVar
+from typing import Protocol
 
 import mujoco
 import numpy as np
@@ -19,9 +19,6 @@ from bfr_gym.envs.overlay import Shape, add_shapes, framing
 from bfr_gym.envs.task import Task
 from bfr_gym.errors import ConfigurationError
 from bfr_gym.robot.mjcf import OFFSCREEN_SIZE
-
-P = ParamSpec("P")
-R = TypeVar("R")
 
 
 class View(Protocol):
