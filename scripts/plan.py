@@ -19,6 +19,7 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
+from agents.files import remove_stale_temporaries, write_json
 from agents.planner import Plan, PlannerConfig, SearchPlanner
 from agents.seeds import TEST_SEED_START, TRAIN_SEED_END, VALIDATION_SEED_START
 
@@ -26,13 +27,14 @@ SPLITS = {"train": 0, "validation": VALIDATION_SEED_START, "test": TEST_SEED_STA
 _PLANNER: SearchPlanner | None = None
 
 
-def _init(env_id: str, config: PlannerConfig) -> None:
+def _init(env_id: str, config: PlannerConfig, worker: bool = True) -> None:
     global _PLANNER
     import signal
 
     import bfr_gym  # noqa: F401  (the worker registers the ids itself)
 
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C goes to the main process
+    if worker:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C goes to the main process, which stops the pool
     _PLANNER = SearchPlanner(env_id, config=config)
 
 
@@ -44,7 +46,7 @@ def _plan(seed: int) -> Plan:
 def plan_all(env_id: str, config: PlannerConfig, seeds: Sequence[int], workers: int) -> Iterator[Plan]:
     """Plans for ``seeds``, in order; ``workers`` > 1 uses a forkserver process pool."""
     if workers <= 1:
-        _init(env_id, config)
+        _init(env_id, config, worker=False)
         yield from map(_plan, seeds)
         return
     context = multiprocessing.get_context("forkserver")
@@ -54,20 +56,33 @@ def plan_all(env_id: str, config: PlannerConfig, seeds: Sequence[int], workers: 
 
 def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--env-id", default="bfr_gym/RandomLine-v1")
-    parser.add_argument("--split", choices=tuple(SPLITS), default="validation")
-    parser.add_argument("--offset", type=int, default=0, help="first seed's offset into the split")
-    parser.add_argument("--count", type=int, default=100)
+    parser.add_argument("--env-id", default="bfr_gym/RandomLine-v1", help="environment id (default: %(default)s)")
+    parser.add_argument(
+        "--split",
+        choices=tuple(SPLITS),
+        default="validation",
+        help="seed range (agents/seeds.py): train from 0, validation from 5,000,000, test (held-out) from "
+        "10,000,000 (default: %(default)s)",
+    )
+    parser.add_argument("--offset", type=int, default=0, help="first seed's offset into the split (default: 0)")
+    parser.add_argument("--count", type=int, default=100, help="tasks (default: %(default)s)")
     parser.add_argument("--seeds", type=int, nargs="*", help="explicit seeds instead of --split/--count")
-    parser.add_argument("--workers", type=int, default=2)
-    parser.add_argument("--step-budget", type=int, default=PlannerConfig.step_budget, help="env steps per task")
-    parser.add_argument("--out", type=Path, default=Path("runs/plan"))
+    parser.add_argument("--workers", type=int, default=2, help="worker processes (default: %(default)s)")
+    parser.add_argument(
+        "--step-budget",
+        type=int,
+        default=PlannerConfig.step_budget,
+        help="env steps per task, all rollouts together (default: %(default)s)",
+    )
+    parser.add_argument("--out", type=Path, default=Path("runs/plan"), help="output folder (default: %(default)s)")
     args = parser.parse_args(argv)
     seeds = args.seeds or [SPLITS[args.split] + args.offset + k for k in range(args.count)]
     if args.split == "train" and not args.seeds and seeds[-1] >= TRAIN_SEED_END:
         parser.error(f"training seeds end at {TRAIN_SEED_END}")
     config = PlannerConfig(step_budget=args.step_budget)
     args.out.mkdir(parents=True, exist_ok=True)
+    for leftover in remove_stale_temporaries(args.out):
+        print(leftover, flush=True)
     start, plans = time.perf_counter(), []
     with (args.out / "plans.jsonl").open("w") as file:
         for plan in plan_all(args.env_id, config, seeds, args.workers):
@@ -77,6 +92,12 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
             file.flush()
             if not plan.success:
                 print(f"seed {plan.seed}: {plan.reason} ({plan.seconds:.1f} s)", flush=True)
+            if len(plans) % max(1, len(seeds) // 20) == 0:
+                rate = sum(p.success for p in plans) / len(plans)
+                print(
+                    f"[{len(plans):>5}/{len(seeds)}] {time.perf_counter() - start:6.1f} s, success {rate:.3f}",
+                    flush=True,
+                )
     wall = time.perf_counter() - start
     summary = {
         "env_id": args.env_id,
@@ -89,7 +110,7 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
         "task_seconds": sum(p.seconds for p in plans),
         "config": asdict(config),
     }
-    (args.out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    write_json(args.out / "summary.json", summary)
     print(json.dumps({k: v for k, v in summary.items() if k != "config"}))
     return summary
 
