@@ -21,15 +21,17 @@ import dataclasses
 import multiprocessing
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
-from typing import Any, Final, Protocol
+from typing import TYPE_CHECKING, Any, Final, Protocol
 
 import gymnasium as gym
 import numpy as np
 from numpy.typing import NDArray
 
-from agents.planner import ReplayPolicy, SearchPlanner
 from agents.statistics import wilson_interval
 from bfr_gym.envs.observation import SLICES
+
+if TYPE_CHECKING:  # imported where it runs: the planner itself uses this module
+    from agents.planner import SearchPlanner
 
 FloatArray = NDArray[np.float64]
 
@@ -90,7 +92,8 @@ class Episode:
     feasible: bool | None = None
 
 
-def _end_reason(info: dict[str, Any], terminated: bool) -> str:
+def end_reason(info: dict[str, Any], terminated: bool) -> str:
+    """Why an episode ended, from its last ``info`` (``terminated``: False when the time limit cut it)."""
     if info.get("is_success"):
         return "success"
     if info.get("joint_limit_reached", -1) >= 0:
@@ -149,7 +152,7 @@ def run_episode(env: gym.Env[Any, Any], policy: Policy, seed: int, record: bool 
     return Episode(
         seed=seed,
         success=bool(last.get("is_success", False)),
-        end_reason=_end_reason(last, terminated),
+        end_reason=end_reason(last, terminated),
         steps=len(steps),
         episode_return=total,
         joint_margin=float(margins.mean()),
@@ -230,11 +233,13 @@ class Evaluator:
             self.policies["ppo"] = PPO.load(setup.model_path, device="cpu")
 
         self._setup = setup
-        self._planner: SearchPlanner | None = None
+        self._planner: SearchPlanner | None = None  # made for the first search job
 
     def run(self, job: Job) -> tuple[Job, Episode]:
         if job.policy != "search":
             return job, run_episode(self.env, self.policies[job.policy], job.seed, record=job.record)
+        from agents.planner import ReplayPolicy, SearchPlanner
+
         if self._planner is None:
             self._planner = SearchPlanner(self._setup.env_id, self._setup.env_kwargs)
         plan = self._planner.plan(job.seed)  # on its own env; the replay below is the episode reported

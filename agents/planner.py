@@ -34,6 +34,7 @@ import gymnasium as gym
 import numpy as np
 from numpy.typing import NDArray
 
+from agents.evaluation import end_reason
 from bfr_gym.control.equations import joint_limit_avoidance
 from bfr_gym.control.linalg import damped_pseudo_inverse
 from bfr_gym.control.rotations import matrix_from_quat
@@ -201,13 +202,6 @@ def wrist_distance_bounds(env: BoundedRedundancyEnv, t: float, cells: int = 6) -
     return far, near
 
 
-def _ending(info: dict[str, Any]) -> str:
-    """How a failed rollout ended, from its last ``info``."""
-    if info.get("joint_limit_reached", -1) > 0:
-        return f"q{info['joint_limit_reached']} at its limit"
-    return "a bound stop" if info.get("bound_stop") else "a collision" if info.get("collision") else "the goal missed"
-
-
 @dataclass(frozen=True)
 class _Steer:
     """A steering policy (stage 1 when ``corner`` is None, else stage 2; see the module docstring).
@@ -292,7 +286,8 @@ class SearchPlanner:
         if best.success and not success:
             reason = f"the plan found ({reason}) does not replay from reset: a bug"
         elif not reason:
-            reason = f"budget spent; the furthest attempt ({best.steps} steps) ended with {_ending(best.info)}"
+            ending = end_reason(best.info, terminated=True)
+            reason = f"budget spent; the furthest attempt ({best.steps} steps) ended: {ending}"
         actions = np.array(best.actions, dtype=np.float32).reshape(-1, 7)
         return Plan(seed, success, actions, feasible, reason, self._rollouts, self._steps,
                     time.perf_counter() - start)  # fmt: skip

@@ -236,8 +236,7 @@ class BoundedRedundancyController:
         error_hat = error.copy()
         error_hat[free] = eq.dead_zone(error[free], lower_edge, upper_edge)  # eq. (8)
 
-        constrained_axes = self._constrained
-        constrained = jacobian[constrained_axes]
+        constrained = jacobian[self._constrained]
         self_motion = eq.free_self_motion(jacobian, constrained, damped_pseudo_inverse(constrained), qdot_n)  # (9)
         saturated = np.zeros(6)
         saturated[free] = eq.saturate(self_motion[free], xbar, -xbar)  # eq. (11)
@@ -261,7 +260,7 @@ class BoundedRedundancyController:
             position, rotation = kin.pose_at(q_ + dt * qdot)
             next_error = self._task_error(position, rotation, t_next)[1]
             free_excess = next_error[free] - np.clip(next_error[free], e_lo_next, e_hi_next)
-            tracking = np.abs(next_error[constrained_axes]) - self.tracking_tolerance[constrained_axes]
+            tracking = np.abs(next_error[self._constrained]) - self.tracking_tolerance[self._constrained]
             return free_excess, max(float(np.abs(free_excess).max(initial=0.0)), float(tracking.max(initial=0.0)))
 
         def within_speed(qdot: FloatArray) -> bool:
