@@ -4,6 +4,13 @@ Importing this package registers the Gymnasium environments listed in :data:`ENV
 neither torch nor rerun (nor MuJoCo: environments load lazily on ``gymnasium.make``).
 """
 
+import os
+
+# Headless rendering where no display is named. It must precede the first `import mujoco` of any module,
+# and every submodule import runs this file first.
+if "MUJOCO_GL" not in os.environ and not os.environ.get("DISPLAY"):
+    os.environ["MUJOCO_GL"] = "egl"
+
 import gymnasium
 
 from bfr_gym.errors import BfrGymError, ConfigurationError, InputError

@@ -7,7 +7,8 @@ the tool's direction as a white ray); see ``bfr_gym/envs/overlay.py``.
 
 * ``render_line_tracking.png``: LineTracking with ``free_axes="full"`` (the paper's Fig. 3 case: x, z,
   rx, ry, rz free) when the target is at ``--progress`` of the line;
-* ``render_random_line.png``: the RandomLine task drawn by ``--seed`` at ``--progress`` of its line.
+* ``render_random_line.png``: the RandomLine task drawn by ``--seed`` at ``--progress`` of its line;
+* ``robots.png``: the shipped robots (``bfr_gym.robot.catalog``) side by side in one pose each.
 
 The PNGs are reduced to 256 colours, which keeps a 480 x 640 frame near 35 kB.
 
@@ -28,6 +29,7 @@ from PIL import Image
 
 import bfr_gym
 from agents.baselines import JointLimitAvoidancePolicy
+from bfr_gym.robot.catalog import robot_mjcf
 
 
 def env_id(name: str) -> str:
@@ -51,6 +53,33 @@ def frame_at(make_id: str, progress: float, seed: int, size: tuple[int, int], **
     return frame
 
 
+#: A pose per shipped robot for ``robots.png`` [rad]: elbow bent, tool pointing down and forward.
+ROBOT_POSES = {
+    "lwr4plus": (0.0, -0.6, 0.0, 1.4, 0.0, -0.9, 0.0),
+    "iiwa14": (0.0, -0.6, 0.0, 1.4, 0.0, -0.9, 0.0),
+    "panda": (0.0, 0.3, 0.0, -2.0, 0.0, 2.2, 0.8),
+}
+
+
+def robots_frame(size: tuple[int, int]) -> NDArray[np.uint8]:
+    """The shipped robots in their :data:`ROBOT_POSES`, one panel each (height, width, 3) uint8."""
+    import mujoco  # after bfr_gym, which chooses the headless backend
+
+    panels = []
+    for name, pose in ROBOT_POSES.items():
+        model = mujoco.MjModel.from_xml_string(robot_mjcf(name))
+        data = mujoco.MjData(model)
+        data.qpos[:] = pose
+        mujoco.mj_forward(model, data)
+        camera = mujoco.MjvCamera()
+        camera.lookat[:], camera.distance, camera.azimuth, camera.elevation = (0.3, 0.0, 0.5), 2.2, 90.0, -8.0
+        with mujoco.Renderer(model, size[0], size[1] // len(ROBOT_POSES)) as renderer:
+            renderer.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = False
+            renderer.update_scene(data, camera)
+            panels.append(renderer.render())
+    return np.concatenate(panels, axis=1)
+
+
 def save_png(frame: NDArray[np.uint8], path: Path) -> int:
     """Write ``frame`` as a 256-colour PNG; returns its size [bytes]."""
     image = Image.fromarray(frame).quantize(colors=256, method=Image.Quantize.MEDIANCUT)
@@ -72,6 +101,7 @@ def main(argv: Sequence[str] | None = None) -> None:
     frames = {
         "render_line_tracking.png": frame_at(env_id("LineTracking"), args.progress, 0, size, free_axes="full"),
         "render_random_line.png": frame_at(env_id("RandomLine"), args.progress, args.seed, size),
+        "robots.png": robots_frame((size[0], size[1] * 2)),
     }
     for name, frame in frames.items():
         print(f"{args.out / name}: {save_png(frame, args.out / name) / 1000:.0f} kB")

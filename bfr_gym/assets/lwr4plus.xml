@@ -3,6 +3,7 @@
   <compiler angle="radian" autolimits="true"/>
   <option timestep="0.001" integrator="implicitfast"/>
   <visual><headlight diffuse="0.6 0.6 0.6" ambient="0.3 0.3 0.3"/><global offwidth="1280" offheight="960"/></visual>
+  <custom><numeric name="velocity_limits" size="7" data="1.9198621771937625 1.9198621771937625 2.2340214425527418 2.2340214425527418 3.5604716740684323 3.2114058236695664 3.2114058236695664"/></custom>
   <asset>
     <texture name="grid" type="2d" builtin="checker" rgb1="0.25 0.27 0.3" rgb2="0.32 0.34 0.38"
       width="300" height="300"/>

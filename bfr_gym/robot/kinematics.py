@@ -2,15 +2,13 @@
 
 from __future__ import annotations
 
-import os
-import tempfile
-
 import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
 from bfr_gym.errors import ConfigurationError
 from bfr_gym.robot import lwr4
+from bfr_gym.robot.arm_model import ArmModel
 from bfr_gym.robot.mjcf import lwr4_mjcf
 from bfr_gym.validation import finite_array
 
@@ -19,23 +17,9 @@ FRAME_NAMES = ("tcp", "flange")
 
 
 def build_pinocchio_model(mjcf: str) -> pin.Model:
-    """Parse MJCF text into a pinocchio model whose velocity and effort limits come from the table.
-
-    pinocchio reads only file paths and returns ``inf`` velocity/effort limits for MJCF, so the text
-    is written to a temporary file and the limits are set explicitly.
-    """
-    fd, path = tempfile.mkstemp(suffix=".xml", prefix="bfr_gym_")
-    try:
-        with os.fdopen(fd, "w") as file:
-            file.write(mjcf)
-        model = pin.buildModelFromMJCF(path)
-    finally:
-        os.unlink(path)
-    if tuple(model.names)[1:] != lwr4.joint_names():
-        raise ConfigurationError(f"expected joints {lwr4.joint_names()}, model has {tuple(model.names)[1:]}")
-    model.velocityLimit = lwr4.velocity_limits()
-    model.effortLimit = lwr4.effort_limits()
-    return model
+    """Parse MJCF text into a pinocchio model whose velocity and effort limits come from the same text
+    (:meth:`bfr_gym.robot.arm_model.ArmModel.pinocchio_model`)."""
+    return ArmModel.from_mjcf(mjcf).pinocchio_model()
 
 
 class Kinematics:
