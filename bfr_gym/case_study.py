@@ -19,7 +19,7 @@ from bfr_gym.control.controller import BoundedRedundancyController
 from bfr_gym.control.equations import joint_limit_avoidance
 from bfr_gym.control.region import AXIS_PRESETS, FreeRegion, GoalShrinkingBounds
 from bfr_gym.control.rollout import NullSpacePolicy
-from bfr_gym.control.rotations import quat_from_matrix, rotation_about
+from bfr_gym.core.rotations import quat_from_matrix, rotation_about
 from bfr_gym.errors import ConfigurationError
 from bfr_gym.paths import LinePath, PathTiming
 from bfr_gym.robot.ik import solve_ik

@@ -49,40 +49,35 @@ def median_call_us(function: Callable[[], object], budget_s: float, batch: int =
     return statistics.median(samples)
 
 
-def controller_step_us(budget_s: float) -> tuple[float, float, float]:
+def controller_step_us(budget_s: float) -> tuple[float, float]:
     """One full control step (kinematics, eqs. 5-12, limits, the exact check of the next pose) mid-path in
-    the paper's ry case, with ``qdot_n`` held: ``(in the compiled loop, one Python call, reference)`` [us].
+    the paper's ry case, with ``qdot_n`` held: ``(in the compiled loop, one Python call)`` [us].
 
     The first is the median over runs of 20 steps of the env's control loop
-    (:func:`bfr_gym.control.fast.advance_kinematic`) divided by 20: the cost a 1 kHz loop pays per step. The
+    (:func:`bfr_gym.control.loop.advance_kinematic`) divided by 20: the cost a 1 kHz loop pays per step. The
     second is one ``BoundedRedundancyController.compute`` call from Python (argument checks and the
-    ``ControlStep`` included); the third the same call on the numpy reference.
+    ``ControlStep`` included).
     """
-    from bfr_gym.control import fast
+    from bfr_gym.control import loop
 
     setup = case_study.build("ry")
     controller = setup.controller
-    assert controller.packed is not None
-    t, qdot_n, packed = 1.0, np.full(7, 0.5), controller.packed
+    t, qdot_n, inputs = 1.0, np.full(7, 0.5), controller.inputs
     first_step, steps = round(t / controller.dt), 20
     # The state the loop reaches at t (a start configuration would be off the path there, and stop at once).
-    q, _, done = fast.advance_kinematic(setup.q0, 0, qdot_n, first_step, 1e-5, *packed)[:3]
+    q, _, done = loop.advance_kinematic(setup.q0, 0, qdot_n, first_step, 1e-5, inputs)[:3]
     if done != first_step:
         raise RuntimeError(f"the ry case stopped after {done} of {first_step} control steps")
-    reference = type(controller)(
-        controller.kinematics, controller.timing, controller.region, kp=controller.kp, implementation="reference"
-    )
 
-    def loop() -> object:
-        result = fast.advance_kinematic(q, first_step, qdot_n, steps, 1e-5, *packed)
+    def run() -> object:
+        result = loop.advance_kinematic(q, first_step, qdot_n, steps, 1e-5, inputs)
         if result[2] != steps:  # a measurement of fewer steps than it divides by would be no measurement
             raise RuntimeError(f"the measured loop stopped after {result[2]} of {steps} steps")
         return result
 
-    in_loop = median_call_us(loop, budget_s, batch=20) / steps
+    in_loop = median_call_us(run, budget_s, batch=20) / steps
     call = median_call_us(lambda: controller.compute(q, t, qdot_n), budget_s)
-    slow = median_call_us(lambda: reference.compute(q, t, qdot_n), budget_s / 4, batch=20)
-    return in_loop, call, slow
+    return in_loop, call
 
 
 def kinematics_floor_us(budget_s: float) -> float:
@@ -236,7 +231,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"  measuring {name} ...", flush=True)
 
     progress("controller step")
-    step_us, call_us, reference_us = controller_step_us(budget / 4)
+    step_us, call_us = controller_step_us(budget / 4)
     progress("kinematics floor")
     floor_us = kinematics_floor_us(budget / 4)
     progress(f"{', '.join(bfr_gym.ENV_IDS)} and {PUSHER_ID}, in turns")
@@ -268,8 +263,7 @@ def main(argv: list[str] | None = None) -> int:
         (
             "controller_step_us",
             f"{step_us:.1f}",
-            f"in the compiled loop; target <= 3 x floor = {3 * floor_us:.1f}; one Python call {call_us:.1f}, "
-            f"reference {reference_us:.0f}",
+            f"in the compiled loop; target <= 3 x floor = {3 * floor_us:.1f}; one Python call {call_us:.1f}",
         ),
         ("kinematics_floor_us", f"{floor_us:.2f}", "pinocchio FK + TCP Jacobian"),
         *[

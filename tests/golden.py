@@ -47,12 +47,12 @@ CASE_STRIDE: Final = 100
 
 
 def _eq13_action(env: gym.Env[Any, Any]) -> NDArray[np.float32]:
-    base = env.unwrapped
-    q = np.array(base.data.qpos)  # type: ignore[attr-defined]
-    qdot_n = joint_limit_avoidance(
-        q, base.lower_limits, base.upper_limits, case_study.CRITICAL_FRACTION, case_study.NULL_SPACE_GAIN  # type: ignore[attr-defined]
-    )
-    return np.clip(qdot_n / base.null_space_speed, -1.0, 1.0).astype(np.float32)  # type: ignore[attr-defined]
+    base: Any = env.unwrapped
+    q = np.array(base.data.qpos)
+    gain, fraction = case_study.NULL_SPACE_GAIN, case_study.CRITICAL_FRACTION
+    qdot_n = joint_limit_avoidance(q, base.lower_limits, base.upper_limits, fraction, gain)
+    action: NDArray[np.float32] = np.clip(qdot_n / base.null_space_speed, -1.0, 1.0).astype(np.float32)
+    return action
 
 
 def rollout(index: int) -> dict[str, FloatArray]:

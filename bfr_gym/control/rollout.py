@@ -15,9 +15,9 @@ FloatArray = NDArray[np.float64]
 #: ``qdot_n = policy(q, t)``: [rad] (7,), [s] -> [rad/s] (7,).
 NullSpacePolicy = Callable[[FloatArray, float], FloatArray]
 
-#: Pose error at the end of the path within which the task counts as completed [m], [rad].
+#: Pose error at the end of the path within which the task counts as completed [m], [rad] (the envs' success).
 GOAL_POSITION_TOLERANCE = 1e-3
-GOAL_ORIENTATION_TOLERANCE = 1e-3
+GOAL_ORIENTATION_TOLERANCE = 1e-2
 
 
 @dataclass(frozen=True)

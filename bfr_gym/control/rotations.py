@@ -1,86 +1,12 @@
-"""Unit quaternions in (w, x, y, z) order and rotation matrices: the few operations the controller needs."""
+"""Compatibility path of :mod:`bfr_gym.core.rotations` (new code imports that)."""
 
-from __future__ import annotations
+from bfr_gym.core.rotations import (
+    matrix_from_quat,
+    quat_conjugate,
+    quat_from_matrix,
+    quat_log,
+    quat_multiply,
+    rotation_about,
+)
 
-import numpy as np
-from numpy.typing import NDArray
-
-FloatArray = NDArray[np.float64]
-
-
-def quat_multiply(a: FloatArray, b: FloatArray) -> FloatArray:
-    """Hamilton product ``a b`` of quaternions (w, x, y, z), shape (4,)."""
-    aw, ax, ay, az = a
-    bw, bx, by, bz = b
-    return np.array(
-        [
-            aw * bw - ax * bx - ay * by - az * bz,
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-        ]
-    )
-
-
-def quat_conjugate(q: FloatArray) -> FloatArray:
-    """Conjugate (the inverse, for a unit quaternion), shape (4,)."""
-    return np.array([q[0], -q[1], -q[2], -q[3]])
-
-
-def quat_log(q: FloatArray) -> FloatArray:
-    """Logarithm of a unit quaternion: the vector part ``(theta / 2) * axis``, shape (3,).
-
-    The sign of ``q`` is chosen so that ``w >= 0``: the result is the shortest rotation, ``theta <= pi``.
-    """
-    if q[0] < 0.0:
-        q = -q
-    vector = q[1:]
-    sin_half = float(np.linalg.norm(vector))
-    if sin_half < 1e-12:
-        return np.asarray(vector, dtype=np.float64).copy()  # log -> v to first order; exact at zero
-    half_angle = np.arctan2(sin_half, q[0])
-    return np.asarray(vector * (half_angle / sin_half), dtype=np.float64)
-
-
-def quat_from_matrix(rotation: FloatArray) -> FloatArray:
-    """Unit quaternion (w, x, y, z) with ``w >= 0`` of a rotation matrix, shape (3, 3) -> (4,)."""
-    m = rotation
-    trace = m[0, 0] + m[1, 1] + m[2, 2]
-    if trace > 0.0:
-        r = np.sqrt(1.0 + trace) * 2.0
-        q = np.array([0.25 * r, (m[2, 1] - m[1, 2]) / r, (m[0, 2] - m[2, 0]) / r, (m[1, 0] - m[0, 1]) / r])
-    elif m[0, 0] > m[1, 1] and m[0, 0] > m[2, 2]:
-        r = np.sqrt(1.0 + m[0, 0] - m[1, 1] - m[2, 2]) * 2.0
-        q = np.array([(m[2, 1] - m[1, 2]) / r, 0.25 * r, (m[0, 1] + m[1, 0]) / r, (m[0, 2] + m[2, 0]) / r])
-    elif m[1, 1] > m[2, 2]:
-        r = np.sqrt(1.0 + m[1, 1] - m[0, 0] - m[2, 2]) * 2.0
-        q = np.array([(m[0, 2] - m[2, 0]) / r, (m[0, 1] + m[1, 0]) / r, 0.25 * r, (m[1, 2] + m[2, 1]) / r])
-    else:
-        r = np.sqrt(1.0 + m[2, 2] - m[0, 0] - m[1, 1]) * 2.0
-        q = np.array([(m[1, 0] - m[0, 1]) / r, (m[0, 2] + m[2, 0]) / r, (m[1, 2] + m[2, 1]) / r, 0.25 * r])
-    q /= np.linalg.norm(q)
-    return q if q[0] >= 0.0 else -q
-
-
-def matrix_from_quat(q: FloatArray) -> FloatArray:
-    """Rotation matrix of a unit quaternion (w, x, y, z), shape (4,) -> (3, 3)."""
-    w, x, y, z = q
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-        ]
-    )
-
-
-def rotation_about(axis: str, angle: float) -> FloatArray:
-    """Elementary rotation ``R_axis(angle)`` for axis ``"x"``, ``"y"`` or ``"z"`` [rad], shape (3, 3)."""
-    c, s = np.cos(angle), np.sin(angle)
-    if axis == "x":
-        return np.array([[1.0, 0, 0], [0, c, -s], [0, s, c]])
-    if axis == "y":
-        return np.array([[c, 0, s], [0, 1.0, 0], [-s, 0, c]])
-    if axis == "z":
-        return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1.0]])
-    raise ValueError(f"unknown axis {axis!r}; accepted are 'x', 'y', 'z'")
+__all__ = ["matrix_from_quat", "quat_conjugate", "quat_from_matrix", "quat_log", "quat_multiply", "rotation_about"]

@@ -7,16 +7,15 @@ Three additions, each reducing to the paper when bounds are static, wide and the
   leaves room for a proportionally smaller self-motion only.
 * :func:`step_ahead_limits`: the free-direction command is clamped so that the linearised next error
   lies inside the next step's bounds (the discrete step explicitly).
-* The controller verifies the step with the exact forward kinematics of the next configuration and
-  scales the self-motion back when the prediction leaves the bounds (see ``BoundedRedundancyController``).
+* The control step verifies the command with the exact forward kinematics of the next configuration and
+  scales the self-motion back when the prediction leaves the bounds (:mod:`bfr_gym.control.step`).
+
+Each function acts on one free direction (scalars), as the control step calls it.
 """
 
 from __future__ import annotations
 
-import numpy as np
-from numpy.typing import NDArray
-
-FloatArray = NDArray[np.float64]
+from bfr_gym.core.jit import jit
 
 #: Slack of the bound check on the predicted next pose [m, rad]: round-off only.
 CHECK_SLACK = 1e-12
@@ -26,73 +25,38 @@ SCALE_BISECTION_STEPS = 10
 NEWTON_CORRECTIONS = 3
 
 
-def inward_rates(
-    lower: FloatArray, upper: FloatArray, next_lower: FloatArray, next_upper: FloatArray, dt: float
-) -> tuple[FloatArray, FloatArray]:
-    """Speeds at which the error bounds move inwards over one step, 0 when they widen.
-
-    Args:
-        lower, upper: Error bounds now [m, rad], shape (k,).
-        next_lower, next_upper: Error bounds one step later, shape (k,).
-        dt: Control period [s].
-
-    Returns:
-        ``(rate_lower, rate_upper)`` [m/s, rad/s], each ``>= 0``, shape (k,).
-    """
-    return np.maximum(0.0, (next_lower - lower) / dt), np.maximum(0.0, (upper - next_upper) / dt)
+@jit
+def inward_rates(lower: float, upper: float, next_lower: float, next_upper: float, dt: float) -> tuple[float, float]:
+    """Speeds at which the error bounds ``[lower, upper]`` [m or rad] move inwards over one step ``dt`` [s]
+    to ``[next_lower, next_upper]``: ``(rate_lower, rate_upper)`` [m/s or rad/s], each ``>= 0``."""
+    return max(0.0, (next_lower - lower) / dt), max(0.0, (upper - next_upper) / dt)
 
 
+@jit
 def self_motion_limit(
-    lower: FloatArray,
-    upper: FloatArray,
-    limit: FloatArray,
-    kp: FloatArray,
-    rate_lower: FloatArray,
-    rate_upper: FloatArray,
-) -> FloatArray:
-    """Largest symmetric saturation ``xbar`` (eq. 11) that leaves a non-empty dead-zone.
-
-    The dead-zone ``[lower + (xbar + rate_lower) / K_p, upper - (xbar + rate_upper) / K_p]`` is non-empty
-    for ``xbar <= (K_p (upper - lower) - rate_lower - rate_upper) / 2``.
-
-    Returns:
-        ``xbar`` in ``[0, limit]`` [m/s, rad/s], shape (k,).
-    """
-    room = 0.5 * (kp * (upper - lower) - rate_lower - rate_upper)
-    result: FloatArray = np.clip(room, 0.0, limit)
-    return result
+    lower: float, upper: float, limit: float, kp: float, rate_lower: float, rate_upper: float
+) -> float:
+    """Largest symmetric saturation ``xbar`` (eq. 11) in ``[0, limit]`` [m/s or rad/s] that leaves a non-empty
+    dead-zone ``[lower + (xbar + rate_lower) / K_p, upper - (xbar + rate_upper) / K_p]``: ``xbar <=
+    (K_p (upper - lower) - rate_lower - rate_upper) / 2``."""
+    return min(max(0.5 * (kp * (upper - lower) - rate_lower - rate_upper), 0.0), limit)
 
 
-def collapse_inverted(lower_edge: FloatArray, upper_edge: FloatArray) -> tuple[FloatArray, FloatArray]:
-    """Where a dead-zone is inverted (bounds moving in faster than ``K_p`` can follow), shrink it to its midpoint.
+@jit
+def collapse_inverted(lower_edge: float, upper_edge: float) -> tuple[float, float]:
+    """A dead-zone inverted by bounds moving in faster than ``K_p`` can follow, shrunk to its midpoint:
+    ``(lower_edge, upper_edge)`` with ``lower_edge <= upper_edge`` [m or rad]."""
+    if lower_edge > upper_edge:
+        middle = 0.5 * (lower_edge + upper_edge)
+        return middle, middle
+    return lower_edge, upper_edge
 
-    Returns:
-        ``(lower_edge, upper_edge)`` with ``lower_edge <= upper_edge``, shape (k,).
-    """
-    middle = 0.5 * (lower_edge + upper_edge)
-    inverted = lower_edge > upper_edge
-    return np.where(inverted, middle, lower_edge), np.where(inverted, middle, upper_edge)
 
-
+@jit
 def step_ahead_limits(
-    error: FloatArray,
-    desired_velocity: FloatArray,
-    next_lower: FloatArray,
-    next_upper: FloatArray,
-    dt: float,
-) -> tuple[FloatArray, FloatArray]:
-    """Range of free-direction task velocities that keeps the linearised next error inside the next bounds.
-
-    With ``e+ = e + dt (v_d - xdot_c)``, ``next_lower <= e+ <= next_upper`` holds for
-    ``v_d + (e - next_upper) / dt <= xdot_c <= v_d + (e - next_lower) / dt``.
-
-    Args:
-        error: Free-direction error ``e`` now [m, rad], shape (k,).
-        desired_velocity: Free-direction ``v_d`` [m/s, rad/s], shape (k,).
-        next_lower, next_upper: Error bounds one step later [m, rad], shape (k,).
-        dt: Control period [s].
-
-    Returns:
-        ``(lowest, highest)`` task velocity [m/s, rad/s], each shape (k,).
-    """
+    error: float, desired_velocity: float, next_lower: float, next_upper: float, dt: float
+) -> tuple[float, float]:
+    """Range of the free direction's task velocity [m/s or rad/s] that keeps the linearised next error
+    ``e+ = e + dt (v_d - xdot_c)`` inside the next bounds ``[next_lower, next_upper]`` [m or rad]:
+    ``v_d + (e - next_upper) / dt <= xdot_c <= v_d + (e - next_lower) / dt``. Returns ``(lowest, highest)``."""
     return desired_velocity + (error - next_upper) / dt, desired_velocity + (error - next_lower) / dt

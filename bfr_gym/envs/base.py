@@ -17,7 +17,8 @@ from gymnasium import spaces
 from numpy.typing import ArrayLike, NDArray
 
 from bfr_gym.control.controller import DEFAULT_TRACKING_TOLERANCE, BoundedRedundancyController, controller_gains
-from bfr_gym.envs import fast_observation, observation, overlay, rendering
+from bfr_gym.control.rollout import GOAL_ORIENTATION_TOLERANCE, GOAL_POSITION_TOLERANCE
+from bfr_gym.envs import measurement, observation, overlay, rendering
 from bfr_gym.envs.plant import PLANT_NAMES, make_plant
 from bfr_gym.envs.reward import RewardWeights
 from bfr_gym.envs.task import Task
@@ -31,9 +32,6 @@ FloatArray = NDArray[np.float64]
 
 #: Largest amount a free-direction deviation may exceed its bound before a step costs 1 [m, rad].
 BOUND_TOLERANCE = 1e-5
-#: Pose error at the end of the path within which the episode succeeds [m], [rad].
-GOAL_POSITION_TOLERANCE = 1e-3
-GOAL_ORIENTATION_TOLERANCE = 1e-2
 #: Time after the path's end allowed for reaching the goal tolerance [s].
 SETTLE_TIME = 0.5
 
@@ -108,7 +106,7 @@ class BoundedRedundancyEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self.data = mujoco.MjData(self.model)
         self.lower_limits, self.upper_limits = self.kinematics.position_limits()
         self.velocity_limits = self.kinematics.velocity_limits()
-        self.plant = make_plant(plant, self.model, self.data, self.velocity_limits)
+        self.plant = make_plant(plant, self.model, self.data, self.velocity_limits, controller_implementation)
         #: ``qdot_n = action * null_space_speed`` [rad/s], (7,).
         self.null_space_speed = self.velocity_limits if null_space_speed is None else _speeds(null_space_speed)
 
@@ -154,7 +152,6 @@ class BoundedRedundancyEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             kp=self.kp,
             self_motion_limit=self.self_motion_limit,
             dt=self.control_dt,
-            implementation=self.controller_implementation,
             tracking_tolerance=self.tracking_tolerance,
         )
         self.plant.reset(self.task.q0)
@@ -272,17 +269,10 @@ class BoundedRedundancyEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         return result
 
     def _measure(self, cost: float, collision: bool) -> tuple[NDArray[np.float32], dict[str, Any]]:
-        """Observation and info at the current state: compiled when the controller is (equal to the reference
-        ``_info``/``_observation`` to round-off: tests/envs/test_fast_observation.py)."""
+        """Observation and info at the current state (:func:`bfr_gym.envs.measurement.measure`)."""
         assert self.controller is not None
-        if self.controller.packed is None:
-            info = self._info(cost, collision)
-            return self._observation(info), info
-        chain, limits, _, task, frame_t, caps, free, _, work = self.controller.packed
-        obs, values = fast_observation.measure(
-            self.data.qpos, self.data.qvel, self._time, limits, chain, task, frame_t, caps, free, work
-        )
-        m = fast_observation.MEASUREMENT
+        obs, values = measurement.measure(self.data.qpos, self.data.qvel, self._time, self.controller.inputs)
+        m = measurement.MEASUREMENT
         info = {
             "deviation": values[m["deviation"]],
             "bound_lower": values[m["bound_lower"]],
@@ -300,64 +290,6 @@ class BoundedRedundancyEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             "time": self._time,
         }
         return obs, info
-
-    def _info(self, cost: float, collision: bool) -> dict[str, Any]:
-        """The reference measurement (the specification of :func:`fast_observation.measure`)."""
-        assert self.controller is not None and self.task is not None
-        q = np.array(self.data.qpos)
-        deviation, lower, upper = self.controller.deviation(q, self._time)
-        free = self.task.region.mask
-        usage = np.abs(observation.normalised_deviation(deviation, lower, upper, free))[free]
-        s, target_pos, target_quat, _ = self.task.timing.target(self._time)
-        ee_quat = np.zeros(4)
-        mujoco.mju_mat2Quat(ee_quat, self.data.site_xmat[self._site])
-        tracking = np.where(free, 0.0, np.abs(deviation))
-        return {
-            "deviation": deviation,
-            "bound_lower": lower,
-            "bound_upper": upper,
-            "tracking_error": np.array([tracking[:3].max(), tracking[3:].max()]),
-            "bound_usage": float(usage.max(initial=0.0)),
-            "joint_margin": float(observation.joint_margins(q, self.lower_limits, self.upper_limits).min()),
-            "cost": float(cost),
-            "collision": bool(collision),
-            "progress": float(s),
-            "ee_pos": np.array(self.data.site_xpos[self._site]),
-            "ee_quat": ee_quat if ee_quat[0] >= 0 else -ee_quat,
-            "target_pos": np.array(target_pos),
-            "target_quat": np.array(target_quat),
-            "time": self._time,
-        }
-
-    def _observation(self, info: dict[str, Any]) -> NDArray[np.float32]:
-        assert self.task is not None and self.controller is not None
-        q, qdot = np.array(self.data.qpos), np.array(self.data.qvel)
-        region, timing = self.task.region, self.task.timing
-        free = region.mask
-        lower, upper = info["bound_lower"], info["bound_upper"]
-        s = info["progress"]
-        ahead = self._time + 1.0
-        later_lower, later_upper = np.zeros(6), np.zeros(6)
-        later_lower[free], later_upper[free] = region.bounds(timing.progress(ahead), ahead)
-        remaining = timing.path.position(1.0) - timing.path.position(s)
-        distance = float(np.linalg.norm(remaining))
-        direction = region.frame(s).T @ (remaining / distance) if distance > 1e-9 else np.zeros(3)
-        return observation.build(
-            {
-                "joint_position": q / self.upper_limits,
-                "joint_velocity": qdot / self.velocity_limits,
-                "joint_margin": observation.joint_margins(q, self.lower_limits, self.upper_limits),
-                "progress": np.array([s]),
-                "deviation": observation.normalised_deviation(info["deviation"], lower, upper, free),
-                "bound_lower": lower,
-                "bound_upper": upper,
-                "bound_rate": (later_upper - later_lower) - (upper - lower),
-                "free_axes": free.astype(float),
-                "path_direction": direction,
-                "tcp_position": info["ee_pos"] / observation.WORKSPACE_SCALE,
-                "target_quaternion": info["target_quat"],
-            }
-        )
 
     def _draw_path(self) -> list[overlay.Shape]:
         """What is drawn over the robot: path, target, TCP trace and bounds (none before ``reset``)."""

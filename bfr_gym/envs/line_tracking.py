@@ -9,7 +9,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from bfr_gym import case_study
-from bfr_gym.control.rotations import matrix_from_quat, quat_from_matrix
+from bfr_gym.core.rotations import matrix_from_quat, quat_from_matrix
 from bfr_gym.envs.base import BoundedRedundancyEnv
 from bfr_gym.envs.task import MAX_SPEED, BoundsSpec, Task, check_in_workspace, make_region
 from bfr_gym.errors import ConfigurationError

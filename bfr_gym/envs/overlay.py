@@ -26,7 +26,7 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from bfr_gym.control.rotations import matrix_from_quat
+from bfr_gym.core.rotations import matrix_from_quat
 from bfr_gym.envs.task import Task
 
 FloatArray = NDArray[np.float64]

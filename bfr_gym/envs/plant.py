@@ -22,7 +22,7 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from bfr_gym.control import fast
+from bfr_gym.control import loop
 from bfr_gym.control.controller import BoundedRedundancyController
 from bfr_gym.errors import ConfigurationError
 from bfr_gym.robot.mjcf import SERVO_KP, SERVO_KV
@@ -150,10 +150,15 @@ class KinematicPlant:
 
     Contacts are evaluated at the end of each agent period (25 Hz by default), not every control step:
     MuJoCo cannot be called from the compiled loop, and within 40 ms the links move a few millimetres.
+
+    Args:
+        stepwise: Run the agent period's loop from Python (:func:`advance_stepwise`, one compiled control step
+            per call) instead of compiled (:func:`bfr_gym.control.loop.advance_kinematic`); the same results.
     """
 
-    def __init__(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
+    def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, stepwise: bool = False) -> None:
         self.model, self.data = model, data
+        self.stepwise = stepwise
 
     def reset(self, q: FloatArray) -> None:
         mujoco.mj_resetData(self.model, self.data)
@@ -179,13 +184,12 @@ class KinematicPlant:
     def advance(
         self, controller: BoundedRedundancyController, qdot_n: FloatArray, first_step: int, steps: int, tolerance: float
     ) -> Advance:
-        packed = controller.packed
-        if packed is None:
+        if self.stepwise:
             result = advance_stepwise(self, controller, qdot_n, first_step, steps, tolerance, False)
         else:
             # The kernel works on a copy of qpos (no need to make one here).
-            q, qdot_c, done, joint, exceeded, bound_stop, scale_sum, limited = fast.advance_kinematic(
-                self.data.qpos, first_step, qdot_n, steps, tolerance, *packed
+            q, qdot_c, done, joint, exceeded, bound_stop, scale_sum, limited = loop.advance_kinematic(
+                self.data.qpos, first_step, qdot_n, steps, tolerance, controller.inputs
             )
             self.data.qpos[:] = q
             self.data.qvel[:] = qdot_c
@@ -261,11 +265,14 @@ class DynamicPlant:
         return advance_stepwise(self, controller, qdot_n, first_step, steps, tolerance, True)
 
 
-def make_plant(name: str, model: mujoco.MjModel, data: mujoco.MjData, speed_limits: FloatArray) -> Plant:
+def make_plant(
+    name: str, model: mujoco.MjModel, data: mujoco.MjData, speed_limits: FloatArray, implementation: str = "auto"
+) -> Plant:
     """The plant called ``name`` (``"kinematic"`` or ``"dynamic"``); ``speed_limits`` [rad/s] (7,) are the
-    joints' velocity limits (the kinematic plant's commands respect them already)."""
+    joints' velocity limits (the kinematic plant's commands respect them already). ``implementation``
+    ``"reference"`` runs the kinematic plant's loop stepwise from Python (``"auto"``: compiled)."""
     if name == "kinematic":
-        return KinematicPlant(model, data)
+        return KinematicPlant(model, data, stepwise=implementation == "reference")
     if name == "dynamic":
         return DynamicPlant(model, data, speed_limits)
     raise ConfigurationError(f"unknown plant {name!r}; accepted are {PLANT_NAMES}")

@@ -9,7 +9,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from bfr_gym.control.region import AXIS_NAMES
-from bfr_gym.control.rotations import quat_from_matrix, rotation_about
+from bfr_gym.core.rotations import quat_from_matrix, rotation_about
 from bfr_gym.envs.base import BoundedRedundancyEnv
 from bfr_gym.envs.observation import joint_margins
 from bfr_gym.envs.task import SHOULDER, Task, make_region

@@ -7,15 +7,32 @@ from typing import NoReturn
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from bfr_gym.control import fast
-from bfr_gym.control.linalg import damped_pseudo_inverse
-from bfr_gym.control.rotations import quat_from_matrix, quat_log
+from bfr_gym.core.jit import borrowed, jit
+from bfr_gym.core.linalg import (
+    SCRATCH_SIZE,
+    SINGULAR_VALUE_THRESHOLD,
+    apply_pinv,
+    damped_pinv_into,
+    damped_pseudo_inverse,
+    dot,
+    factor,
+    matvec,
+)
+from bfr_gym.core.rotations import quat_from_matrix, quat_into, quat_log, rotation_error_into
 from bfr_gym.errors import ConfigurationError
+from bfr_gym.robot.chain import FK_JA, FK_JP, FK_P, FK_R, FK_SIZE, chain_into, compiled_robot, tcp_jacobian_into
 from bfr_gym.robot.kinematics import Kinematics
-from bfr_gym.robot.lwr4 import FLANGE_OFFSET
 from bfr_gym.validation import finite_array
 
 FloatArray = NDArray[np.float64]
+# The compiled iteration's scratch after the linear algebra's: kinematics, J, J^#, error, quaternion, step.
+_FK = (SCRATCH_SIZE, SCRATCH_SIZE + FK_SIZE)
+_JAC = (_FK[1], _FK[1] + 42)
+_PINV = (_JAC[1], _JAC[1] + 42)
+_ERROR = (_PINV[1], _PINV[1] + 6)
+_QUAT = (_ERROR[1], _ERROR[1] + 4)
+_STEP = (_QUAT[1], _QUAT[1] + 7)
+_WORK_SIZE = _STEP[1]
 
 
 def rotation_error(desired: FloatArray, actual: FloatArray) -> FloatArray:
@@ -43,7 +60,7 @@ def solve_ik(
         seed: Start configuration [rad], shape (7,).
         tolerance: Largest accepted pose error norm [m, rad].
         max_iterations: Newton steps before giving up.
-        fast_path: Run the iteration compiled (:func:`bfr_gym.control.fast.solve_ik`); False runs this
+        fast_path: Run the iteration compiled (:func:`_solve_ik_compiled`); False runs this
             module's reference loop on pinocchio.
 
     Returns:
@@ -58,7 +75,7 @@ def solve_ik(
     q = start.copy()
     lower, upper = kinematics.position_limits()
     if fast_path:  # the same iteration, compiled
-        found, q, error_norm = fast.solve_ik(
+        found, q, error_norm = _solve_ik_compiled(
             _chain(kinematics), target_p, quat_from_matrix(target_r), start, lower, upper, tolerance, max_iterations
         )
         if found:
@@ -93,7 +110,7 @@ def solve_ik_batch(
     rows = np.atleast_2d(np.asarray(seeds, dtype=float))
     starts = finite_array("seeds", rows, (rows.shape[0], 7))
     lower, upper = kinematics.position_limits()
-    found, solutions = fast.solve_ik_batch(
+    found, solutions = _solve_ik_batch_compiled(
         _chain(kinematics), target_p, quat_from_matrix(target_r), starts, lower, upper, tolerance, max_iterations
     )
     return [q if ok else None for ok, q in zip(found, solutions, strict=True)]
@@ -101,7 +118,7 @@ def solve_ik_batch(
 
 def _chain(kinematics: Kinematics) -> FloatArray:
     """The compiled kernels' chain for ``kinematics``' frame (flange or TCP)."""
-    return fast.chain(FLANGE_OFFSET + (kinematics.tool_length if kinematics.frame == "tcp" else 0.0))
+    return compiled_robot(kinematics).chain
 
 
 def _no_solution(seed: FloatArray, error_norm: float) -> NoReturn:
@@ -129,3 +146,87 @@ def solve_ik_from_any(
         f"pose at {np.round(np.asarray(position, dtype=float), 3).tolist()} is unreachable within the joint "
         f"limits from {len(seed_rows)} seeds"
     )
+
+
+@jit
+def _solve_ik_into(
+    chain: FloatArray,
+    position: FloatArray,
+    quat: FloatArray,
+    seed: FloatArray,
+    lower: FloatArray,
+    upper: FloatArray,
+    tolerance: float,
+    max_iterations: int,
+    work: FloatArray,
+    q: FloatArray,
+) -> tuple[bool, float]:
+    """Newton iteration ``q <- q + J^# e`` from ``seed`` into ``q`` (7,): ``(found, last error norm)``."""
+    q[:] = seed
+    scratch, chain_b, position_b, quat_b = borrowed(work), borrowed(chain), borrowed(position), borrowed(quat)
+    fk = scratch[_FK[0] : _FK[1]]
+    p, rotation = fk[FK_P : FK_P + 3], fk[FK_R : FK_R + 9]
+    joint_positions, joint_axes = fk[FK_JP : FK_JP + 21].reshape((7, 3)), fk[FK_JA : FK_JA + 21].reshape((7, 3))
+    jac, pinv = scratch[_JAC[0] : _JAC[1]].reshape((6, 7)), scratch[_PINV[0] : _PINV[1]].reshape((7, 6))
+    error = scratch[_ERROR[0] : _ERROR[1]]
+    actual, step = scratch[_QUAT[0] : _QUAT[1]], scratch[_STEP[0] : _STEP[1]]
+    rows, no_rows = np.arange(6), np.empty(0, dtype=np.int64)
+    norm = np.inf
+    for _ in range(max_iterations):
+        chain_into(q, chain_b, fk)
+        for i in range(3):
+            error[i] = position_b[i] - p[i]
+        quat_into(rotation, actual)
+        rotation_error_into(quat_b, actual, error[3:])
+        norm = np.sqrt(dot(error, error))
+        if norm < tolerance:
+            return bool(np.all(q > lower) and np.all(q < upper)), norm
+        tcp_jacobian_into(p, joint_positions, joint_axes, jac)
+        if factor(jac, 6, scratch)[0] >= SINGULAR_VALUE_THRESHOLD:
+            apply_pinv(error, rows, no_rows, step, scratch)
+        else:
+            damped_pinv_into(jac, pinv, scratch)
+            matvec(pinv, error, step)
+        for i in range(7):
+            q[i] = q[i] + step[i]
+    return False, norm
+
+
+@jit
+def _solve_ik_compiled(
+    chain: FloatArray,
+    position: FloatArray,
+    quat: FloatArray,
+    seed: FloatArray,
+    lower: FloatArray,
+    upper: FloatArray,
+    tolerance: float,
+    max_iterations: int,
+) -> tuple[bool, FloatArray, float]:
+    """Same Newton iteration as :func:`solve_ik`: ``(found, q, last error norm)``."""
+    q = np.empty(7)
+    found, norm = _solve_ik_into(
+        chain, position, quat, seed, lower, upper, tolerance, max_iterations, np.empty(_WORK_SIZE), q
+    )
+    return found, q, norm
+
+
+@jit
+def _solve_ik_batch_compiled(
+    chain: FloatArray,
+    position: FloatArray,
+    quat: FloatArray,
+    seeds: FloatArray,
+    lower: FloatArray,
+    upper: FloatArray,
+    tolerance: float,
+    max_iterations: int,
+) -> tuple[NDArray[np.bool_], FloatArray]:
+    """:func:`_solve_ik_compiled` from each row of ``seeds`` (n, 7): ``(found (n,), q (n, 7))``."""
+    work = np.empty(_WORK_SIZE)
+    found, solutions = np.zeros(seeds.shape[0], dtype=np.bool_), np.empty_like(seeds)
+    for row in range(seeds.shape[0]):
+        found[row] = _solve_ik_into(
+            chain, position, quat, seeds[row], lower, upper, tolerance, max_iterations, work, solutions[row]
+        )[0]
+    return found, solutions

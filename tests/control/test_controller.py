@@ -10,16 +10,17 @@ import pytest
 
 from bfr_gym import case_study
 from bfr_gym.control import BoundedRedundancyController, ConstantBounds, FreeRegion
-from bfr_gym.control.rotations import quat_from_matrix, rotation_about
 from bfr_gym.control.safety import CHECK_SLACK
+from bfr_gym.core.rotations import quat_from_matrix, rotation_about
 from bfr_gym.errors import BfrGymError, ConfigurationError, InputError
 from bfr_gym.paths import LinePath, PathTiming
 from bfr_gym.robot import Kinematics
+from tests.control.oracle import ReferenceController
 from tests.control.support import BOUND_TOLERANCE, SPEED_TOLERANCE, path_from, run_loop, smallest_singular_value
 
 #: A non-singular configuration (the case study's start region, sigma_min about 0.19).
 Q_WORK = np.radians([-71.0, -26.0, 11.0, 75.0, -5.0, -80.0, -60.0])
-#: Both implementations: the compiled twin (the default for line paths) and the numpy reference.
+#: The library's compiled controller and the numpy oracle (tests/control/oracle.py).
 IMPLEMENTATIONS = pytest.mark.parametrize("implementation", ["auto", "reference"])
 
 
@@ -43,7 +44,8 @@ def make_controller(
     timing = PathTiming(path, speed)
     bounds = ConstantBounds(np.array(lower, dtype=float), np.array(upper, dtype=float)) if len(lower) else None
     region = FreeRegion(axes, bounds, frame=kwargs.pop("frame", None))
-    return BoundedRedundancyController(kin, timing, region, **kwargs)
+    kind = ReferenceController if kwargs.pop("implementation", "auto") == "reference" else BoundedRedundancyController
+    return kind(kin, timing, region, **kwargs)  # type: ignore[return-value]
 
 
 def independent_command(controller, q, t, qdot_n):
@@ -86,7 +88,6 @@ def test_without_free_axes_the_command_is_eqs_5_to_7(implementation):
         controller = make_controller(
             "none", offset=offset, at_time=t, implementation=implementation, tracking_tolerance=0.01
         )
-        assert controller.implementation == ("fast" if implementation == "auto" else "reference")
         step = controller.compute(Q_WORK, t, qdot_n)
         expected, error = independent_command(controller, Q_WORK, t, qdot_n)
         np.testing.assert_allclose(step.error, error, atol=1e-12)

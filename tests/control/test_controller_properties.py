@@ -22,11 +22,12 @@ from hypothesis import strategies as st
 
 from bfr_gym.control import AXIS_NAMES, BoundedRedundancyController, ConstantBounds, FreeRegion, GoalShrinkingBounds
 from bfr_gym.control.equations import joint_limit_avoidance
-from bfr_gym.control.linalg import SINGULAR_VALUE_THRESHOLD
 from bfr_gym.control.safety import CHECK_SLACK
+from bfr_gym.core.linalg import SINGULAR_VALUE_THRESHOLD
 from bfr_gym.paths import PathTiming
 from bfr_gym.robot import Kinematics
 from bfr_gym.robot.lwr4 import position_limits
+from tests.control.oracle import ReferenceController
 from tests.control.support import (
     BOUND_TOLERANCE,
     SPEED_TOLERANCE,
@@ -181,9 +182,12 @@ def check_report(record: LoopRecord) -> None:
 
 
 def make_controller(q0, direction, length, speed, axes, schedule, gain) -> BoundedRedundancyController:
+    """The library's controller; for bounds it does not run (``LinearlyShrinking``), the numpy oracle."""
     kin = shared_kinematics()
     timing = PathTiming(path_from(kin, q0, np.array(direction), length), speed)
-    return BoundedRedundancyController(kin, timing, FreeRegion(axes, schedule), **gain)
+    compiled = isinstance(schedule, (ConstantBounds, GoalShrinkingBounds))
+    kind = BoundedRedundancyController if compiled else ReferenceController
+    return kind(kin, timing, FreeRegion(axes, schedule), **gain)  # type: ignore[return-value]
 
 
 # -- the guarantee -----------------------------------------------------------------------------------

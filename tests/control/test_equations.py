@@ -1,14 +1,53 @@
-"""Eqs. (5)-(13) of Žlajpah & Petrič (2019), each against the paper's formula or an independent computation."""
+"""Eqs. (5)-(13) of Žlajpah & Petrič (2019), each against the paper's formula or an independent computation.
+
+The compiled equations act on one direction (or take the control step's buffers); :class:`eq` applies them to
+whole arrays, as the formulas are written.
+"""
+
+from types import SimpleNamespace
 
 import numpy as np
 import pinocchio as pin
 import pytest
 
-from bfr_gym.control import equations as eq
-from bfr_gym.control.linalg import damped_pseudo_inverse
+from bfr_gym.control import equations as compiled
 from bfr_gym.control.region import AXIS_NAMES
-from bfr_gym.control.rotations import quat_from_matrix
+from bfr_gym.core.linalg import SCRATCH_SIZE, damped_pseudo_inverse
+from bfr_gym.core.rotations import quat_from_matrix
 from tests.control.support import random_configurations, shared_kinematics, smallest_singular_value
+
+
+def _joint_velocity(pinv, jacobian, xdot, qdot_n):
+    out, projected = np.empty(7), qdot_n - pinv @ (jacobian @ qdot_n)
+    no_rows = np.empty(0, dtype=np.int64)
+    compiled.joint_velocity_into(
+        xdot, projected, 1.0, np.ascontiguousarray(pinv), False, no_rows, no_rows, np.empty(SCRATCH_SIZE), out
+    )
+    return out
+
+
+def _pose_error(p_d, quat_d, p, quat):
+    out = np.empty(6)
+    compiled.pose_error_into(p_d, quat_d, p, quat, out)
+    return out
+
+
+def _free_self_motion(jacobian, constrained, constrained_pinv, qdot_n):
+    projected = qdot_n - constrained_pinv @ (constrained @ qdot_n)
+    return np.array([compiled.free_self_motion(np.ascontiguousarray(row), projected) for row in jacobian])
+
+
+eq = SimpleNamespace(
+    joint_velocity=_joint_velocity,
+    task_velocity=np.vectorize(compiled.task_velocity),
+    combined_task_velocity=np.vectorize(compiled.combined_task_velocity),
+    pose_error=_pose_error,
+    dead_zone=np.vectorize(compiled.dead_zone),
+    free_self_motion=_free_self_motion,
+    saturate=np.vectorize(compiled.saturate),
+    dead_zone_edges=np.vectorize(compiled.dead_zone_edges),
+    joint_limit_avoidance=compiled.joint_limit_avoidance,
+)
 
 
 def full_rank_jacobians(count: int, seed: int, min_singular_value: float = 0.05):

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from bfr_gym.control import AXIS_NAMES, AXIS_PRESETS, ConstantBounds, FreeRegion, GoalShrinkingBounds, parse_axes
-from bfr_gym.control.rotations import rotation_about
+from bfr_gym.core.rotations import rotation_about
 from bfr_gym.errors import BfrGymError, ConfigurationError
 from bfr_gym.paths import LinePath
 

@@ -1,10 +1,23 @@
-"""The extensions that make the bound strict: inward rates, shrunk saturation, collapsed zones, step-ahead clamp."""
+"""The extensions that make the bound strict: inward rates, shrunk saturation, collapsed zones, step-ahead clamp.
+
+The compiled functions act on one direction; :class:`safety` applies them to whole arrays.
+"""
+
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
-from bfr_gym.control import equations as eq
-from bfr_gym.control import safety
+from bfr_gym.control import equations
+from bfr_gym.control import safety as compiled
+
+eq = SimpleNamespace(dead_zone_edges=np.vectorize(equations.dead_zone_edges))
+safety = SimpleNamespace(
+    **{
+        name: np.vectorize(getattr(compiled, name))
+        for name in ("inward_rates", "self_motion_limit", "collapse_inverted", "step_ahead_limits")
+    }
+)
 
 
 def test_inward_rates_are_zero_for_static_and_widening_bounds():

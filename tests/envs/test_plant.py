@@ -71,3 +71,22 @@ def test_restore_refuses_a_snapshot_of_another_episode():
     env.reset(seed=5)
     with pytest.raises(bfr_gym.InputError, match="snapshot of the current episode"):
         env.restore(snapshot)
+
+
+@pytest.mark.parametrize("env_id", ["bfr_gym/LineTracking-v1", "bfr_gym/RandomLine-v1"])
+def test_the_stepwise_kinematic_loop_equals_the_compiled_one(env_id):
+    envs = [gym.make(env_id, controller_implementation=name) for name in ("auto", "reference")]
+    assert envs[0].unwrapped.controller is None
+    rng = np.random.default_rng(4)
+    observations = [env.reset(seed=7)[0] for env in envs]
+    for _ in range(40):
+        action = rng.uniform(-1, 1, 7).astype(np.float32)
+        results = [env.step(action) for env in envs]
+        (obs_a, reward_a, term_a, trunc_a, info_a), (obs_b, reward_b, term_b, trunc_b, info_b) = results
+        np.testing.assert_allclose(obs_a, obs_b, atol=1e-6)
+        assert reward_a == pytest.approx(reward_b, abs=1e-9)
+        assert (term_a, trunc_a) == (term_b, trunc_b)
+        np.testing.assert_allclose(info_a["deviation"], info_b["deviation"], atol=1e-9)
+        if term_a or trunc_a:
+            break
+    del observations

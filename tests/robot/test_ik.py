@@ -4,7 +4,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from bfr_gym.control.linalg import SINGULAR_VALUE_THRESHOLD
+from bfr_gym.core.linalg import SINGULAR_VALUE_THRESHOLD
 from bfr_gym.errors import ConfigurationError
 from bfr_gym.robot import Kinematics
 from bfr_gym.robot.ik import rotation_error, solve_ik, solve_ik_from_any
@@ -98,3 +98,23 @@ def test_rotation_error_is_pinocchios_log_of_desired_times_actual_transposed():
         if np.linalg.norm(expected) > 3.1:
             continue
         np.testing.assert_allclose(rotation_error(a, b), expected, atol=1e-9)
+
+
+def test_ik_matches_the_reference():
+    kinematics = Kinematics()
+    rng = np.random.default_rng(3)
+    solved = 0
+    for _ in range(20):
+        target = rng.uniform(0.7 * position_limits()[0], 0.7 * position_limits()[1])
+        kinematics.update(target)
+        position, rotation = kinematics.position(), kinematics.rotation()
+        seed = target + rng.normal(scale=0.1, size=7)
+        try:
+            reference = solve_ik(kinematics, position, rotation, seed, fast_path=False)
+        except ConfigurationError:  # near singular targets converge too slowly, in both
+            with pytest.raises(ConfigurationError, match="no inverse-kinematics solution"):
+                solve_ik(kinematics, position, rotation, seed)
+            continue
+        np.testing.assert_allclose(solve_ik(kinematics, position, rotation, seed), reference, atol=1e-9)
+        solved += 1
+    assert solved >= 15

@@ -3,7 +3,12 @@
 import numpy as np
 import pytest
 
-from bfr_gym.control.linalg import MAX_DAMPING, SINGULAR_VALUE_THRESHOLD, damped_pseudo_inverse
+from bfr_gym.core.linalg import (
+    MAX_DAMPING,
+    SINGULAR_VALUE_THRESHOLD,
+    compiled_damped_pseudo_inverse,
+    damped_pseudo_inverse,
+)
 from tests.control.support import random_configurations, shared_kinematics, smallest_singular_value
 
 
@@ -85,3 +90,14 @@ def test_bounded_joint_velocity_near_singularities():
         qdot = damped_pseudo_inverse(kin.jacobian()) @ xdot
         assert np.all(np.isfinite(qdot))
         assert np.linalg.norm(qdot) <= np.linalg.norm(xdot) / (2.0 * MAX_DAMPING) + 1e-9
+
+
+def test_compiled_equals_numpy_also_at_singularities():
+    kinematics = shared_kinematics()
+    configurations = [*random_configurations(50, seed=2), np.zeros(7), np.array([0, 0, 0, 0.3, 0, 0, 0])]
+    for q in configurations:
+        kinematics.update(q)
+        jacobian = kinematics.jacobian()
+        for rows in (jacobian, jacobian[[1]], jacobian[[0, 2, 4]], jacobian[:0]):
+            expected = damped_pseudo_inverse(rows)
+            np.testing.assert_allclose(compiled_damped_pseudo_inverse(np.ascontiguousarray(rows)), expected, atol=1e-10)

@@ -1,21 +1,22 @@
-"""Compiled twin of the env's measurement (``BoundedRedundancyEnv._info`` and ``_observation``) for
-controllers on the fast path (:mod:`bfr_gym.control.fast`).
+"""The env's measurement, compiled: the observation (:mod:`bfr_gym.envs.observation`) and the info values.
 
 Per agent step the env needs the deviation and its bounds, joint margins, the target, the TCP pose and
 the 62-entry observation. In Python these cost more than the 20 control steps before them; here they
-are one call that reuses the control loop's kinematics cache. The reference in ``base.py`` stays the
-specification (tested equal: float64 values to 1e-12, the float32 observation exactly or to one ulp).
+are one call that reuses the control loop's kinematics cache.
 """
 
 from __future__ import annotations
 
 from typing import Final
 
-import numba
 import numpy as np
 from numpy.typing import NDArray
 
-from bfr_gym.control import fast
+from bfr_gym.control.inputs import KernelInputs
+from bfr_gym.control.loop import deviation_into
+from bfr_gym.control.step import error_bounds_into, progress
+from bfr_gym.core.jit import jit
+from bfr_gym.core.rotations import quat_into
 from bfr_gym.envs.observation import BOUND_FLOOR, SIZE, SLICES, TRACKING_SCALE, WORKSPACE_SCALE
 
 FloatArray = NDArray[np.float64]
@@ -50,28 +51,21 @@ _O = {name: s.start for name, s in SLICES.items()}
 _O_Q, _O_QD, _O_MARGIN, _O_S = _O["joint_position"], _O["joint_velocity"], _O["joint_margin"], _O["progress"]
 _O_DEV, _O_LOW, _O_UP, _O_RATE = _O["deviation"], _O["bound_lower"], _O["bound_upper"], _O["bound_rate"]
 _O_FREE, _O_DIR, _O_TCP, _O_QUAT = _O["free_axes"], _O["path_direction"], _O["tcp_position"], _O["target_quaternion"]
-#: How far ahead the observation's bound rate looks [s] (as ``BoundedRedundancyEnv._observation``).
+#: How far ahead the observation's bound rate looks [s].
 RATE_HORIZON: Final = 1.0
 
 
-@numba.njit(cache=True, error_model="numpy")
+@jit
 def measure(
-    q: FloatArray,
-    qdot: FloatArray,
-    t: float,
-    limits: FloatArray,
-    chain: FloatArray,
-    task: FloatArray,
-    frame_t: FloatArray,
-    caps: FloatArray,
-    free: NDArray[np.int64],
-    work: FloatArray,
+    q: FloatArray, qdot: FloatArray, t: float, inputs: KernelInputs
 ) -> tuple[NDArray[np.float32], FloatArray]:
     """Observation (62,) float32 and measurement vector (``MEASUREMENT``) at joint state ``(q, qdot)``
-    [rad, rad/s] and time ``t`` [s]; ``limits`` (3, 7): velocity, lower and upper position limits."""
+    [rad, rad/s] and time ``t`` [s]."""
+    robot, task = inputs.robot, inputs.task
+    free = task.free
     values = np.zeros(MEASUREMENT_SIZE)
     deviation, lower, upper = values[_DEV : _DEV + 6], values[_LOW : _LOW + 6], values[_UP : _UP + 6]
-    entry = fast.deviation_into(q, t, chain, task, frame_t, caps, free, work, deviation, lower, upper)
+    entry = deviation_into(q, t, inputs, deviation, lower, upper)
     is_free = np.zeros(6, dtype=np.bool_)
     for j in range(free.shape[0]):
         is_free[free[j]] = True
@@ -87,43 +81,43 @@ def measure(
             values[_TRACK + i // 3] = max(values[_TRACK + i // 3], abs(deviation[i]))
     margin = np.inf
     for i in range(7):
-        low, high = limits[1, i], limits[2, i]
+        low, high = robot.lower_limits[i], robot.upper_limits[i]
         joint_margin = min(max(min(q[i] - low, high - q[i]) / (0.5 * (high - low)), 0.0), 1.0)
         margin = min(margin, joint_margin)
         obs[_O_Q + i] = q[i] / high
-        obs[_O_QD + i] = qdot[i] / limits[0, i]
+        obs[_O_QD + i] = qdot[i] / robot.velocity_limits[i]
         obs[_O_MARGIN + i] = joint_margin
-    s = fast.progress(t, task[10])
+    s = progress(t, task.duration)
     values[_USAGE], values[_MARGIN], values[_S] = usage, margin, s
     values[_EE_POS : _EE_POS + 3] = entry[7:10]
-    fast.quat_into(entry[10:19], values[_EE_QUAT : _EE_QUAT + 4])
+    quat_into(entry[10:19], values[_EE_QUAT : _EE_QUAT + 4])
     for i in range(3):
-        values[_TARGET_POS + i] = task[i] + s * task[3 + i]
-    values[_TARGET_QUAT : _TARGET_QUAT + 4] = task[6:10]
+        values[_TARGET_POS + i] = task.start[i] + s * task.delta[i]
+    values[_TARGET_QUAT : _TARGET_QUAT + 4] = task.quat
 
     # Bound width change over the next RATE_HORIZON seconds, free axes only.
-    later_lo, later_hi = np.empty(caps.shape[1]), np.empty(caps.shape[1])
+    later_lo, later_hi = np.empty(free.shape[0]), np.empty(free.shape[0])
     ahead = t + RATE_HORIZON
-    fast.error_bounds_into(fast.progress(ahead, task[10]), task, caps, later_lo, later_hi)
+    error_bounds_into(progress(ahead, task.duration), task, later_lo, later_hi)
     for j in range(free.shape[0]):
         a = free[j]
         obs[_O_RATE + a] = (-later_lo[j] - -later_hi[j]) - (upper[a] - lower[a])
     remaining = np.empty(3)
     for i in range(3):
-        remaining[i] = (task[i] + 1.0 * task[3 + i]) - (task[i] + s * task[3 + i])
+        remaining[i] = (task.start[i] + 1.0 * task.delta[i]) - (task.start[i] + s * task.delta[i])
     distance = np.sqrt(remaining[0] ** 2 + remaining[1] ** 2 + remaining[2] ** 2)
     for i in range(3):
         direction = 0.0
         if distance > 1e-9:
             for c in range(3):
-                direction += frame_t[i, c] * (remaining[c] / distance)
+                direction += task.frame_t[i, c] * (remaining[c] / distance)
         obs[_O_DIR + i] = direction
         obs[_O_TCP + i] = entry[7 + i] / WORKSPACE_SCALE
     obs[_O_S] = s
     for i in range(6):
         obs[_O_LOW + i], obs[_O_UP + i] = lower[i], upper[i]
         obs[_O_FREE + i] = 1.0 if is_free[i] else 0.0
-    obs[_O_QUAT : _O_QUAT + 4] = task[6:10]
+    obs[_O_QUAT : _O_QUAT + 4] = task.quat
     result = np.empty(SIZE, dtype=np.float32)
     for i in range(SIZE):
         result[i] = np.float32(min(max(obs[i], -1.0), 1.0))

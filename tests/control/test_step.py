@@ -1,19 +1,21 @@
-"""The compiled twin (bfr_gym.control.fast) against the reference implementation and pinocchio."""
+"""The compiled control step (bfr_gym.control.step) against the numpy oracle, and its scratch memory."""
 
-import gymnasium as gym
+import gc
+import sys
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from bfr_gym.control import BoundedRedundancyController, ConstantBounds, FreeRegion, GoalShrinkingBounds, fast
-from bfr_gym.control.linalg import SINGULAR_VALUE_THRESHOLD, damped_pseudo_inverse
+from bfr_gym.control import BoundedRedundancyController, ConstantBounds, FreeRegion, GoalShrinkingBounds, loop, step
+from bfr_gym.control.inputs import workspace
 from bfr_gym.control.region import AXIS_NAMES
-from bfr_gym.errors import ConfigurationError
+from bfr_gym.core.linalg import SINGULAR_VALUE_THRESHOLD
 from bfr_gym.paths import LinePath, PathTiming
 from bfr_gym.robot import Kinematics
-from bfr_gym.robot.ik import solve_ik
-from bfr_gym.robot.lwr4 import FLANGE_OFFSET, position_limits
+from bfr_gym.robot.lwr4 import position_limits
+from tests.control.oracle import ReferenceController
 
 #: Agreement required away from singularities (sigma_min >= the damping threshold) ...
 EQUIVALENCE = 1e-12
@@ -26,34 +28,8 @@ def random_q(rng, fraction=1.0):
     return rng.uniform(fraction * lower, fraction * upper)
 
 
-@pytest.mark.parametrize("tool_length", [0.0, 0.12, 0.4])
-def test_kinematics_match_pinocchio(tool_length):
-    kinematics = Kinematics(tool_length)
-    chain = fast.chain(FLANGE_OFFSET + tool_length)
-    rng = np.random.default_rng(1)
-    for _ in range(100):
-        q = random_q(rng)
-        kinematics.update(q)
-        p, rotation, joints, axes = fast.forward_kinematics(q, chain)
-        np.testing.assert_allclose(p, kinematics.position(), atol=EQUIVALENCE, rtol=0)
-        np.testing.assert_allclose(rotation, kinematics.rotation(), atol=EQUIVALENCE, rtol=0)
-        np.testing.assert_allclose(fast.tcp_jacobian(p, joints, axes), kinematics.jacobian(), atol=EQUIVALENCE, rtol=0)
-
-
-def test_pseudo_inverse_matches_the_reference_also_at_singularities():
-    kinematics = Kinematics()
-    rng = np.random.default_rng(2)
-    configurations = [random_q(rng) for _ in range(50)] + [np.zeros(7), np.array([0, 0, 0, 0.3, 0, 0, 0])]
-    for q in configurations:
-        kinematics.update(q)
-        jacobian = kinematics.jacobian()
-        for rows in (jacobian, jacobian[[1]], jacobian[[0, 2, 4]], jacobian[:0]):
-            expected = damped_pseudo_inverse(rows)
-            np.testing.assert_allclose(fast.damped_pseudo_inverse(np.ascontiguousarray(rows)), expected, atol=1e-10)
-
-
 def controller_pair(rng, axes, shrink):
-    """Fast and reference controllers on the same random line that starts at a random configuration."""
+    """Compiled and oracle controllers on the same random line that starts at a random configuration."""
     kinematics = Kinematics()
     q0 = random_q(rng, 0.8)
     kinematics.update(q0)
@@ -70,8 +46,7 @@ def controller_pair(rng, axes, shrink):
     region = FreeRegion(axes, bounds if axes else None, frame)
     kwargs = {"kp": rng.uniform(20, 200), "self_motion_limit": rng.uniform(0.1, 2.0)}
     compiled = BoundedRedundancyController(kinematics, timing, region, **kwargs)
-    reference = BoundedRedundancyController(Kinematics(), timing, region, implementation="reference", **kwargs)
-    assert (compiled.implementation, reference.implementation) == ("fast", "reference")
+    reference = ReferenceController(Kinematics(), timing, region, **kwargs)
     return compiled, reference, q0, timing.duration
 
 
@@ -112,77 +87,23 @@ def test_compute_and_deviation_equal_the_reference(seed, axes, shrink, magnitude
         q = q + compiled.dt * a.joint_velocity
 
 
-def test_unsupported_tasks_fall_back_to_the_reference():
-    kinematics = Kinematics()
-    path = LinePath([0.5, 0.0, 0.5], [0.5, 0.3, 0.5], [0.0, 1.0, 0.0, 0.0])
-    timing = PathTiming(path, 0.1)
-    rotating = FreeRegion("ry", ConstantBounds(np.array([-0.1]), np.array([0.1])), frame=lambda s: np.eye(3))
-    assert BoundedRedundancyController(kinematics, timing, rotating).implementation == "reference"
-
-    def schedule(s, t):
-        return np.array([-0.1]), np.array([0.1])
-
-    custom = FreeRegion("ry", schedule)
-    assert BoundedRedundancyController(kinematics, timing, custom).implementation == "reference"
-
-
-def test_ik_matches_the_reference():
-    kinematics = Kinematics()
-    rng = np.random.default_rng(3)
-    solved = 0
-    for _ in range(20):
-        target = random_q(rng, 0.7)
-        kinematics.update(target)
-        position, rotation = kinematics.position(), kinematics.rotation()
-        seed = target + rng.normal(scale=0.1, size=7)
-        try:
-            reference = solve_ik(kinematics, position, rotation, seed, fast_path=False)
-        except ConfigurationError:  # near singular targets converge too slowly, in both
-            with pytest.raises(ConfigurationError, match="no inverse-kinematics solution"):
-                solve_ik(kinematics, position, rotation, seed)
-            continue
-        np.testing.assert_allclose(solve_ik(kinematics, position, rotation, seed), reference, atol=1e-9)
-        solved += 1
-    assert solved >= 15
-
-
-@pytest.mark.parametrize("env_id", ["bfr_gym/LineTracking-v1", "bfr_gym/RandomLine-v1"])
-def test_env_rollouts_equal_with_either_implementation(env_id):
-    envs = [gym.make(env_id, controller_implementation=name) for name in ("auto", "reference")]
-    assert envs[0].unwrapped.controller is None
-    rng = np.random.default_rng(4)
-    observations = [env.reset(seed=7)[0] for env in envs]
-    assert envs[0].unwrapped.controller.implementation == "fast"
-    for _ in range(40):
-        action = rng.uniform(-1, 1, 7).astype(np.float32)
-        results = [env.step(action) for env in envs]
-        (obs_a, reward_a, term_a, trunc_a, info_a), (obs_b, reward_b, term_b, trunc_b, info_b) = results
-        np.testing.assert_allclose(obs_a, obs_b, atol=1e-6)
-        assert reward_a == pytest.approx(reward_b, abs=1e-9)
-        assert (term_a, trunc_a) == (term_b, trunc_b)
-        np.testing.assert_allclose(info_a["deviation"], info_b["deviation"], atol=1e-9)
-        if term_a or trunc_a:
-            break
-    del observations
-
-
 def test_kinematics_cache_never_serves_a_stale_pose():
     """One workspace over many configurations and times gives what a fresh workspace gives every call."""
     rng = np.random.default_rng(11)
     compiled, _, q0, duration = controller_pair(rng, ["x", "ry"], shrink=True)
-    chain, limits, gains, task, frame_t, caps, free, constrained, work = compiled.packed
-    arrays = (chain, limits, gains, task, frame_t, caps, free, constrained)
+    inputs = compiled.inputs
+    fresh_inputs = inputs._replace(work=workspace())
     configurations = [q0, q0 + 1e-3, q0.copy(), q0 - 2e-3]
     for i in range(40):
         q, t = configurations[i % 4] if i % 5 else random_q(rng, 0.5), float(rng.uniform(0, duration))
         qdot_n = rng.normal(size=7)
-        cached = fast.compute(q, t, qdot_n, *arrays, work)
-        fresh = fast.compute(q, t, qdot_n, *arrays, fast.workspace())
+        cached = step.compute(q, t, qdot_n, inputs)
+        fresh = step.compute(q, t, qdot_n, fresh_inputs._replace(work=workspace()))
         for a, b in zip(cached, fresh, strict=True):
             np.testing.assert_array_equal(a, b)
         for a, b in zip(
-            fast.deviation(q, t, chain, task, frame_t, caps, free, work),
-            fast.deviation(q, t, chain, task, frame_t, caps, free, fast.workspace()),
+            loop.deviation(q, t, inputs),
+            loop.deviation(q, t, inputs._replace(work=workspace())),
             strict=True,
         ):
             np.testing.assert_array_equal(a, b)
@@ -191,24 +112,22 @@ def test_kinematics_cache_never_serves_a_stale_pose():
 def test_kernels_borrow_inputs_without_changing_their_ownership():
     """The kernels work on borrowed (owner-less) views of their inputs: Python's references to the inputs are
     untouched, and what they return is fresh memory that outlives the inputs."""
-    import gc
-    import sys
-
     rng = np.random.default_rng(12)
     compiled, _, q0, _ = controller_pair(rng, ["y", "rz"], shrink=True)
-    arrays = list(compiled.packed)
+    inputs = compiled.inputs
+    arrays = [*inputs.robot, *inputs.gains[:3], *(a for a in inputs.task if isinstance(a, np.ndarray)), inputs.work]
     qdot_n = rng.normal(size=7)
     counts: list[int] = []
     for _ in range(6):  # an unbalanced reference count would drift with every call
-        q, qdot_c, *_ = fast.advance_kinematic(q0, 0, qdot_n, 20, 1e-5, *arrays)
-        command = fast.compute(q0, 0.1, qdot_n, *arrays)
+        q, qdot_c, *_ = loop.advance_kinematic(q0, 0, qdot_n, 20, 1e-5, inputs)
+        command = step.compute(q0, 0.1, qdot_n, inputs)
         counts.append(sum(sys.getrefcount(a) for a in arrays))
     assert len(set(counts[1:])) == 1
     for output in (q, qdot_c, *(c for c in command if isinstance(c, np.ndarray))):
         assert not any(np.shares_memory(output, a) for a in (q0, qdot_n, *arrays))
     expected = [np.array(c) for c in command]
-    work = arrays[-1]
-    del arrays, compiled
+    work = inputs.work
+    del arrays, compiled, inputs
     gc.collect()
     work[:] = np.nan  # whatever the scratch array holds now, the returned arrays keep their values
     for a, b in zip(command, expected, strict=True):

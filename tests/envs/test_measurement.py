@@ -1,10 +1,12 @@
-"""The compiled measurement (bfr_gym.envs.fast_observation) against the env's reference _info/_observation."""
+"""The compiled measurement (bfr_gym.envs.measurement) against the numpy oracle."""
 
 import gymnasium as gym
 import numpy as np
 import pytest
 
 import bfr_gym  # noqa: F401
+from bfr_gym.envs.base import BoundedRedundancyEnv
+from tests.envs import oracle_measurement as oracle
 
 
 @pytest.mark.parametrize(
@@ -18,15 +20,14 @@ import bfr_gym  # noqa: F401
 )
 def test_measurement_equals_the_reference(env_id, kwargs):
     env = gym.make(env_id, **kwargs)
-    unwrapped = env.unwrapped
+    unwrapped: BoundedRedundancyEnv = env.unwrapped  # type: ignore[assignment]
     rng = np.random.default_rng(0)
     checked = 0
     for seed in range(3):
         obs, info = env.reset(seed=seed)
-        assert unwrapped.controller.packed is not None  # the compiled path is the one under test
         for _ in range(60):
-            reference_info = unwrapped._info(info["cost"], info["collision"])
-            reference_obs = unwrapped._observation(reference_info)
+            reference_info = oracle.info(unwrapped, info["cost"], info["collision"])
+            reference_obs = oracle.observation_of(unwrapped, reference_info)
             # float32 rounding of values equal to ~1e-16 may differ by one unit in the last place
             np.testing.assert_allclose(obs, reference_obs, rtol=2**-23, atol=1e-7)
             assert set(reference_info) <= set(info)

@@ -4,7 +4,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from bfr_gym.control.rotations import (
+from bfr_gym.core.rotations import (
     matrix_from_quat,
     quat_conjugate,
     quat_from_matrix,

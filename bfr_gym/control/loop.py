@@ -1,0 +1,96 @@
+"""The compiled closed loop on the kinematic plant ``q <- q + dt qdot_c``, and the deviation it measures."""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from bfr_gym.control.inputs import ERROR, MEASURE_HI, MEASURE_LO, KernelInputs, borrow
+from bfr_gym.control.step import cached_kinematics, error_bounds_into, step, task_error_into
+from bfr_gym.core.jit import borrowed, jit
+
+FloatArray = NDArray[np.float64]
+
+
+@jit
+def _outside(q: FloatArray, t: float, inputs: KernelInputs, tolerance: float) -> bool:
+    """Whether a free-direction deviation at ``(q, t)`` lies outside its bounds, or a non-free one outside
+    its tracking tolerance, by more than ``tolerance`` [m, rad] (borrowed ``inputs``)."""
+    work, task, tracking = inputs.work, inputs.task, inputs.gains.tracking_tolerance
+    s = task_error_into(cached_kinematics(q, inputs.robot.chain, work), t, task, work)
+    e_lo, e_hi = work[MEASURE_LO[0] : MEASURE_LO[1]], work[MEASURE_HI[0] : MEASURE_HI[1]]
+    error_bounds_into(s, task, e_lo, e_hi)
+    for j in range(task.free.shape[0]):
+        deviation = -work[ERROR[0] + task.free[j]]
+        if deviation > -e_lo[j] + tolerance or deviation < -e_hi[j] - tolerance:
+            return True
+    for j in range(task.constrained.shape[0]):
+        a = task.constrained[j]
+        if abs(work[ERROR[0] + a]) > tracking[a] + tolerance:
+            return True
+    return False
+
+
+@jit
+def deviation_into(
+    q: FloatArray, t: float, inputs: KernelInputs, deviation: FloatArray, lower: FloatArray, upper: FloatArray
+) -> FloatArray:
+    """Deviation from the path at ``(q, t)`` and its bounds into ``deviation``, ``lower``, ``upper`` (6,) [m, rad],
+    task frame, bounds 0 in non-free directions; returns the cached kinematics entry of ``q``
+    (:func:`~bfr_gym.control.step.cached_kinematics`), a borrowed view of the work array: compiled callers only."""
+    own = borrow(inputs)
+    work, free = own.work, own.task.free
+    entry = cached_kinematics(borrowed(q), own.robot.chain, work)
+    s = task_error_into(entry, t, own.task, work)
+    e_lo, e_hi = work[MEASURE_LO[0] : MEASURE_LO[1]], work[MEASURE_HI[0] : MEASURE_HI[1]]
+    error_bounds_into(s, own.task, e_lo, e_hi)
+    lower[:], upper[:] = 0.0, 0.0
+    for i in range(6):
+        deviation[i] = -work[ERROR[0] + i]
+    for j in range(free.shape[0]):
+        lower[free[j]], upper[free[j]] = -e_hi[j], -e_lo[j]
+    return entry
+
+
+@jit
+def deviation(q: FloatArray, t: float, inputs: KernelInputs) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """``(deviation, lower, upper)``, (6,) each, as :func:`deviation_into`."""
+    result, lower, upper = np.empty(6), np.empty(6), np.empty(6)
+    deviation_into(q, t, inputs, result, lower, upper)
+    return result, lower, upper
+
+
+@jit
+def advance_kinematic(
+    q: FloatArray, first_step: int, qdot_n: FloatArray, steps: int, tolerance: float, inputs: KernelInputs
+) -> tuple[FloatArray, FloatArray, int, int, bool, bool, float, bool]:
+    """Up to ``steps`` control periods from control step ``first_step`` (time ``first_step * dt``) on the
+    kinematic plant with ``qdot_n`` held.
+
+    Returns ``(q, last qdot_c, steps done, 1-based joint at its limit or 0, bound or tracking tolerance
+    exceeded by more than tolerance, stopped because the next step would leave them by more than tolerance,
+    sum of self-motion scales, task velocity limited)``; stops before a step that would take a joint to its
+    limit or a deviation out of its bounds or tracking tolerance, as the env's stepwise loop does.
+    """
+    dt = inputs.gains.dt
+    lower, upper = inputs.robot.lower_limits, inputs.robot.upper_limits
+    q = q.copy()
+    qdot, qdot_c, error = np.empty(7), np.zeros(7), np.empty(6)
+    exceeded, limited, scale_sum = False, False, 0.0
+    own = borrow(inputs)
+    q_b, qdot_n_b = borrowed(q), borrowed(qdot_n)  # q: this function's own copy, returned at the end
+    for k in range(first_step, first_step + steps):
+        _, scale, task_limited, predicted = step(q_b, k * dt, qdot_n_b, own, qdot, error)
+        scale_sum += scale
+        limited |= task_limited
+        for i in range(7):
+            q_next = q[i] + dt * qdot[i]
+            if q_next >= upper[i] or q_next <= lower[i]:
+                return q, qdot_c, k - first_step, i + 1, exceeded, False, scale_sum, limited
+        if predicted > tolerance:
+            return q, qdot_c, k - first_step, 0, exceeded, True, scale_sum, limited
+        for i in range(7):
+            q[i] = q[i] + dt * qdot[i]
+        qdot_c[:] = qdot
+        exceeded |= _outside(q_b, (k + 1) * dt, own, tolerance)
+    return q, qdot_c, steps, 0, exceeded, False, scale_sum, limited
