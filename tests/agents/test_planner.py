@@ -14,7 +14,7 @@ from agents.planner import (
     wrist_distance_bounds,
     wrist_reach_check,
 )
-from bfr_gym.core.rotations import matrix_from_quat
+from bfr_gym.control.rotations import matrix_from_quat
 from bfr_gym.envs.base import BoundedRedundancyEnv
 
 ENV_ID = "bfr_gym/RandomLine-v1"
