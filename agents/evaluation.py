@@ -190,11 +190,12 @@ def summarise(episodes: Sequence[Episode]) -> dict[str, float | int]:
 
 # -- evaluating several policies on the same tasks, optionally in worker processes ------------------------
 
-#: Names of the policies ``scripts/evaluate.py`` compares, in report order; ``search`` is the planner of
-#: :mod:`agents.planner`, an upper-bound reference that sees the simulator, not a policy.
-POLICY_NAMES: Final = ("zero", "baseline", "ppo", "search")
+#: Names of the policies ``scripts/evaluate.py`` compares, in report order; ``lookahead`` is the model-based
+#: policy of :mod:`agents.lookahead` (eq. 13 plus anticipation along the known path, not learned); ``search``
+#: is the planner of :mod:`agents.planner`, an upper-bound reference that sees the simulator, not a policy.
+POLICY_NAMES: Final = ("zero", "baseline", "lookahead", "ppo", "search")
 #: What ``scripts/evaluate.py`` runs unless told otherwise.
-DEFAULT_POLICIES: Final = ("zero", "baseline", "ppo")
+DEFAULT_POLICIES: Final = ("zero", "baseline", "lookahead", "ppo")
 
 
 @dataclass(frozen=True)
@@ -221,11 +222,13 @@ class Evaluator:
     def __init__(self, setup: EvaluationSetup) -> None:
         import bfr_gym  # noqa: F401  (worker processes register the ids themselves)
         from agents.baselines import JointLimitAvoidancePolicy, ZeroPolicy
+        from agents.lookahead import LookaheadPolicy
 
         self.env = gym.make(setup.env_id, **setup.env_kwargs)
         self.policies: dict[str, Policy] = {
             "zero": ZeroPolicy(),
             "baseline": JointLimitAvoidancePolicy.for_env(self.env),
+            "lookahead": LookaheadPolicy(self.env),
         }
         if setup.model_path is not None:
             from stable_baselines3 import PPO  # torch only where a learned policy runs

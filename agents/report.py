@@ -16,11 +16,17 @@ from agents.statistics import PairedComparison, paired_comparison
 LABELS: Final = {
     "zero": "zero (q̇_n = 0)",
     "baseline": "eq. 13 baseline",
+    "lookahead": "eq. 13 + lookahead (model-based, not learned)",
     "ppo": "learned (PPO)",
     "search": "search planner (upper bound, sees the simulator)",
 }
-COLOURS: Final = {"zero": "tab:gray", "baseline": "tab:blue", "ppo": "tab:orange", "search": "tab:green"}
-RGB: Final = {"zero": (128, 128, 128), "baseline": (31, 119, 180), "ppo": (255, 127, 14), "search": (44, 160, 44)}
+COLOURS: Final = {
+    "zero": "tab:gray", "baseline": "tab:blue", "lookahead": "tab:purple", "ppo": "tab:orange", "search": "tab:green"
+}  # fmt: skip
+RGB: Final = {
+    "zero": (128, 128, 128), "baseline": (31, 119, 180), "lookahead": (148, 103, 189), "ppo": (255, 127, 14),
+    "search": (44, 160, 44),
+}  # fmt: skip
 METRIC_LABELS: Final = {
     "success_rate": "success rate",
     "mean_joint_margin": "mean joint margin",

@@ -1,5 +1,6 @@
-"""Compare the zero policy, the eq. (13) joint-limit avoidance baseline, a learned PPO policy and, on request,
-the search planner (an upper bound that sees the simulator, not a policy) on the same held-out tasks.
+"""Compare the zero policy, the eq. (13) joint-limit avoidance baseline, eq. 13 with lookahead (model-based,
+agents/lookahead.py), a learned PPO policy and, on request, the search planner (an upper bound that sees the
+simulator, not a policy) on the same held-out tasks.
 
 Tasks: ``--episodes`` (500) consecutive seeds from ``--seed`` (default the first held-out seed, 10,000,000;
 the training and validation seeds lie below it: :mod:`agents.seeds`). ``--policies`` chooses the rows.
@@ -67,10 +68,11 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(
         prog="evaluate.py",
         description=(
-            "Run the zero policy, the eq. (13) joint-limit avoidance baseline and a learned PPO policy (or the "
-            "--policies chosen, the search planner among them) on the same held-out tasks and write summary.json, "
-            "comparison.md, evaluation.png and eval.rrd (rerun) to --out. Success rates come with 95 % confidence "
-            "intervals, and every policy is compared with eq. 13 task by task (wins, losses, exact sign test)."
+            "Run the zero policy, the eq. (13) joint-limit avoidance baseline, eq. 13 with lookahead and a learned "
+            "PPO policy (or the --policies chosen, the search planner among them) on the same held-out tasks and "
+            "write summary.json, comparison.md, evaluation.png and eval.rrd (rerun) to --out. Success rates come "
+            "with 95 % confidence intervals, and every policy is compared with eq. 13 task by task (wins, losses, "
+            "exact sign test)."
         ),
         epilog=(
             "Metrics per policy: success_rate (info['is_success'] at the episode's end); mean_joint_margin (per "
@@ -110,7 +112,9 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         default=DEFAULT_POLICIES,
         metavar="NAMES",
         help=f"comma-separated policies to run, from {', '.join(POLICY_NAMES)} (default: "
-        f"{','.join(DEFAULT_POLICIES)}); search is the planner of agents/planner.py: it rolls the simulator out "
+        f"{','.join(DEFAULT_POLICIES)}); lookahead is agents/lookahead.py, eq. 13 plus anticipation of the joint "
+        "margins along the known path (model-based, not learned); search is the planner of agents/planner.py: it "
+        "rolls the simulator out "
         "to find a successful action sequence per task, an upper bound for policies (about 95 s more for 500 "
         "tasks with 2 workers), and it proves some tasks infeasible for any policy, which are then reported "
         "separately",

@@ -116,6 +116,41 @@ def solve_ik_batch(
     return [q if ok else None for ok, q in zip(found, solutions, strict=True)]
 
 
+def follow_poses(
+    kinematics: Kinematics, positions: ArrayLike, quats: ArrayLike, start: ArrayLike, max_iterations: int = 8
+) -> FloatArray:
+    """Configurations (k, 7) [rad] at each of ``k`` poses in turn, each found by Newton steps from the one
+    before (the first from ``start`` (7,)): where a path of those poses takes the arm when it adds no
+    self-motion (the steps are minimum-norm). Joint limits are not applied, so a configuration may lie
+    beyond them; that is what this is for (predicting that a joint will run out of range).
+
+    Args:
+        kinematics: Robot kinematics (the frame's chain; its cache is not touched).
+        positions: Frame positions [m], (k, 3).
+        quats: Frame orientations (w, x, y, z), (k, 4).
+        start: Configuration to start from [rad], (7,).
+        max_iterations: Newton steps per pose at most (fewer once the pose error is below 1e-9).
+    """
+    targets_p = np.asarray(positions, dtype=float).reshape(-1, 3)
+    targets_q = np.asarray(quats, dtype=float).reshape(-1, 4)
+    return _follow_poses_compiled(
+        _chain(kinematics), targets_p, targets_q, finite_array("start", start, (7,)), max_iterations
+    )
+
+
+@jit
+def _follow_poses_compiled(
+    chain: FloatArray, positions: FloatArray, quats: FloatArray, start: FloatArray, max_iterations: int
+) -> FloatArray:
+    work, out = np.empty(_WORK_SIZE), np.empty((positions.shape[0], 7))
+    unlimited = np.full(7, np.inf)
+    seed = start.copy()
+    for k in range(positions.shape[0]):
+        _solve_ik_into(chain, positions[k], quats[k], seed, -unlimited, unlimited, 1e-9, max_iterations, work, out[k])
+        seed[:] = out[k]
+    return out
+
+
 def _chain(kinematics: Kinematics) -> FloatArray:
     """The compiled kernels' chain for ``kinematics``' frame (flange or TCP)."""
     return compiled_robot(kinematics).chain

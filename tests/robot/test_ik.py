@@ -5,9 +5,10 @@ import pinocchio as pin
 import pytest
 
 from bfr_gym.core.linalg import SINGULAR_VALUE_THRESHOLD
+from bfr_gym.core.rotations import quat_from_matrix
 from bfr_gym.errors import ConfigurationError
 from bfr_gym.robot import Kinematics
-from bfr_gym.robot.ik import rotation_error, solve_ik, solve_ik_from_any
+from bfr_gym.robot.ik import follow_poses, rotation_error, solve_ik, solve_ik_from_any
 from bfr_gym.robot.lwr4 import position_limits
 
 LOWER, UPPER = position_limits()
@@ -118,3 +119,26 @@ def test_ik_matches_the_reference():
         np.testing.assert_allclose(solve_ik(kinematics, position, rotation, seed), reference, atol=1e-9)
         solved += 1
     assert solved >= 15
+
+
+def test_follow_poses_reaches_each_pose_with_minimum_norm_steps_and_ignores_the_limits():
+    kinematics = Kinematics()
+    start = np.array([0.2, 0.6, -0.3, -1.5, 0.4, 0.9, 0.1])
+    p0, rotation = kinematics.pose_at(start)
+    quat = quat_from_matrix(rotation)
+    positions = np.array([p0 + np.array([0.0, 0.04, -0.03]) * k for k in range(1, 6)])
+    path = follow_poses(kinematics, positions, np.tile(quat, (5, 1)), start)
+    assert path.shape == (5, 7)
+    for q, target in zip(path, positions, strict=True):
+        np.testing.assert_allclose(kinematics.pose_at(q)[0], target, atol=1e-9)
+    # Minimum-norm steps: no self-motion added, so each step is (almost) orthogonal to the null space.
+    kinematics.update(start)
+    null = np.linalg.svd(kinematics.jacobian())[2][-1]
+    assert abs(null @ (path[0] - start)) < 0.05 * np.linalg.norm(path[0] - start)
+    # A pose beyond q4's limit is still followed: the configuration is returned, not refused.
+    bent = start.copy()
+    bent[3] = -2.05
+    p_bent, r_bent = kinematics.pose_at(np.array([*bent[:3], -2.3, *bent[4:]]))
+    beyond = follow_poses(kinematics, p_bent[None], quat_from_matrix(r_bent)[None], bent, max_iterations=30)[0]
+    np.testing.assert_allclose(kinematics.pose_at(beyond)[0], p_bent, atol=1e-8)
+    assert beyond[3] < kinematics.position_limits()[0][3]

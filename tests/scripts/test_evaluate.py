@@ -1,4 +1,4 @@
-"""scripts/evaluate.py end to end: the three policies on held-out tasks, the reports, refusing a misfit policy."""
+"""scripts/evaluate.py end to end: the default policies on held-out tasks, the reports, refusing a misfit policy."""
 
 import importlib.util
 import json
@@ -17,7 +17,7 @@ from tests.scripts.support import ended_pid, leave_temporary
 
 REPO = Path(__file__).resolve().parents[2]
 SCRIPT = REPO / "scripts" / "evaluate.py"
-POLICIES = ("zero", "baseline", "ppo")
+POLICIES = ("zero", "baseline", "lookahead", "ppo")
 METRICS = {
     "success_rate",
     "success_ci_low",
@@ -81,7 +81,7 @@ def test_summary_schema(run):
         assert 0.0 <= metrics["success_ci_low"] <= metrics["success_rate"] <= metrics["success_ci_high"] <= 1.0
         assert 0.0 <= metrics["min_joint_margin"] <= metrics["mean_joint_margin"] <= 1.0
         assert metrics["mean_final_position_error"] >= 0.0 and metrics["mean_final_orientation_error"] >= 0.0
-    assert "[   9/9]" in completed.stdout  # progress lines
+    assert "[  12/12]" in completed.stdout  # progress lines
     assert set(summary["paired_vs_baseline"]) == {"zero", "ppo"}
     for paired in summary["paired_vs_baseline"].values():
         assert paired["wins"] + paired["losses"] + paired["ties"] == 3 and 0.0 <= paired["p_value"] <= 1.0
@@ -178,7 +178,7 @@ def test_policies_choose_the_rows_and_the_learned_policy_is_only_loaded_when_cho
 def test_unknown_policies_are_refused(capsys):
     with pytest.raises(SystemExit):
         load_module().parse_args(["--policies", "baseline,magic"])
-    assert "--policies takes distinct names from zero, baseline, ppo" in capsys.readouterr().err
+    assert "--policies takes distinct names from zero, baseline, lookahead, ppo" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize(
