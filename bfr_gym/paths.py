@@ -1,7 +1,11 @@
-"""End-effector paths ``x_d(s)``, ``s in [0, 1]`` (eq. 3), and their timing along the path."""
+"""End-effector paths ``x_d(s)``, ``s in [0, 1]`` (eq. 3), and their timing: constant speed or a trapezoidal profile.
+
+Arcs and splines are in :mod:`bfr_gym.curves`.
+"""
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Protocol, runtime_checkable
 
@@ -33,6 +37,14 @@ class Path(Protocol):
 
     def derivative(self, s: float) -> FloatArray:
         """``d x_d / d s``: linear [m] and angular [rad] rates per unit of ``s``, world axes, shape (6,)."""
+        ...
+
+    def sample(self, s: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """:meth:`position`, :meth:`quaternion` and :meth:`derivative` at each of ``s`` (n,): (n, 3), (n, 4), (n, 6)."""
+        ...
+
+    def distance_to_end(self, s: FloatArray) -> FloatArray:
+        """``||p(s) - p(1)||`` [m] at each of ``s`` (n,), shape (n,)."""
         ...
 
 
@@ -77,6 +89,16 @@ class LinePath:
     def derivative(self, s: float) -> FloatArray:
         return np.concatenate([self._delta, np.zeros(3)])
 
+    def sample(self, s: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+        n = s.shape[0]
+        derivative = np.concatenate([self._delta, np.zeros(3)])
+        return self.start + s[:, None] * self._delta, np.tile(self.quat, (n, 1)), np.tile(derivative, (n, 1))
+
+    def distance_to_end(self, s: FloatArray) -> FloatArray:
+        d = self._delta
+        result: FloatArray = (1.0 - s) * math.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
+        return result
+
 
 @dataclass(frozen=True)
 class PathTiming:
@@ -105,6 +127,91 @@ class PathTiming:
 
     def target(self, t: float) -> tuple[float, FloatArray, FloatArray, FloatArray]:
         """Target at time ``t`` [s]: ``(s, p_d [m] (3,), Q_d (4,), v_d [m/s, rad/s] (6,))``."""
-        s = self.progress(t)
-        rate = 1.0 / self.duration if 0.0 <= t < self.duration else 0.0
-        return s, self.path.position(s), self.path.quaternion(s), self.path.derivative(s) * rate
+        s, position, quat, velocity = self.sample(np.array([float(t)]))
+        return float(s[0]), position[0], quat[0], velocity[0]
+
+    def sample(self, times: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        """:meth:`target` at each of ``times`` (n,) [s]: ``s`` (n,), ``p_d`` (n, 3), ``Q_d`` (n, 4), ``v_d`` (n, 6)."""
+        duration = self.duration
+        s = np.minimum(1.0, np.maximum(0.0, times / duration))
+        position, quat, derivative = self.path.sample(s)
+        moving = (times >= 0.0) & (times < duration)
+        velocity = np.where(moving[:, None], derivative / duration, 0.0)
+        return s, position, quat, velocity
+
+
+class Timing(Protocol):
+    """How a path is travelled in time: what the controller samples (:class:`PathTiming`, :class:`SmoothTiming`)."""
+
+    @property
+    def path(self) -> Path: ...
+
+    @property
+    def duration(self) -> float:
+        """Time to reach ``s = 1`` [s]; the end pose is held after it."""
+        ...
+
+    def progress(self, t: float) -> float:
+        """``s(t)`` in [0, 1]."""
+        ...
+
+    def target(self, t: float) -> tuple[float, FloatArray, FloatArray, FloatArray]:
+        """Target at time ``t`` [s]: ``(s, p_d [m] (3,), Q_d (4,), v_d [m/s, rad/s] (6,))``."""
+        ...
+
+    def sample(self, times: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        """:meth:`target` at each of ``times`` (n,) [s]: ``s`` (n,), ``p_d`` (n, 3), ``Q_d`` (n, 4), ``v_d`` (n, 6)."""
+        ...
+
+
+@dataclass(frozen=True)
+class SmoothTiming:
+    """Travel along ``path`` with a trapezoidal speed profile: accelerate at ``acceleration`` to ``speed``, cruise,
+    brake to rest at the end (a triangular profile when the path is too short to reach ``speed``); ``s`` advances
+    in proportion to the distance travelled.
+
+    Args:
+        path: The path.
+        speed: Cruise speed along the path [m/s], > 0.
+        acceleration: Largest rate of change of that speed [m/s^2], > 0.
+    """
+
+    path: Path
+    speed: float
+    acceleration: float
+
+    def __post_init__(self) -> None:
+        for name, value in (("speed", self.speed), ("acceleration", self.acceleration)):
+            if not (np.isfinite(value) and value > 0.0):
+                raise ConfigurationError(f"{name} must be a positive finite number, got {value!r}")
+
+    def _profile(self) -> tuple[float, float, float]:
+        """Peak speed [m/s], acceleration time [s], duration [s]."""
+        length, accel = self.path.length, self.acceleration
+        peak = min(self.speed, math.sqrt(accel * length))
+        ramp = peak / accel
+        return peak, ramp, 2.0 * ramp + (length - peak * ramp) / peak
+
+    @property
+    def duration(self) -> float:
+        return self._profile()[2]
+
+    def progress(self, t: float) -> float:
+        return float(self.sample(np.array([float(t)]))[0][0])
+
+    def target(self, t: float) -> tuple[float, FloatArray, FloatArray, FloatArray]:
+        s, position, quat, velocity = self.sample(np.array([float(t)]))
+        return float(s[0]), position[0], quat[0], velocity[0]
+
+    def sample(self, times: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        peak, ramp, duration = self._profile()
+        length, accel = self.path.length, self.acceleration
+        t = np.clip(times, 0.0, duration)
+        accelerating, braking = np.minimum(t, ramp), np.maximum(0.0, t - (duration - ramp))
+        travelled = 0.5 * accel * accelerating**2 + peak * (t - accelerating) - 0.5 * accel * braking**2
+        speed = np.where(t < ramp, accel * t, np.where(t > duration - ramp, accel * (duration - t), peak))
+        moving = (times >= 0.0) & (times < duration)
+        s = np.where(times >= duration, 1.0, np.clip(travelled / length, 0.0, 1.0))
+        position, quat, derivative = self.path.sample(s)
+        velocity = np.where(moving[:, None], derivative * (speed / length)[:, None], 0.0)
+        return s, position, quat, velocity

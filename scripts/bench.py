@@ -62,8 +62,9 @@ def controller_step_us(budget_s: float) -> tuple[float, float]:
 
     setup = case_study.build("ry")
     controller = setup.controller
-    t, qdot_n, inputs = 1.0, np.full(7, 0.5), controller.inputs
+    t, qdot_n = 1.0, np.full(7, 0.5)
     first_step, steps = round(t / controller.dt), 20
+    inputs = controller.inputs_for(0, first_step + steps + 1)
     # The state the loop reaches at t (a start configuration would be off the path there, and stop at once).
     q, _, done = loop.advance_kinematic(setup.q0, 0, qdot_n, first_step, 1e-5, inputs)[:3]
     if done != first_step:

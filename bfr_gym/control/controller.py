@@ -9,10 +9,11 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from bfr_gym.control import loop, step
-from bfr_gym.control.inputs import kernel_inputs
+from bfr_gym.control.inputs import Gains, KernelInputs, sample_task, workspace
 from bfr_gym.control.region import FreeRegion
 from bfr_gym.errors import ConfigurationError, InputError
-from bfr_gym.paths import PathTiming
+from bfr_gym.paths import Timing
+from bfr_gym.robot.chain import compiled_robot
 from bfr_gym.robot.kinematics import Kinematics
 from bfr_gym.validation import finite_array, real_array
 
@@ -20,6 +21,8 @@ FloatArray = NDArray[np.float64]
 #: Largest deviation a non-free axis may have (x, y, z [m], rx, ry, rz [rad]) before the exact check of the
 #: next pose scales ``qdot_n`` back, as it does at a free axis's bound.
 DEFAULT_TRACKING_TOLERANCE = 1e-3
+#: Time the loop's sampled task covers at once [s].
+WINDOW = 1.0
 
 
 @dataclass(frozen=True)
@@ -81,21 +84,25 @@ class BoundedRedundancyController:
         self_motion_limit: Saturation ``xbar`` of eq. (11) per axis [m/s, rad/s], scalar or (6,), > 0.
         dt: Control period [s].
         tracking_tolerance: Largest deviation of a non-free axis [m, rad], scalar or (6,), > 0; default 1e-3.
+        lookahead: How far ahead [s] :attr:`inputs`' task also holds the bounds (the observation's bound rate).
+
+    Any path, timing, bound schedule and task frame run compiled: the task is sampled at the control steps
+    (:func:`bfr_gym.control.inputs.sample_task`), a window of :data:`WINDOW` [s] at a time for the loop.
 
     Raises:
-        ConfigurationError: for invalid gains, or a task the compiled step does not run
-            (:func:`bfr_gym.control.inputs.kernel_inputs`).
+        ConfigurationError: for invalid gains, or bounds the schedule cannot give.
     """
 
     def __init__(
         self,
         kinematics: Kinematics,
-        timing: PathTiming,
+        timing: Timing,
         region: FreeRegion,
         kp: float | ArrayLike = 100.0,
         self_motion_limit: float | ArrayLike = 1.0,
         dt: float = 0.001,
         tracking_tolerance: float | ArrayLike = DEFAULT_TRACKING_TOLERANCE,
+        lookahead: float = 0.0,
     ) -> None:
         if not (isinstance(dt, (int, float)) and np.isfinite(dt) and dt > 0.0):
             raise ConfigurationError(f"dt must be a positive number of seconds, got {dt!r}")
@@ -108,15 +115,33 @@ class BoundedRedundancyController:
         )
         self.lower_limits, self.upper_limits = kinematics.position_limits()
         self.velocity_limits = kinematics.velocity_limits()
-        #: The compiled step's named inputs (robot, gains, task, scratch).
-        self.inputs = kernel_inputs(
-            kinematics, timing, region, self.kp, self.self_motion_limit, self.tracking_tolerance, self.dt
-        )
+        self.lookahead = float(lookahead)
+        self._robot, self._work = compiled_robot(kinematics), workspace()
+        self._gains = Gains(self.kp, self.self_motion_limit, self.tracking_tolerance, self.dt)
+        self._window = max(2, round(WINDOW / self.dt))
+        #: The compiled step's named inputs (robot, gains, task, scratch) for the loop: see :meth:`inputs_for`.
+        self.inputs = self._sampled(0, self._window)
+
+    def _sampled(self, first: int, count: int) -> KernelInputs:
+        times = np.arange(first, first + count) * self.dt
+        task = sample_task(self.timing, self.region, times, first, self.lookahead)
+        return KernelInputs(self._robot, self._gains, task, self._work)
+
+    def _at(self, times: FloatArray) -> KernelInputs:
+        return KernelInputs(self._robot, self._gains, sample_task(self.timing, self.region, times), self._work)
+
+    def inputs_for(self, first_step: int, count: int) -> KernelInputs:
+        """:attr:`inputs` with the task sampled at control steps ``first_step`` to ``first_step + count - 1``
+        (re-sampled, a window at a time, when they are not)."""
+        task = self.inputs.task
+        if not task.first <= first_step <= first_step + count <= task.first + task.progress.shape[0]:
+            self.inputs = self._sampled(first_step, max(count, self._window))
+        return self.inputs
 
     def deviation(self, q: FloatArray, t: float) -> tuple[FloatArray, FloatArray, FloatArray]:
         """Deviation from the path and its bounds at ``(q, t)``: ``(deviation, lower, upper)``, (6,) each
         [m, rad] in the task frame, bounds 0 in non-free directions."""
-        return loop.deviation(np.asarray(q, dtype=float), float(t), self.inputs)
+        return loop.deviation(np.asarray(q, dtype=float), self._at(np.array([float(t)])))
 
     def compute(self, q: ArrayLike, t: float, null_space_velocity: ArrayLike) -> ControlStep:
         """Joint velocity command for configuration ``q`` (7,) [rad] at time ``t`` [s] with the
@@ -129,9 +154,9 @@ class BoundedRedundancyController:
         qdot_n = finite_array("null_space_velocity", null_space_velocity, (7,))
         if not math.isfinite(t):
             raise InputError(f"t must be a finite time [s], got {t!r}")
-        qdot_c, s, error, lower, upper, scale, limited, predicted, at_limit = step.compute(
-            q_, float(t), qdot_n, self.inputs
-        )
+        inputs = self._at(np.array([float(t), float(t) + self.dt]))
+        qdot_c, error, lower, upper, scale, limited, predicted, at_limit = step.compute(q_, qdot_n, inputs)
+        s = float(inputs.task.progress[0])
         return ControlStep(qdot_c, s, error, lower, upper, scale, limited, predicted, _indices(at_limit))
 
 

@@ -1,7 +1,9 @@
-"""The compiled control step's inputs as named data, built in one place (:func:`kernel_inputs`).
+"""The compiled control step's inputs as named data, built in one place (:meth:`BoundedRedundancyController.inputs_for
+<bfr_gym.control.controller.BoundedRedundancyController.inputs_for>`, from :func:`sample_task`).
 
-A controller's inputs are four named tuples of arrays: the robot (:class:`~bfr_gym.robot.chain.CompiledRobot`),
-the gains, the task and the scratch memory. The step allocates nothing: its scratch is one flat array cut into
+A controller's inputs are named tuples of arrays: the robot (:class:`~bfr_gym.robot.chain.CompiledRobot`), the
+gains, the task sampled at each control step (:class:`TaskSamples`: any path, timing, bounds and task frame)
+and the scratch memory. The step allocates nothing: its scratch is one flat array cut into
 the named fields of :data:`_LAYOUT` (at 7 x 6 sizes, allocations cost as much as the arithmetic), after the
 linear algebra's own scratch. It also caches forward kinematics for the two configurations seen last: the exact
 check of the next pose is the next step's kinematics and the env's measurement, so the common step evaluates the
@@ -13,15 +15,13 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
-from bfr_gym.control.region import ConstantBounds, FreeRegion, GoalShrinkingBounds
+from bfr_gym.control.region import FreeRegion
 from bfr_gym.core.jit import borrowed, jit
 from bfr_gym.core.linalg import SCRATCH_SIZE
-from bfr_gym.errors import ConfigurationError
-from bfr_gym.paths import LinePath, PathTiming
-from bfr_gym.robot.chain import FK_SIZE, CompiledRobot, compiled_robot
-from bfr_gym.robot.kinematics import Kinematics
+from bfr_gym.paths import Timing
+from bfr_gym.robot.chain import FK_SIZE, CompiledRobot
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -37,30 +37,67 @@ class Gains(NamedTuple):
     dt: float
 
 
-class LineTask(NamedTuple):
-    """A line path at constant speed, its free region and bounds.
+class TaskSamples(NamedTuple):
+    """The task at consecutive control steps ``first, first + 1, ...`` (time ``k dt``): what the step reads,
+    whatever the path, its timing, bounds and task frame.
 
     Attributes:
-        start: ``P1`` [m] (3,). delta: ``P2 - P1`` [m] (3,). quat: the constant ``Q_d`` (w, x, y, z) (4,).
-        duration: Time to reach ``P2`` [s].
-        frame_t: Task frame transposed (task from world) (3, 3).
+        first: Control step of row 0.
+        progress: Path parameter ``s`` (n,).
+        position: ``p_d`` [m] (n, 3). quat: ``Q_d`` (w, x, y, z) (n, 4). velocity: ``v_d`` [m/s, rad/s] (n, 6),
+            world axes.
+        frame_t: Task frame transposed (task from world) (n, 3, 3).
+        error_lower, error_upper: Bounds on ``e = -deviation`` of the free axes [m, rad] (n, k).
+        later_error_lower, later_error_upper: The same ``lookahead`` seconds later (n, k).
+        remaining: ``p(1) - p(s)`` [m] (n, 3), world axes.
         free, constrained: Indices of the free and the non-free axes, (k,) and (6 - k,).
-        lower_cap, upper_cap: Deviation bounds of the free axes [m, rad] (k,).
-        bound_gain: Bound per metre of remaining distance when ``shrink`` [1 or rad/m].
-        shrink: Bounds ``min(bound_gain ||p(s) - p(1)||, cap)`` instead of the caps.
     """
 
-    start: FloatArray
-    delta: FloatArray
+    first: int
+    progress: FloatArray
+    position: FloatArray
     quat: FloatArray
-    duration: float
+    velocity: FloatArray
     frame_t: FloatArray
+    error_lower: FloatArray
+    error_upper: FloatArray
+    later_error_lower: FloatArray
+    later_error_upper: FloatArray
+    remaining: FloatArray
     free: IntArray
     constrained: IntArray
-    lower_cap: FloatArray
-    upper_cap: FloatArray
-    bound_gain: float
-    shrink: bool
+
+
+def sample_task(
+    timing: Timing, region: FreeRegion, times: ArrayLike, first: int = 0, lookahead: float = 0.0
+) -> TaskSamples:
+    """:class:`TaskSamples` at ``times`` (n,) [s] (control steps ``first, first + 1, ...`` for the loop); the
+    later bounds ``lookahead`` [s] ahead.
+
+    Raises:
+        ConfigurationError: if the bound schedule returns impossible bounds.
+    """
+    times = np.asarray(times, dtype=np.float64)
+    s, position, quat, velocity = timing.sample(times)
+    lower, upper, frames = region.sample(s, times)
+    later_times = times + lookahead
+    later_lower, later_upper, _ = region.sample(timing.sample(later_times)[0], later_times)
+    end = timing.path.sample(np.ones(1))[0][0]
+    return TaskSamples(
+        first=first,
+        progress=s,
+        position=position,
+        quat=quat,
+        velocity=velocity,
+        frame_t=np.ascontiguousarray(frames.transpose(0, 2, 1)),
+        error_lower=-upper,
+        error_upper=-lower,
+        later_error_lower=-later_upper,
+        later_error_upper=-later_lower,
+        remaining=end - position,
+        free=np.array(region.indices, dtype=np.int64),
+        constrained=np.flatnonzero(~region.mask).astype(np.int64),
+    )
 
 
 class KernelInputs(NamedTuple):
@@ -68,7 +105,7 @@ class KernelInputs(NamedTuple):
 
     robot: CompiledRobot
     gains: Gains
-    task: LineTask
+    task: TaskSamples
     work: FloatArray
 
 
@@ -78,11 +115,10 @@ _LAYOUT = (
     ("cache", _CACHE_SLOTS * _SLOT_SIZE),
     ("cache_state", 3),  # slot 0 valid, slot 1 valid, slot used last
     ("error", 6), ("v_d", 6), ("jac", 42), ("pinv", 42), ("pinv_a", 42),
-    ("e_lo", 6), ("e_hi", 6), ("e_lo_next", 6), ("e_hi_next", 6), ("xbar", 6),
+    ("xbar", 6),
     ("error_hat", 6), ("saturated", 6), ("lowest", 6), ("highest", 6),
     ("null_projected", 7), ("task_velocity", 6), ("candidate", 7), ("q_next", 7), ("excess", 6),
-    ("correction", 6), ("temp6", 6), ("temp7", 7), ("quat", 4), ("world_error", 6), ("measure_lo", 6),
-    ("measure_hi", 6), ("rows", 42), ("p_d", 3),
+    ("correction", 6), ("temp6", 6), ("temp7", 7), ("quat", 4), ("world_error", 6), ("rows", 42),
 )  # fmt: skip
 _OFFSETS = {}
 _offset = SCRATCH_SIZE
@@ -94,14 +130,13 @@ WORKSPACE_SIZE = _offset
 # Compile-time constants for the views (numba freezes module-level tuples of ints).
 CACHE, CACHE_STATE = _OFFSETS["cache"], _OFFSETS["cache_state"]
 ERROR, V_D, JAC, PINV, PINV_A = (_OFFSETS[n] for n in ("error", "v_d", "jac", "pinv", "pinv_a"))
-E_LO, E_HI, E_LO_NEXT, E_HI_NEXT, XBAR = (_OFFSETS[n] for n in ("e_lo", "e_hi", "e_lo_next", "e_hi_next", "xbar"))
+XBAR = _OFFSETS["xbar"]
 ERROR_HAT, SATURATED, LOWEST, HIGHEST = (_OFFSETS[n] for n in ("error_hat", "saturated", "lowest", "highest"))
 NULL, TASK_V, CANDIDATE, Q_NEXT, EXCESS = (
     _OFFSETS[n] for n in ("null_projected", "task_velocity", "candidate", "q_next", "excess")
 )
 CORRECTION, TEMP6, TEMP7, QUAT = (_OFFSETS[n] for n in ("correction", "temp6", "temp7", "quat"))
-WORLD_ERROR, MEASURE_LO, MEASURE_HI = (_OFFSETS[n] for n in ("world_error", "measure_lo", "measure_hi"))
-ROWS, P_D = _OFFSETS["rows"], _OFFSETS["p_d"]
+WORLD_ERROR, ROWS = _OFFSETS["world_error"], _OFFSETS["rows"]
 CACHE_SLOTS, SLOT_SIZE = _CACHE_SLOTS, _SLOT_SIZE
 
 
@@ -109,57 +144,6 @@ def workspace() -> FloatArray:
     """Scratch memory of one controller, (WORKSPACE_SIZE,). It holds the kinematics cache, keyed by
     configuration only, so it must not be shared between controllers of different robots or tools."""
     return np.zeros(WORKSPACE_SIZE)
-
-
-def kernel_inputs(
-    kinematics: Kinematics,
-    timing: PathTiming,
-    region: FreeRegion,
-    kp: FloatArray,
-    self_motion_limit: FloatArray,
-    tracking_tolerance: FloatArray,
-    dt: float,
-) -> KernelInputs:
-    """The compiled step's inputs for a task.
-
-    Raises:
-        ConfigurationError: for a task the compiled step cannot run: paths other than :class:`LinePath`,
-            bounds other than :class:`ConstantBounds` or :class:`GoalShrinkingBounds` of the same line, or a
-            task frame that depends on ``s``.
-    """
-    path, schedule, frame = timing.path, region.schedule, region.constant_frame
-    if not isinstance(path, LinePath):
-        raise ConfigurationError(f"the controller runs line paths (LinePath) only, got {type(path).__name__}")
-    if frame is None:
-        raise ConfigurationError("the controller runs constant task frames only, got a function of s")
-    if isinstance(schedule, GoalShrinkingBounds):
-        same_path = isinstance(schedule.path, LinePath) and (
-            np.array_equal(schedule.path.start, path.start) and np.array_equal(schedule.path.end, path.end)
-        )
-        if not same_path:
-            raise ConfigurationError("GoalShrinkingBounds must shrink towards the end of the controller's own path")
-        lower, upper, gain, shrink = schedule.lower_cap, schedule.upper_cap, schedule.gain, True
-    elif isinstance(schedule, ConstantBounds):
-        lower, upper, gain, shrink = schedule.lower, schedule.upper, 0.0, False
-    else:
-        raise ConfigurationError(
-            f"the controller runs ConstantBounds and GoalShrinkingBounds only, got {type(schedule).__name__}"
-        )
-    task = LineTask(
-        start=np.array(path.start, dtype=float),
-        delta=path.end - path.start,
-        quat=np.array(path.quat, dtype=float),
-        duration=float(timing.duration),
-        frame_t=frame.T.copy(),
-        free=np.array(region.indices, dtype=np.int64),
-        constrained=np.flatnonzero(~region.mask).astype(np.int64),
-        lower_cap=np.asarray(lower, dtype=float).reshape(region.k).copy(),
-        upper_cap=np.asarray(upper, dtype=float).reshape(region.k).copy(),
-        bound_gain=float(gain),
-        shrink=shrink,
-    )
-    gains = Gains(np.array(kp, dtype=float), np.array(self_motion_limit, dtype=float), np.array(tracking_tolerance), dt)
-    return KernelInputs(compiled_robot(kinematics), gains, task, workspace())
 
 
 @jit
@@ -172,10 +156,18 @@ def borrow(inputs: KernelInputs) -> KernelInputs:
             borrowed(robot.upper_limits),
         ),
         Gains(borrowed(gains.kp), borrowed(gains.self_motion_limit), borrowed(gains.tracking_tolerance), gains.dt),
-        LineTask(
-            borrowed(task.start), borrowed(task.delta), borrowed(task.quat), task.duration, borrowed(task.frame_t),
-            borrowed(task.free), borrowed(task.constrained), borrowed(task.lower_cap), borrowed(task.upper_cap),
-            task.bound_gain, task.shrink,
+        TaskSamples(
+            task.first, borrowed(task.progress), borrowed(task.position), borrowed(task.quat),
+            borrowed(task.velocity), borrowed(task.frame_t), borrowed(task.error_lower), borrowed(task.error_upper),
+            borrowed(task.later_error_lower), borrowed(task.later_error_upper), borrowed(task.remaining),
+            borrowed(task.free), borrowed(task.constrained),
         ),
         borrowed(inputs.work),
     )  # fmt: skip
+
+
+@jit
+def row_of(task: TaskSamples, step: int) -> int:
+    """The row of control step ``step`` in ``task``, held at the first or last row outside them."""
+    row: int = min(max(step - task.first, 0), task.progress.shape[0] - 1)
+    return row

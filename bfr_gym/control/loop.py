@@ -5,21 +5,20 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from bfr_gym.control.inputs import ERROR, MEASURE_HI, MEASURE_LO, KernelInputs, borrow
-from bfr_gym.control.step import cached_kinematics, error_bounds_into, step, task_error_into
+from bfr_gym.control.inputs import ERROR, KernelInputs, borrow, row_of
+from bfr_gym.control.step import cached_kinematics, step, task_error_into
 from bfr_gym.core.jit import borrowed, jit
 
 FloatArray = NDArray[np.float64]
 
 
 @jit
-def _outside(q: FloatArray, t: float, inputs: KernelInputs, tolerance: float) -> bool:
-    """Whether a free-direction deviation at ``(q, t)`` lies outside its bounds, or a non-free one outside
-    its tracking tolerance, by more than ``tolerance`` [m, rad] (borrowed ``inputs``)."""
+def _outside(q: FloatArray, row: int, inputs: KernelInputs, tolerance: float) -> bool:
+    """Whether a free-direction deviation at ``q`` against the task's ``row`` lies outside its bounds, or a
+    non-free one outside its tracking tolerance, by more than ``tolerance`` [m, rad] (borrowed ``inputs``)."""
     work, task, tracking = inputs.work, inputs.task, inputs.gains.tracking_tolerance
-    s = task_error_into(cached_kinematics(q, inputs.robot.chain, work), t, task, work)
-    e_lo, e_hi = work[MEASURE_LO[0] : MEASURE_LO[1]], work[MEASURE_HI[0] : MEASURE_HI[1]]
-    error_bounds_into(s, task, e_lo, e_hi)
+    task_error_into(cached_kinematics(q, inputs.robot.chain, work), row, task, work)
+    e_lo, e_hi = task.error_lower[row], task.error_upper[row]
     for j in range(task.free.shape[0]):
         deviation = -work[ERROR[0] + task.free[j]]
         if deviation > -e_lo[j] + tolerance or deviation < -e_hi[j] - tolerance:
@@ -33,30 +32,29 @@ def _outside(q: FloatArray, t: float, inputs: KernelInputs, tolerance: float) ->
 
 @jit
 def deviation_into(
-    q: FloatArray, t: float, inputs: KernelInputs, deviation: FloatArray, lower: FloatArray, upper: FloatArray
+    q: FloatArray, row: int, inputs: KernelInputs, deviation: FloatArray, lower: FloatArray, upper: FloatArray
 ) -> FloatArray:
-    """Deviation from the path at ``(q, t)`` and its bounds into ``deviation``, ``lower``, ``upper`` (6,) [m, rad],
-    task frame, bounds 0 in non-free directions; returns the cached kinematics entry of ``q``
-    (:func:`~bfr_gym.control.step.cached_kinematics`), a borrowed view of the work array: compiled callers only."""
+    """Deviation from the target of the task's ``row`` at ``q`` and its bounds into ``deviation``, ``lower``,
+    ``upper`` (6,) [m, rad], task frame, bounds 0 in non-free directions; returns the cached kinematics entry of
+    ``q`` (:func:`~bfr_gym.control.step.cached_kinematics`), a borrowed view of the work array: compiled callers
+    only."""
     own = borrow(inputs)
-    work, free = own.work, own.task.free
+    work, task = own.work, own.task
     entry = cached_kinematics(borrowed(q), own.robot.chain, work)
-    s = task_error_into(entry, t, own.task, work)
-    e_lo, e_hi = work[MEASURE_LO[0] : MEASURE_LO[1]], work[MEASURE_HI[0] : MEASURE_HI[1]]
-    error_bounds_into(s, own.task, e_lo, e_hi)
+    task_error_into(entry, row, task, work)
     lower[:], upper[:] = 0.0, 0.0
     for i in range(6):
         deviation[i] = -work[ERROR[0] + i]
-    for j in range(free.shape[0]):
-        lower[free[j]], upper[free[j]] = -e_hi[j], -e_lo[j]
+    for j in range(task.free.shape[0]):
+        lower[task.free[j]], upper[task.free[j]] = -task.error_upper[row, j], -task.error_lower[row, j]
     return entry
 
 
 @jit
-def deviation(q: FloatArray, t: float, inputs: KernelInputs) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """``(deviation, lower, upper)``, (6,) each, as :func:`deviation_into`."""
+def deviation(q: FloatArray, inputs: KernelInputs) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """``(deviation, lower, upper)``, (6,) each, against row 0 of the task, as :func:`deviation_into`."""
     result, lower, upper = np.empty(6), np.empty(6), np.empty(6)
-    deviation_into(q, t, inputs, result, lower, upper)
+    deviation_into(q, 0, inputs, result, lower, upper)
     return result, lower, upper
 
 
@@ -64,8 +62,8 @@ def deviation(q: FloatArray, t: float, inputs: KernelInputs) -> tuple[FloatArray
 def advance_kinematic(
     q: FloatArray, first_step: int, qdot_n: FloatArray, steps: int, tolerance: float, inputs: KernelInputs
 ) -> tuple[FloatArray, FloatArray, int, int, bool, bool, float, bool]:
-    """Up to ``steps`` control periods from control step ``first_step`` (time ``first_step * dt``) on the
-    kinematic plant with ``qdot_n`` held.
+    """Up to ``steps`` control periods from control step ``first_step`` on the kinematic plant with ``qdot_n``
+    held; ``inputs``' task must hold the rows of steps ``first_step`` to ``first_step + steps``.
 
     Returns ``(q, last qdot_c, steps done, 1-based joint at its limit or 0, bound or tracking tolerance
     exceeded by more than tolerance, stopped because the next step would leave them by more than tolerance,
@@ -80,7 +78,7 @@ def advance_kinematic(
     own = borrow(inputs)
     q_b, qdot_n_b = borrowed(q), borrowed(qdot_n)  # q: this function's own copy, returned at the end
     for k in range(first_step, first_step + steps):
-        _, scale, task_limited, predicted = step(q_b, k * dt, qdot_n_b, own, qdot, error)
+        scale, task_limited, predicted = step(q_b, row_of(own.task, k), qdot_n_b, own, qdot, error)
         scale_sum += scale
         limited |= task_limited
         for i in range(7):
@@ -92,5 +90,5 @@ def advance_kinematic(
         for i in range(7):
             q[i] = q[i] + dt * qdot[i]
         qdot_c[:] = qdot
-        exceeded |= _outside(q_b, (k + 1) * dt, own, tolerance)
+        exceeded |= _outside(q_b, row_of(own.task, k + 1), own, tolerance)
     return q, qdot_c, steps, 0, exceeded, False, scale_sum, limited

@@ -71,6 +71,11 @@ class ConstantBounds:
     def __call__(self, s: float, t: float) -> tuple[FloatArray, FloatArray]:
         return self.lower, self.upper
 
+    def sample(self, s: FloatArray, t: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """The bounds at each of ``(s, t)`` (n,): (n, k) each."""
+        n = s.shape[0]
+        return np.tile(self.lower, (n, 1)), np.tile(self.upper, (n, 1))
+
 
 @dataclass(frozen=True)
 class GoalShrinkingBounds:
@@ -89,7 +94,12 @@ class GoalShrinkingBounds:
     gain: float = 2.0
 
     def __call__(self, s: float, t: float) -> tuple[FloatArray, FloatArray]:
-        room = self.gain * float(np.linalg.norm(self.path.position(s) - self.path.position(1.0)))
+        lower, upper = self.sample(np.array([float(s)]), np.array([float(t)]))
+        return lower[0], upper[0]
+
+    def sample(self, s: FloatArray, t: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """The bounds at each of ``(s, t)`` (n,): (n, k) each."""
+        room = (self.gain * self.path.distance_to_end(s))[:, None]
         return np.maximum(self.lower_cap, -room), np.minimum(self.upper_cap, room)
 
 
@@ -168,6 +178,29 @@ class FreeRegion:
     def frame(self, s: float) -> FloatArray:
         """Task frame at ``s``: rotation world from task, shape (3, 3)."""
         return self._frame(s)
+
+    def sample(self, s: FloatArray, t: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Bounds and frames at each of ``(s, t)`` (n,): lower and upper (n, k) [m, rad], frames (n, 3, 3).
+
+        Raises:
+            ConfigurationError: if the schedule returns impossible bounds.
+        """
+        n = s.shape[0]
+        sampled = getattr(self.schedule, "sample", None)
+        if sampled is not None:
+            lower, upper = sampled(s, t)
+            finite = np.all(np.isfinite(lower)) and np.all(np.isfinite(upper))
+            if not finite or np.any(lower > 0.0) or np.any(upper < 0.0):
+                raise ConfigurationError(f"bounds for axes {self.axes} must be finite with lower <= 0 <= upper")
+        else:  # a user's schedule: checked at every sample
+            rows = [self.bounds(float(s_i), float(t_i)) for s_i, t_i in zip(s, t, strict=True)]
+            lower = np.array([row[0] for row in rows]).reshape(n, self.k)
+            upper = np.array([row[1] for row in rows]).reshape(n, self.k)
+        if self.constant_frame is not None:
+            frames = np.broadcast_to(self.constant_frame, (n, 3, 3))
+        else:
+            frames = np.array([self.frame(float(s_i)) for s_i in s]).reshape(n, 3, 3)
+        return lower, upper, frames
 
     def bounds(self, s: float, t: float) -> tuple[FloatArray, FloatArray]:
         """Deviation bounds of the free axes at ``(s, t)`` [m, rad], each shape (k,).

@@ -20,10 +20,6 @@ from bfr_gym.control.inputs import (
     CACHE_STATE,
     CANDIDATE,
     CORRECTION,
-    E_HI,
-    E_HI_NEXT,
-    E_LO,
-    E_LO_NEXT,
     ERROR,
     ERROR_HAT,
     EXCESS,
@@ -31,7 +27,6 @@ from bfr_gym.control.inputs import (
     JAC,
     LOWEST,
     NULL,
-    P_D,
     PINV,
     PINV_A,
     Q_NEXT,
@@ -46,7 +41,7 @@ from bfr_gym.control.inputs import (
     WORLD_ERROR,
     XBAR,
     KernelInputs,
-    LineTask,
+    TaskSamples,
     borrow,
 )
 from bfr_gym.control.safety import CHECK_SLACK, NEWTON_CORRECTIONS, SCALE_BISECTION_STEPS
@@ -56,12 +51,7 @@ from bfr_gym.core.rotations import quat_into
 from bfr_gym.robot.chain import chain_into
 
 FloatArray = NDArray[np.float64]
-
-
-@jit
-def progress(t: float, duration: float) -> float:
-    """Path parameter ``s`` in [0, 1] at time ``t`` [s] of a path lasting ``duration`` [s]."""
-    return min(1.0, max(0.0, t / duration))
+IntArray = NDArray[np.int64]
 
 
 @jit
@@ -90,48 +80,37 @@ def cached_kinematics(q: FloatArray, chain: FloatArray, work: FloatArray) -> Flo
 
 
 @jit
-def task_error_into(entry: FloatArray, t: float, task: LineTask, work: FloatArray) -> float:
-    """Eq. (7) error in the task frame at the cached pose ``entry`` and time ``t`` into ``error`` (6,) of
-    ``work``; returns the path parameter ``s``."""
-    s = progress(t, task.duration)
-    quat, p_d = work[QUAT[0] : QUAT[1]], work[P_D[0] : P_D[1]]
+def task_error_into(entry: FloatArray, row: int, task: TaskSamples, work: FloatArray) -> None:
+    """Eq. (7) error in the task frame at the cached pose ``entry`` against the target of ``task``'s ``row`` into
+    ``error`` (6,) of ``work``."""
+    quat = work[QUAT[0] : QUAT[1]]
     quat_into(entry[10:19], quat)
-    for i in range(3):
-        p_d[i] = task.start[i] + s * task.delta[i]
     world = work[WORLD_ERROR[0] : WORLD_ERROR[1]]
-    eq.pose_error_into(p_d, task.quat, entry[7:10], quat, world)
-    error, frame_t = work[ERROR[0] : ERROR[1]], task.frame_t
+    eq.pose_error_into(task.position[row], task.quat[row], entry[7:10], quat, world)
+    error, frame_t = work[ERROR[0] : ERROR[1]], task.frame_t[row]
     for block in (0, 3):
         for i in range(3):
             acc = 0.0
             for c in range(3):
                 acc += frame_t[i, c] * world[block + c]
             error[block + i] = acc
-    return s
-
-
-@jit
-def error_bounds_into(s: float, task: LineTask, e_lo: FloatArray, e_hi: FloatArray) -> None:
-    """Bounds on ``e = -deviation`` of the free axes at ``s`` into ``e_lo``, ``e_hi`` (first k entries)."""
-    room = 0.0
-    delta = task.delta
-    if task.shrink:
-        room = task.bound_gain * (1.0 - s) * np.sqrt(delta[0] * delta[0] + delta[1] * delta[1] + delta[2] * delta[2])
-    for j in range(task.lower_cap.shape[0]):
-        lower, upper = task.lower_cap[j], task.upper_cap[j]
-        if task.shrink:
-            lower, upper = max(lower, -room), min(upper, room)
-        e_lo[j], e_hi[j] = -upper, -lower
 
 
 @jit
 def _command(
-    scale: float, pullback: float, correct: bool, inputs: KernelInputs, implicit: bool, qdot_c: FloatArray
+    scale: float,
+    pullback: float,
+    correct: bool,
+    kp: FloatArray,
+    free: IntArray,
+    constrained: IntArray,
+    work: FloatArray,
+    implicit: bool,
+    qdot_c: FloatArray,
 ) -> None:
     """Eqs. (10) and (5): ``qdot_c = J^# xdot_c + scale (I - J^# J) qdot_n`` with the free rows of
     ``xdot_c = v_d + K_p (pullback * e_hat) + scale * saturated`` clamped to the step-ahead limits, plus
     ``correction`` when ``correct``."""
-    work, kp, free = inputs.work, inputs.gains.kp, inputs.task.free
     v_d, error_hat = work[V_D[0] : V_D[1]], work[ERROR_HAT[0] : ERROR_HAT[1]]
     saturated, task_velocity = work[SATURATED[0] : SATURATED[1]], work[TASK_V[0] : TASK_V[1]]
     lowest, highest = work[LOWEST[0] : LOWEST[1]], work[HIGHEST[0] : HIGHEST[1]]
@@ -144,9 +123,7 @@ def _command(
         value = min(max(value, lowest[j]), highest[j])
         task_velocity[a] = value + correction[j] if correct else value + 0.0
     pinv = work[PINV[0] : PINV[1]].reshape((7, 6))
-    eq.joint_velocity_into(
-        task_velocity, null_projected, scale, pinv, implicit, inputs.task.constrained, free, work, qdot_c
-    )
+    eq.joint_velocity_into(task_velocity, null_projected, scale, pinv, implicit, constrained, free, work, qdot_c)
 
 
 @jit
@@ -158,18 +135,25 @@ def _within_speed(qdot: FloatArray, velocity_limits: FloatArray) -> bool:
 
 
 @jit
-def _excess(q: FloatArray, qdot: FloatArray, t_next: float, inputs: KernelInputs) -> float:
-    """Signed amount by which the exact next error leaves its bounds into ``excess`` (k,); returns the
-    largest magnitude of that and of the amount by which a non-free axis leaves its tracking tolerance
-    [m, rad]. Overwrites ``error`` in ``work``."""
-    work, task, tolerance = inputs.work, inputs.task, inputs.gains.tracking_tolerance
-    dt = inputs.gains.dt
+def _excess(
+    q: FloatArray,
+    qdot: FloatArray,
+    next_row: int,
+    dt: float,
+    chain: FloatArray,
+    task: TaskSamples,
+    tracking_tolerance: FloatArray,
+    work: FloatArray,
+) -> float:
+    """Signed amount by which the exact next error (against ``next_row``) leaves its bounds into ``excess``
+    (k,); returns the largest magnitude of that and of the amount by which a non-free axis leaves its
+    tracking tolerance [m, rad]. Overwrites ``error`` in ``work``."""
     candidate = work[CANDIDATE[0] : CANDIDATE[1]]
     for i in range(7):
         candidate[i] = q[i] + dt * qdot[i]
-    task_error_into(cached_kinematics(candidate, inputs.robot.chain, work), t_next, task, work)
+    task_error_into(cached_kinematics(candidate, chain, work), next_row, task, work)
     error, excess = work[ERROR[0] : ERROR[1]], work[EXCESS[0] : EXCESS[1]]
-    e_lo_next, e_hi_next = work[E_LO_NEXT[0] : E_LO_NEXT[1]], work[E_HI_NEXT[0] : E_HI_NEXT[1]]
+    e_lo_next, e_hi_next = task.error_lower[next_row], task.error_upper[next_row]
     largest = 0.0
     for j in range(task.free.shape[0]):
         nxt = error[task.free[j]]
@@ -177,35 +161,34 @@ def _excess(q: FloatArray, qdot: FloatArray, t_next: float, inputs: KernelInputs
         largest = max(largest, abs(excess[j]))
     for j in range(task.constrained.shape[0]):
         a = task.constrained[j]
-        largest = max(largest, abs(error[a]) - tolerance[a])
+        largest = max(largest, abs(error[a]) - tracking_tolerance[a])
     return largest
 
 
 @jit
 def step(
-    q: FloatArray, t: float, qdot_n: FloatArray, inputs: KernelInputs, qdot_c: FloatArray, error_out: FloatArray
-) -> tuple[float, float, bool, float]:
-    """One control step into ``qdot_c`` (7,) and ``error_out`` (6,) for borrowed ``inputs``: returns ``(s,
-    self_motion_scale, task_velocity_limited, predicted_violation)``; the bounds at ``s`` are left in
-    ``e_lo``/``e_hi``."""
-    work, task, gains = inputs.work, inputs.task, inputs.gains
+    q: FloatArray, row: int, qdot_n: FloatArray, inputs: KernelInputs, qdot_c: FloatArray, error_out: FloatArray
+) -> tuple[float, bool, float]:
+    """One control step against the target of ``row`` of the borrowed ``inputs``' task (the next row is one
+    period later) into ``qdot_c`` (7,) and ``error_out`` (6,): returns ``(self_motion_scale,
+    task_velocity_limited, predicted_violation)``."""
+    work, task, gains, chain = inputs.work, inputs.task, inputs.gains, inputs.robot.chain
     velocity_limits, free, constrained = inputs.robot.velocity_limits, task.free, task.constrained
-    kp, xbar_cap, dt, duration = gains.kp, gains.self_motion_limit, gains.dt, task.duration
+    kp, xbar_cap, dt, tracking = gains.kp, gains.self_motion_limit, gains.dt, gains.tracking_tolerance
     k, m = free.shape[0], constrained.shape[0]
+    next_row = min(row + 1, task.progress.shape[0] - 1)
 
-    entry = cached_kinematics(q, inputs.robot.chain, work)
-    s = task_error_into(entry, t, task, work)
+    entry = cached_kinematics(q, chain, work)
+    task_error_into(entry, row, task, work)
     error = work[ERROR[0] : ERROR[1]]
     error_out[:] = error
-    v_d = work[V_D[0] : V_D[1]]  # desired velocity: along the line while the path runs
-    frame_t = task.frame_t
-    moving = 0.0 <= t < duration
-    for i in range(3):
-        acc = 0.0
-        if moving:
+    v_d, frame_t, velocity = work[V_D[0] : V_D[1]], task.frame_t[row], task.velocity[row]
+    for block in (0, 3):  # desired velocity in the task frame
+        for i in range(3):
+            acc = 0.0
             for c in range(3):
-                acc += frame_t[i, c] * (task.delta[c] / duration)
-        v_d[i], v_d[3 + i] = acc, 0.0
+                acc += frame_t[i, c] * velocity[block + c]
+            v_d[block + i] = acc
 
     # Geometric Jacobian (world axes) rotated into the task frame, (6, 7).
     jac = work[JAC[0] : JAC[1]].reshape((6, 7))
@@ -218,11 +201,8 @@ def step(
             jac[r, i] = 0.0 + frame_t[r, 0] * lin0 + frame_t[r, 1] * lin1 + frame_t[r, 2] * lin2
             jac[3 + r, i] = 0.0 + frame_t[r, 0] * wx + frame_t[r, 1] * wy + frame_t[r, 2] * wz
 
-    t_next = t + dt
-    e_lo, e_hi = work[E_LO[0] : E_LO[1]], work[E_HI[0] : E_HI[1]]
-    e_lo_next, e_hi_next = work[E_LO_NEXT[0] : E_LO_NEXT[1]], work[E_HI_NEXT[0] : E_HI_NEXT[1]]
-    error_bounds_into(s, task, e_lo, e_hi)
-    error_bounds_into(progress(t_next, duration), task, e_lo_next, e_hi_next)
+    e_lo, e_hi = task.error_lower[row], task.error_upper[row]
+    e_lo_next, e_hi_next = task.error_lower[next_row], task.error_upper[next_row]
 
     # Eq. (12) with the bounds' inward motion taken off and the saturation shrunk to fit (safety.py); eq. (8);
     # the step-ahead limits of the free directions' command.
@@ -282,8 +262,11 @@ def step(
 
     excess, correction = work[EXCESS[0] : EXCESS[1]], work[CORRECTION[0] : CORRECTION[1]]
 
+    def excess_of(qdot: FloatArray) -> float:
+        return _excess(q, qdot, next_row, dt, chain, task, tracking, work)
+
     def feasible(qdot: FloatArray) -> bool:
-        return _within_speed(qdot, velocity_limits) and _excess(q, qdot, t_next, inputs) <= CHECK_SLACK
+        return _within_speed(qdot, velocity_limits) and excess_of(qdot) <= CHECK_SLACK
 
     def largest(vary_pullback: bool) -> float:
         """Largest self-motion scale (or, without self-motion, pull-back) in [0, 1], to 2^-10, whose command
@@ -292,25 +275,25 @@ def step(
         for _ in range(SCALE_BISECTION_STEPS):
             mid = 0.5 * (low + high)
             scale_, pullback = (0.0, mid) if vary_pullback else (mid, 1.0)
-            _command(scale_, pullback, False, inputs, implicit, qdot_c)
+            _command(scale_, pullback, False, kp, free, constrained, work, implicit, qdot_c)
             if feasible(qdot_c):
                 low = mid
             else:
                 high = mid
         scale_, pullback = (0.0, low) if vary_pullback else (low, 1.0)
-        _command(scale_, pullback, False, inputs, implicit, qdot_c)
+        _command(scale_, pullback, False, kp, free, constrained, work, implicit, qdot_c)
         return low
 
     scale, task_limited = 1.0, False
-    _command(1.0, 1.0, False, inputs, implicit, qdot_c)
+    _command(1.0, 1.0, False, kp, free, constrained, work, implicit, qdot_c)
     if not feasible(qdot_c):
         scale = 0.0
-        _command(0.0, 1.0, False, inputs, implicit, qdot_c)
+        _command(0.0, 1.0, False, kp, free, constrained, work, implicit, qdot_c)
         newton_pullback = 1.0
         if not _within_speed(qdot_c, velocity_limits):  # give up the free directions' pull-back first
             task_limited = True
             newton_pullback = 0.0
-            _command(0.0, 0.0, False, inputs, implicit, qdot_c)
+            _command(0.0, 0.0, False, kp, free, constrained, work, implicit, qdot_c)
             if not _within_speed(qdot_c, velocity_limits):
                 newton_pullback = -1.0  # then slow everything
                 worst = 0.0
@@ -328,10 +311,10 @@ def step(
             correction[:] = 0.0
             candidate = work[Q_NEXT[0] : Q_NEXT[1]]
             for _ in range(NEWTON_CORRECTIONS):
-                _excess(q, qdot_c, t_next, inputs)
+                excess_of(qdot_c)
                 for j in range(k):
                     correction[j] = correction[j] + excess[j] / dt
-                _command(0.0, newton_pullback, True, inputs, implicit, candidate)
+                _command(0.0, newton_pullback, True, kp, free, constrained, work, implicit, candidate)
                 if not _within_speed(candidate, velocity_limits):
                     break
                 qdot_c[:] = candidate
@@ -339,26 +322,26 @@ def step(
                     break
     predicted = 0.0
     if scale != 1.0:
-        predicted = _excess(q, qdot_c, t_next, inputs)
-    return s, scale, task_limited, predicted
+        predicted = excess_of(qdot_c)
+    return scale, task_limited, predicted
 
 
 @jit
 def compute(
-    q: FloatArray, t: float, qdot_n: FloatArray, inputs: KernelInputs
-) -> tuple[FloatArray, float, FloatArray, FloatArray, FloatArray, float, bool, float, NDArray[np.bool_]]:
-    """The fields of a ``ControlStep``: ``(qdot_c, s, error, bound_lower, bound_upper, self_motion_scale,
-    task_velocity_limited, predicted_violation, at_limit)`` (``at_limit``: (7,) flags)."""
+    q: FloatArray, qdot_n: FloatArray, inputs: KernelInputs
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, float, bool, float, NDArray[np.bool_]]:
+    """A ``ControlStep``'s fields but the progress against row 0 of ``inputs``' task: ``(qdot_c, error,
+    bound_lower, bound_upper, self_motion_scale, task_velocity_limited, predicted_violation, at_limit)``
+    (``at_limit``: (7,) flags)."""
     qdot_c, error = np.empty(7), np.empty(6)
-    own = borrow(inputs)
-    s, scale, task_limited, predicted = step(borrowed(q), t, borrowed(qdot_n), own, qdot_c, error)
-    robot, work, free = inputs.robot, inputs.work, inputs.task.free
+    scale, task_limited, predicted = step(borrowed(q), 0, borrowed(qdot_n), borrow(inputs), qdot_c, error)
+    robot, task = inputs.robot, inputs.task
     at_limit = np.empty(7, dtype=np.bool_)
     for i in range(7):
         q_next = q[i] + inputs.gains.dt * qdot_c[i]
         at_limit[i] = q_next >= robot.upper_limits[i] or q_next <= robot.lower_limits[i]
     bound_lower, bound_upper = np.zeros(6), np.zeros(6)
-    for j in range(free.shape[0]):
-        bound_lower[free[j]] = -work[E_HI[0] + j]
-        bound_upper[free[j]] = -work[E_LO[0] + j]
-    return qdot_c, s, error, bound_lower, bound_upper, scale, task_limited, predicted, at_limit
+    for j in range(task.free.shape[0]):
+        bound_lower[task.free[j]] = -task.error_upper[0, j]
+        bound_upper[task.free[j]] = -task.error_lower[0, j]
+    return qdot_c, error, bound_lower, bound_upper, scale, task_limited, predicted, at_limit

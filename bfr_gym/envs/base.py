@@ -153,6 +153,7 @@ class BoundedRedundancyEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             self_motion_limit=self.self_motion_limit,
             dt=self.control_dt,
             tracking_tolerance=self.tracking_tolerance,
+            lookahead=measurement.RATE_HORIZON,
         )
         self.plant.reset(self.task.q0)
         self._duration = self.task.timing.duration
@@ -271,7 +272,8 @@ class BoundedRedundancyEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     def _measure(self, cost: float, collision: bool) -> tuple[NDArray[np.float32], dict[str, Any]]:
         """Observation and info at the current state (:func:`bfr_gym.envs.measurement.measure`)."""
         assert self.controller is not None
-        obs, values = measurement.measure(self.data.qpos, self.data.qvel, self._time, self.controller.inputs)
+        inputs = self.controller.inputs_for(self._control_step, 1)
+        obs, values = measurement.measure(self.data.qpos, self.data.qvel, self._control_step, inputs)
         m = measurement.MEASUREMENT
         info = {
             "deviation": values[m["deviation"]],

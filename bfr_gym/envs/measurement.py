@@ -12,9 +12,8 @@ from typing import Final
 import numpy as np
 from numpy.typing import NDArray
 
-from bfr_gym.control.inputs import KernelInputs
+from bfr_gym.control.inputs import KernelInputs, row_of
 from bfr_gym.control.loop import deviation_into
-from bfr_gym.control.step import error_bounds_into, progress
 from bfr_gym.core.jit import jit
 from bfr_gym.core.rotations import quat_into
 from bfr_gym.envs.observation import BOUND_FLOOR, SIZE, SLICES, TRACKING_SCALE, WORKSPACE_SCALE
@@ -57,15 +56,16 @@ RATE_HORIZON: Final = 1.0
 
 @jit
 def measure(
-    q: FloatArray, qdot: FloatArray, t: float, inputs: KernelInputs
+    q: FloatArray, qdot: FloatArray, control_step: int, inputs: KernelInputs
 ) -> tuple[NDArray[np.float32], FloatArray]:
     """Observation (62,) float32 and measurement vector (``MEASUREMENT``) at joint state ``(q, qdot)``
-    [rad, rad/s] and time ``t`` [s]."""
+    [rad, rad/s] and control step ``control_step`` (``inputs``' task sampled with the lookahead
+    :data:`RATE_HORIZON`)."""
     robot, task = inputs.robot, inputs.task
-    free = task.free
+    free, row = task.free, row_of(task, control_step)
     values = np.zeros(MEASUREMENT_SIZE)
     deviation, lower, upper = values[_DEV : _DEV + 6], values[_LOW : _LOW + 6], values[_UP : _UP + 6]
-    entry = deviation_into(q, t, inputs, deviation, lower, upper)
+    entry = deviation_into(q, row, inputs, deviation, lower, upper)
     is_free = np.zeros(6, dtype=np.bool_)
     for j in range(free.shape[0]):
         is_free[free[j]] = True
@@ -87,37 +87,33 @@ def measure(
         obs[_O_Q + i] = q[i] / high
         obs[_O_QD + i] = qdot[i] / robot.velocity_limits[i]
         obs[_O_MARGIN + i] = joint_margin
-    s = progress(t, task.duration)
+    s = task.progress[row]
     values[_USAGE], values[_MARGIN], values[_S] = usage, margin, s
     values[_EE_POS : _EE_POS + 3] = entry[7:10]
     quat_into(entry[10:19], values[_EE_QUAT : _EE_QUAT + 4])
     for i in range(3):
-        values[_TARGET_POS + i] = task.start[i] + s * task.delta[i]
-    values[_TARGET_QUAT : _TARGET_QUAT + 4] = task.quat
+        values[_TARGET_POS + i] = task.position[row, i]
+    values[_TARGET_QUAT : _TARGET_QUAT + 4] = task.quat[row]
 
     # Bound width change over the next RATE_HORIZON seconds, free axes only.
-    later_lo, later_hi = np.empty(free.shape[0]), np.empty(free.shape[0])
-    ahead = t + RATE_HORIZON
-    error_bounds_into(progress(ahead, task.duration), task, later_lo, later_hi)
+    later_lo, later_hi = task.later_error_lower[row], task.later_error_upper[row]
     for j in range(free.shape[0]):
         a = free[j]
         obs[_O_RATE + a] = (-later_lo[j] - -later_hi[j]) - (upper[a] - lower[a])
-    remaining = np.empty(3)
-    for i in range(3):
-        remaining[i] = (task.start[i] + 1.0 * task.delta[i]) - (task.start[i] + s * task.delta[i])
+    remaining = task.remaining[row]
     distance = np.sqrt(remaining[0] ** 2 + remaining[1] ** 2 + remaining[2] ** 2)
     for i in range(3):
         direction = 0.0
         if distance > 1e-9:
             for c in range(3):
-                direction += task.frame_t[i, c] * (remaining[c] / distance)
+                direction += task.frame_t[row, i, c] * (remaining[c] / distance)
         obs[_O_DIR + i] = direction
         obs[_O_TCP + i] = entry[7 + i] / WORKSPACE_SCALE
     obs[_O_S] = s
     for i in range(6):
         obs[_O_LOW + i], obs[_O_UP + i] = lower[i], upper[i]
         obs[_O_FREE + i] = 1.0 if is_free[i] else 0.0
-    obs[_O_QUAT : _O_QUAT + 4] = task.quat
+    obs[_O_QUAT : _O_QUAT + 4] = task.quat[row]
     result = np.empty(SIZE, dtype=np.float32)
     for i in range(SIZE):
         result[i] = np.float32(min(max(obs[i], -1.0), 1.0))

@@ -189,7 +189,7 @@ class KinematicPlant:
         else:
             # The kernel works on a copy of qpos (no need to make one here).
             q, qdot_c, done, joint, exceeded, bound_stop, scale_sum, limited = loop.advance_kinematic(
-                self.data.qpos, first_step, qdot_n, steps, tolerance, controller.inputs
+                self.data.qpos, first_step, qdot_n, steps, tolerance, controller.inputs_for(first_step, steps + 1)
             )
             self.data.qpos[:] = q
             self.data.qvel[:] = qdot_c

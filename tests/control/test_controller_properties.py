@@ -24,10 +24,11 @@ from bfr_gym.control import AXIS_NAMES, BoundedRedundancyController, ConstantBou
 from bfr_gym.control.equations import joint_limit_avoidance
 from bfr_gym.control.safety import CHECK_SLACK
 from bfr_gym.core.linalg import SINGULAR_VALUE_THRESHOLD
-from bfr_gym.paths import PathTiming
+from bfr_gym.core.rotations import quat_multiply
+from bfr_gym.curves import ArcPath, OrientationProfile, SplinePath
+from bfr_gym.paths import LinePath, Path, PathTiming, SmoothTiming
 from bfr_gym.robot import Kinematics
 from bfr_gym.robot.lwr4 import position_limits
-from tests.control.oracle import ReferenceController
 from tests.control.support import (
     BOUND_TOLERANCE,
     SPEED_TOLERANCE,
@@ -182,12 +183,9 @@ def check_report(record: LoopRecord) -> None:
 
 
 def make_controller(q0, direction, length, speed, axes, schedule, gain) -> BoundedRedundancyController:
-    """The library's controller; for bounds it does not run (``LinearlyShrinking``), the numpy oracle."""
     kin = shared_kinematics()
     timing = PathTiming(path_from(kin, q0, np.array(direction), length), speed)
-    compiled = isinstance(schedule, (ConstantBounds, GoalShrinkingBounds))
-    kind = BoundedRedundancyController if compiled else ReferenceController
-    return kind(kin, timing, FreeRegion(axes, schedule), **gain)  # type: ignore[return-value]
+    return BoundedRedundancyController(kin, timing, FreeRegion(axes, schedule), **gain)
 
 
 # -- the guarantee -----------------------------------------------------------------------------------
@@ -381,3 +379,55 @@ def test_predicted_violation_is_the_violation_that_the_step_causes(q0, direction
     record = run_loop(controller, q0, null_space.build(), 150)
     check_commands(controller, record)
     check_report(record)
+
+
+# -- every path type ---------------------------------------------------------------------------------
+
+
+@st.composite
+def curved_tasks(draw, q0):
+    """A line, an arc or a spline from the TCP pose of ``q0`` (turning the tool by up to 0.3 rad per axis for
+    arcs and splines), travelled at constant speed or with a trapezoidal speed profile."""
+    kin = shared_kinematics()
+    kin.update(q0)
+    start, quat = kin.position(), kin.quaternion()
+    offsets = st.lists(st.floats(-0.12, 0.12), min_size=3, max_size=3).map(np.array).filter(
+        lambda v: np.linalg.norm(v) > 0.03
+    )
+    kind = draw(st.sampled_from(["line", "arc", "spline"]), label="kind")
+    turn = np.array(draw(st.lists(st.floats(-0.3, 0.3), min_size=3, max_size=3), label="turn"))
+    angle = np.linalg.norm(turn)
+    end_quat = quat_multiply(quat, np.concatenate([[np.cos(angle / 2)], np.sin(angle / 2) * turn / max(angle, 1e-12)]))
+    orientation = OrientationProfile([quat, end_quat], smooth=draw(st.booleans(), label="smooth"))
+    first, second = draw(offsets, label="via"), draw(offsets, label="end")
+    assume(np.linalg.norm(second - first) > 0.03)
+    if kind == "line":
+        path: Path = LinePath(start, start + first, quat)
+    elif kind == "arc":
+        assume(np.linalg.norm(np.cross(first, second)) > 1e-3)
+        path = ArcPath(start, start + first, start + second, orientation)
+    else:
+        path = SplinePath([start, start + first, start + second], orientation)
+    speed = draw(st.floats(0.02, 0.15), label="speed")
+    if draw(st.booleans(), label="smooth timing"):
+        return SmoothTiming(path, speed, draw(st.floats(0.1, 2.0), label="acceleration"))
+    return PathTiming(path, speed)
+
+
+@examples(40)
+@given(q0=configurations(), axes=free_axes, data=st.data(), null_space=null_spaces)
+def test_every_path_type_keeps_its_bounds(q0, axes, data, null_space):
+    """Lines, arcs and splines with orientation profiles and either timing, constant or goal-shrinking bounds."""
+    timing = data.draw(curved_tasks(q0), label="timing")
+    k = len(axes)
+    caps = st.lists(st.floats(0.04, 0.2), min_size=k, max_size=k)
+    lower, upper = -np.array(data.draw(caps, label="lower")), np.array(data.draw(caps, label="upper"))
+    shrink = data.draw(st.booleans(), label="shrink")
+    schedule = GoalShrinkingBounds(timing.path, lower, upper) if shrink else ConstantBounds(lower, upper)
+    controller = BoundedRedundancyController(shared_kinematics(), timing, FreeRegion(axes, schedule))
+    steps = min(round(timing.duration / controller.dt) + 50, 400)
+    fastest = np.abs(timing.sample(np.arange(steps) * controller.dt)[3][:, :3]).max()  # the bounds close as fast
+    stop = outside_the_proviso(controller, 2.0 * np.sqrt(3) * fastest if shrink else 0.0)
+    assume(not stop(0, q0))
+    record = run_loop(controller, q0, null_space.build(), steps, stop=stop)
+    check_guarantee(controller, record)

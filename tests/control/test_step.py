@@ -91,21 +91,17 @@ def test_kinematics_cache_never_serves_a_stale_pose():
     """One workspace over many configurations and times gives what a fresh workspace gives every call."""
     rng = np.random.default_rng(11)
     compiled, _, q0, duration = controller_pair(rng, ["x", "ry"], shrink=True)
-    inputs = compiled.inputs
-    fresh_inputs = inputs._replace(work=workspace())
     configurations = [q0, q0 + 1e-3, q0.copy(), q0 - 2e-3]
     for i in range(40):
         q, t = configurations[i % 4] if i % 5 else random_q(rng, 0.5), float(rng.uniform(0, duration))
+        inputs = compiled.inputs_for(round(t / compiled.dt), 2)
+        inputs = inputs._replace(task=inputs.task._replace(first=0))  # compute() reads rows 0 and 1
         qdot_n = rng.normal(size=7)
-        cached = step.compute(q, t, qdot_n, inputs)
-        fresh = step.compute(q, t, qdot_n, fresh_inputs._replace(work=workspace()))
+        cached = step.compute(q, qdot_n, inputs)
+        fresh = step.compute(q, qdot_n, inputs._replace(work=workspace()))
         for a, b in zip(cached, fresh, strict=True):
             np.testing.assert_array_equal(a, b)
-        for a, b in zip(
-            loop.deviation(q, t, inputs),
-            loop.deviation(q, t, inputs._replace(work=workspace())),
-            strict=True,
-        ):
+        for a, b in zip(loop.deviation(q, inputs), loop.deviation(q, inputs._replace(work=workspace())), strict=True):
             np.testing.assert_array_equal(a, b)
 
 
@@ -120,7 +116,7 @@ def test_kernels_borrow_inputs_without_changing_their_ownership():
     counts: list[int] = []
     for _ in range(6):  # an unbalanced reference count would drift with every call
         q, qdot_c, *_ = loop.advance_kinematic(q0, 0, qdot_n, 20, 1e-5, inputs)
-        command = step.compute(q0, 0.1, qdot_n, inputs)
+        command = step.compute(q0, qdot_n, inputs)
         counts.append(sum(sys.getrefcount(a) for a in arrays))
     assert len(set(counts[1:])) == 1
     for output in (q, qdot_c, *(c for c in command if isinstance(c, np.ndarray))):
