@@ -82,7 +82,7 @@ def test_summary_schema(run):
         assert 0.0 <= metrics["min_joint_margin"] <= metrics["mean_joint_margin"] <= 1.0
         assert metrics["mean_final_position_error"] >= 0.0 and metrics["mean_final_orientation_error"] >= 0.0
     assert "[  12/12]" in completed.stdout  # progress lines
-    assert set(summary["paired_vs_baseline"]) == {"zero", "ppo"}
+    assert set(summary["paired_vs_baseline"]) == {"zero", "lookahead", "ppo"}
     for paired in summary["paired_vs_baseline"].values():
         assert paired["wins"] + paired["losses"] + paired["ties"] == 3 and 0.0 <= paired["p_value"] <= 1.0
 
