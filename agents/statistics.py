@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Final
 
 #: Two-sided 95 % normal quantile.
 Z_95 = 1.959963984540054
@@ -16,7 +17,8 @@ Z_95 = 1.959963984540054
 
 @dataclass(frozen=True)
 class Interval:
-    """A success rate with its 95 % confidence interval (Wilson score), all in [0, 1]."""
+    """A rate or mean with its 95 % confidence interval (Wilson score for a success rate, all in [0, 1];
+    Student-t over seeds for a mean: :func:`mean_interval`)."""
 
     rate: float
     low: float
@@ -72,3 +74,34 @@ def sign_test(wins: int, losses: int) -> float:
         return 1.0
     tail = sum(math.comb(n, k) for k in range(min(wins, losses) + 1)) / 2.0**n
     return min(1.0, 2.0 * tail)
+
+
+#: Two-sided 95 % quantiles of Student's t for 1 to 30 degrees of freedom.
+_T_95: Final = (
+    12.7062, 4.3027, 3.1824, 2.7764, 2.5706, 2.4469, 2.3646, 2.3060, 2.2622, 2.2281,
+    2.2010, 2.1788, 2.1604, 2.1448, 2.1314, 2.1199, 2.1098, 2.1009, 2.0930, 2.0860,
+    2.0796, 2.0739, 2.0687, 2.0639, 2.0595, 2.0555, 2.0518, 2.0484, 2.0452, 2.0423,
+)  # fmt: skip
+
+
+def t_quantile_95(dof: int) -> float:
+    """Two-sided 95 % quantile of Student's t with ``dof`` >= 1 degrees of freedom (table to 30, then the
+    Cornish-Fisher expansion, within 1e-4 there): no SciPy needed."""
+    if dof < 1:
+        raise ValueError(f"need at least 1 degree of freedom, got {dof}")
+    if dof <= len(_T_95):
+        return _T_95[dof - 1]
+    z = Z_95
+    return z + (z**3 + z) / (4 * dof) + (5 * z**5 + 16 * z**3 + 3 * z) / (96 * dof**2)
+
+
+def mean_interval(values: Sequence[float], low: float = -math.inf, high: float = math.inf) -> Interval | None:
+    """The mean of ``values`` (one per independent run, e.g. per training seed) with its 95 % Student-t
+    interval, clipped to ``[low, high]`` (the range the quantity can take); ``None`` for fewer than 2 values,
+    whose spread says nothing."""
+    if len(values) < 2:
+        return None
+    mean = math.fsum(values) / len(values)
+    spread = math.sqrt(math.fsum((v - mean) ** 2 for v in values) / (len(values) - 1))
+    half = t_quantile_95(len(values) - 1) * spread / math.sqrt(len(values))
+    return Interval(mean, max(low, mean - half), min(high, mean + half))
