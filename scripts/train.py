@@ -285,7 +285,8 @@ def main(argv: list[str] | None = None) -> int:
     for folder in (out, out / "checkpoints"):
         for leftover in remove_stale_temporaries(folder):
             print(leftover, flush=True)
-    torch.set_num_threads(max(1, (os.cpu_count() or 1) - args.n_envs))
+    # No more than torch was given (OMP_NUM_THREADS; scripts/sweep.py sets it to a trial's CPUs): runs side by side.
+    torch.set_num_threads(min(torch.get_num_threads(), max(1, (os.cpu_count() or 1) - args.n_envs)))
     start = time.perf_counter()
 
     venv = make_vec_env(args.env, args.env_kwargs, args.n_envs, config)
