@@ -21,8 +21,8 @@ SECTIONS = (
 )
 
 
-def test_importing_bfr_gym_loads_neither_torch_nor_rerun_nor_mujoco():
-    code = "import sys, bfr_gym; print(sorted(m for m in ('torch', 'rerun', 'mujoco') if m in sys.modules))"
+def test_importing_bfr_gym_loads_neither_torch_nor_rerun_nor_mujoco_nor_ray():
+    code = "import sys, bfr_gym; print(sorted(m for m in ('torch', 'rerun', 'mujoco', 'ray') if m in sys.modules))"
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert result.stdout.strip() == "[]"
 
@@ -38,3 +38,12 @@ def test_env_docstrings_have_gymnasium_sections(env_class):
     doc = env_class.__doc__ or ""
     for section in SECTIONS:
         assert f"## {section}" in doc, section
+
+
+def test_the_ray_worker_hook_registers_the_ids_without_ray_or_torch():
+    code = (
+        "import sys, gymnasium; from agents.ray_workers import register_envs; register_envs(); "
+        "print('bfr_gym/RandomLine-v1' in gymnasium.registry, sorted(m for m in ('torch', 'ray') if m in sys.modules))"
+    )
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert result.stdout.strip() == "True []"
