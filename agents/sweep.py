@@ -212,6 +212,19 @@ def held_out_row(summary: dict[str, Any], seed: int, model: str) -> dict[str, An
     return row
 
 
+def held_out_mean(rows: list[dict[str, Any]]) -> dict[str, Any] | None:
+    """The learned policy's held-out success over the chosen configuration's seeds: mean and 95 % interval
+    (None with one seed), or None without held-out rows."""
+    rates = [row["ppo"]["success_rate"] for row in rows]
+    if not rates:
+        return None
+    interval = mean_interval(rates, 0.0, 1.0)
+    return {
+        "success_mean": sum(rates) / len(rates),
+        "success_ci95": None if interval is None else [interval.low, interval.high],
+    }
+
+
 def _interval(value: Interval | None, mean: float | None) -> str:
     if value is not None:
         return str(value)

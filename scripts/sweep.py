@@ -46,6 +46,7 @@ from agents.sweep import (
     TrialResult,
     best_config,
     group,
+    held_out_mean,
     held_out_row,
     make_space,
     read_space_file,
@@ -303,6 +304,7 @@ def report(args: argparse.Namespace, settings: dict[str, Any], configs: list[Con
             "best_config": None if best is None else best.index,
             "best_hyperparams": None if best is None else best.hyperparams,
             "held_out": rows,
+            "held_out_over_seeds": held_out_mean(rows),
             "wall_time_s": round(wall, 3),
         },
     )

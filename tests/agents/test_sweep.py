@@ -8,6 +8,7 @@ from agents.sweep import (
     TrialResult,
     best_config,
     group,
+    held_out_mean,
     held_out_row,
     make_space,
     read_space_file,
@@ -123,6 +124,11 @@ def test_report_has_the_table_the_choice_and_the_held_out_evaluation():
     assert "**Best configuration: 1**" in text
     assert "| 10 | 0.920 [0.870, 0.950] | 0.150 |" in text
     assert "The eq. 13 baseline on the same tasks: 0.900" in text
+
+    over_seeds = held_out_mean(rows)
+    assert over_seeds is not None and over_seeds["success_mean"] == pytest.approx(0.92)
+    assert over_seeds["success_ci95"] == pytest.approx([0.92, 0.92])
+    assert held_out_mean(rows[:1]) == {"success_mean": 0.92, "success_ci95": None} and held_out_mean([]) is None
 
     partial = sweep_markdown(SETTINGS, group(space, [trial(0, 0, 0.9)]), None, [])
     assert "1 of 6 trials finished" in partial and "Best configuration" not in partial

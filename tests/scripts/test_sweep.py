@@ -96,6 +96,7 @@ def test_the_resumed_sweep_writes_the_table_the_choice_and_the_held_out_evaluati
     assert best in (0, 1) and means[best] == max(means)
     assert summary["best_hyperparams"]["learning_rate"] == (0.0001, 0.0003)[best]
     (row,) = summary["held_out"]
+    assert summary["held_out_over_seeds"] == {"success_mean": row["ppo"]["success_rate"], "success_ci95": None}
     assert row["seed"] == 0 and row["episodes"] == 2 and 0.0 <= row["ppo"]["success_rate"] <= 1.0
     assert row["model"].endswith(f"config{best}_seed0/best_model.zip") and "baseline" in row
     held_out = json.loads((out / "held_out" / "seed0" / "summary.json").read_text())
