@@ -23,6 +23,7 @@ from typing import Final, Literal
 import numpy as np
 from numpy.typing import NDArray
 
+from bfr_gym.core.rotations import quat_from_matrix, rotation_about
 from bfr_gym.errors import ConfigurationError
 
 FloatArray = NDArray[np.float64]
@@ -104,11 +105,6 @@ class DHArm:
                 raise ConfigurationError(f"{self.name}: joint {name} needs lower < upper and a positive speed")
 
 
-def _rot_x(angle: float) -> FloatArray:
-    c, s = math.cos(angle), math.sin(angle)
-    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
-
-
 def _transform(rotation: FloatArray, translation: FloatArray) -> FloatArray:
     result = np.eye(4)
     result[:3, :3], result[:3, 3] = rotation, translation
@@ -125,33 +121,13 @@ def fixed_transforms(arm: DHArm) -> list[FloatArray]:
     rows, n = arm.joints, len(arm.joints)
     base = _translate(z=arm.base_height)
     if arm.convention == "standard":
-        after = [_translate(x=r.a, z=r.d) @ _transform(_rot_x(r.alpha), np.zeros(3)) for r in rows]
+        after = [_translate(x=r.a, z=r.d) @ _transform(rotation_about("x", r.alpha), np.zeros(3)) for r in rows]
         frames = [base, *after]
     else:  # Rx(alpha_{i-1}) Tx(a_{i-1}) comes before joint i, Tz(d_i) after it (it commutes with Rz(q_i))
-        before = [_transform(_rot_x(r.alpha), np.array([r.a, 0.0, 0.0])) @ _translate(z=r.d) for r in rows]
+        before = [_transform(rotation_about("x", r.alpha), np.array([r.a, 0.0, 0.0])) @ _translate(z=r.d) for r in rows]
         frames = [base @ before[0], *before[1:], np.eye(4)]
     frames[n] = frames[n] @ _translate(z=arm.flange_offset)
     return frames
-
-
-def _quat(rotation: FloatArray) -> tuple[float, float, float, float]:
-    """(w, x, y, z) of a rotation matrix (Shepperd's method, robust for every angle)."""
-    m = rotation
-    trace = float(np.trace(m))
-    if trace > 0.0:
-        s = 2.0 * math.sqrt(1.0 + trace)
-        q = (0.25 * s, (m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s)
-    else:
-        i = int(np.argmax(np.diag(m)))
-        j, k = (i + 1) % 3, (i + 2) % 3
-        s = 2.0 * math.sqrt(1.0 + m[i, i] - m[j, j] - m[k, k])
-        q_list = [0.0, 0.0, 0.0, 0.0]
-        q_list[0] = (m[k, j] - m[j, k]) / s
-        q_list[1 + i] = 0.25 * s
-        q_list[1 + j] = (m[j, i] + m[i, j]) / s
-        q_list[1 + k] = (m[k, i] + m[i, k]) / s
-        q = (q_list[0], q_list[1], q_list[2], q_list[3])
-    return q if q[0] >= 0.0 else (-q[0], -q[1], -q[2], -q[3])
 
 
 def _fmt(*values: float) -> str:
@@ -159,7 +135,7 @@ def _fmt(*values: float) -> str:
 
 
 def _pose_attributes(transform: FloatArray) -> str:
-    return f'pos="{_fmt(*transform[:3, 3])}" quat="{_fmt(*_quat(transform[:3, :3]))}"'
+    return f'pos="{_fmt(*transform[:3, 3])}" quat="{_fmt(*quat_from_matrix(transform[:3, :3]))}"'
 
 
 def _inset(index: int, radius: float) -> float:
