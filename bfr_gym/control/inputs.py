@@ -167,7 +167,8 @@ def borrow(inputs: KernelInputs) -> KernelInputs:
 
 
 @jit
-def row_of(task: TaskSamples, step: int) -> int:
-    """The row of control step ``step`` in ``task``, held at the first or last row outside them."""
-    row: int = min(max(step - task.first, 0), task.progress.shape[0] - 1)
+def row_of(first: int, rows: int, step: int) -> int:
+    """The row of control step ``step`` in a task of ``rows`` rows from step ``first``, held at the first or last
+    row outside them."""
+    row: int = min(max(step - first, 0), rows - 1)
     return row

@@ -17,7 +17,8 @@ def _outside(q: FloatArray, row: int, inputs: KernelInputs, tolerance: float) ->
     """Whether a free-direction deviation at ``q`` against the task's ``row`` lies outside its bounds, or a
     non-free one outside its tracking tolerance, by more than ``tolerance`` [m, rad] (borrowed ``inputs``)."""
     work, task, tracking = inputs.work, inputs.task, inputs.gains.tracking_tolerance
-    task_error_into(cached_kinematics(q, inputs.robot.chain, work), row, task, work)
+    entry = cached_kinematics(q, inputs.robot.chain, work)
+    task_error_into(entry, task.position[row], task.quat[row], task.frame_t[row], work)
     e_lo, e_hi = task.error_lower[row], task.error_upper[row]
     for j in range(task.free.shape[0]):
         deviation = -work[ERROR[0] + task.free[j]]
@@ -41,7 +42,7 @@ def deviation_into(
     own = borrow(inputs)
     work, task = own.work, own.task
     entry = cached_kinematics(borrowed(q), own.robot.chain, work)
-    task_error_into(entry, row, task, work)
+    task_error_into(entry, task.position[row], task.quat[row], task.frame_t[row], work)
     lower[:], upper[:] = 0.0, 0.0
     for i in range(6):
         deviation[i] = -work[ERROR[0] + i]
@@ -77,8 +78,9 @@ def advance_kinematic(
     exceeded, limited, scale_sum = False, False, 0.0
     own = borrow(inputs)
     q_b, qdot_n_b = borrowed(q), borrowed(qdot_n)  # q: this function's own copy, returned at the end
+    first, rows = own.task.first, own.task.progress.shape[0]
     for k in range(first_step, first_step + steps):
-        scale, task_limited, predicted = step(q_b, row_of(own.task, k), qdot_n_b, own, qdot, error)
+        scale, task_limited, predicted = step(q_b, row_of(first, rows, k), qdot_n_b, own, qdot, error)
         scale_sum += scale
         limited |= task_limited
         for i in range(7):
@@ -90,5 +92,5 @@ def advance_kinematic(
         for i in range(7):
             q[i] = q[i] + dt * qdot[i]
         qdot_c[:] = qdot
-        exceeded |= _outside(q_b, row_of(own.task, k + 1), own, tolerance)
+        exceeded |= _outside(q_b, row_of(first, rows, k + 1), own, tolerance)
     return q, qdot_c, steps, 0, exceeded, False, scale_sum, limited

@@ -41,7 +41,6 @@ from bfr_gym.control.inputs import (
     WORLD_ERROR,
     XBAR,
     KernelInputs,
-    TaskSamples,
     borrow,
 )
 from bfr_gym.control.safety import CHECK_SLACK, NEWTON_CORRECTIONS, SCALE_BISECTION_STEPS
@@ -80,14 +79,16 @@ def cached_kinematics(q: FloatArray, chain: FloatArray, work: FloatArray) -> Flo
 
 
 @jit
-def task_error_into(entry: FloatArray, row: int, task: TaskSamples, work: FloatArray) -> None:
-    """Eq. (7) error in the task frame at the cached pose ``entry`` against the target of ``task``'s ``row`` into
-    ``error`` (6,) of ``work``."""
+def task_error_into(
+    entry: FloatArray, position: FloatArray, quat_d: FloatArray, frame_t: FloatArray, work: FloatArray
+) -> None:
+    """Eq. (7) error in the task frame ``frame_t`` (task from world, (3, 3)) at the cached pose ``entry`` against
+    the target ``(position (3,), quat_d (4,))`` into ``error`` (6,) of ``work``."""
     quat = work[QUAT[0] : QUAT[1]]
     quat_into(entry[10:19], quat)
     world = work[WORLD_ERROR[0] : WORLD_ERROR[1]]
-    eq.pose_error_into(task.position[row], task.quat[row], entry[7:10], quat, world)
-    error, frame_t = work[ERROR[0] : ERROR[1]], task.frame_t[row]
+    eq.pose_error_into(position, quat_d, entry[7:10], quat, world)
+    error = work[ERROR[0] : ERROR[1]]
     for block in (0, 3):
         for i in range(3):
             acc = 0.0
@@ -138,29 +139,30 @@ def _within_speed(qdot: FloatArray, velocity_limits: FloatArray) -> bool:
 def _excess(
     q: FloatArray,
     qdot: FloatArray,
-    next_row: int,
     dt: float,
     chain: FloatArray,
-    task: TaskSamples,
+    target: tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray],
+    free: IntArray,
+    constrained: IntArray,
     tracking_tolerance: FloatArray,
     work: FloatArray,
 ) -> float:
-    """Signed amount by which the exact next error (against ``next_row``) leaves its bounds into ``excess``
-    (k,); returns the largest magnitude of that and of the amount by which a non-free axis leaves its
-    tracking tolerance [m, rad]. Overwrites ``error`` in ``work``."""
+    """Signed amount by which the exact next error leaves its bounds into ``excess`` (k,); returns the largest
+    magnitude of that and of the amount by which a non-free axis leaves its tracking tolerance [m, rad].
+    ``target``: the next step's position, quaternion, task frame and error bounds. Overwrites ``error``."""
+    position, quat, frame_t, e_lo_next, e_hi_next = target
     candidate = work[CANDIDATE[0] : CANDIDATE[1]]
     for i in range(7):
         candidate[i] = q[i] + dt * qdot[i]
-    task_error_into(cached_kinematics(candidate, chain, work), next_row, task, work)
+    task_error_into(cached_kinematics(candidate, chain, work), position, quat, frame_t, work)
     error, excess = work[ERROR[0] : ERROR[1]], work[EXCESS[0] : EXCESS[1]]
-    e_lo_next, e_hi_next = task.error_lower[next_row], task.error_upper[next_row]
     largest = 0.0
-    for j in range(task.free.shape[0]):
-        nxt = error[task.free[j]]
+    for j in range(free.shape[0]):
+        nxt = error[free[j]]
         excess[j] = nxt - min(max(nxt, e_lo_next[j]), e_hi_next[j])
         largest = max(largest, abs(excess[j]))
-    for j in range(task.constrained.shape[0]):
-        a = task.constrained[j]
+    for j in range(constrained.shape[0]):
+        a = constrained[j]
         largest = max(largest, abs(error[a]) - tracking_tolerance[a])
     return largest
 
@@ -179,7 +181,7 @@ def step(
     next_row = min(row + 1, task.progress.shape[0] - 1)
 
     entry = cached_kinematics(q, chain, work)
-    task_error_into(entry, row, task, work)
+    task_error_into(entry, task.position[row], task.quat[row], task.frame_t[row], work)
     error = work[ERROR[0] : ERROR[1]]
     error_out[:] = error
     v_d, frame_t, velocity = work[V_D[0] : V_D[1]], task.frame_t[row], task.velocity[row]
@@ -203,6 +205,7 @@ def step(
 
     e_lo, e_hi = task.error_lower[row], task.error_upper[row]
     e_lo_next, e_hi_next = task.error_lower[next_row], task.error_upper[next_row]
+    target = (task.position[next_row], task.quat[next_row], task.frame_t[next_row], e_lo_next, e_hi_next)
 
     # Eq. (12) with the bounds' inward motion taken off and the saturation shrunk to fit (safety.py); eq. (8);
     # the step-ahead limits of the free directions' command.
@@ -263,7 +266,7 @@ def step(
     excess, correction = work[EXCESS[0] : EXCESS[1]], work[CORRECTION[0] : CORRECTION[1]]
 
     def excess_of(qdot: FloatArray) -> float:
-        return _excess(q, qdot, next_row, dt, chain, task, tracking, work)
+        return _excess(q, qdot, dt, chain, target, free, constrained, tracking, work)
 
     def feasible(qdot: FloatArray) -> bool:
         return _within_speed(qdot, velocity_limits) and excess_of(qdot) <= CHECK_SLACK

@@ -62,7 +62,7 @@ def measure(
     [rad, rad/s] and control step ``control_step`` (``inputs``' task sampled with the lookahead
     :data:`RATE_HORIZON`)."""
     robot, task = inputs.robot, inputs.task
-    free, row = task.free, row_of(task, control_step)
+    free, row = task.free, row_of(task.first, task.progress.shape[0], control_step)
     values = np.zeros(MEASUREMENT_SIZE)
     deviation, lower, upper = values[_DEV : _DEV + 6], values[_LOW : _LOW + 6], values[_UP : _UP + 6]
     entry = deviation_into(q, row, inputs, deviation, lower, upper)
