@@ -90,9 +90,9 @@ class LinePath:
         return np.concatenate([self._delta, np.zeros(3)])
 
     def sample(self, s: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
-        n = s.shape[0]
-        derivative = np.concatenate([self._delta, np.zeros(3)])
-        return self.start + s[:, None] * self._delta, np.tile(self.quat, (n, 1)), np.tile(derivative, (n, 1))
+        quat, derivative = np.empty((s.shape[0], 4)), np.zeros((s.shape[0], 6))
+        quat[:], derivative[:, :3] = self.quat, self._delta
+        return self.start + s[:, None] * self._delta, quat, derivative
 
     def distance_to_end(self, s: FloatArray) -> FloatArray:
         d = self._delta

@@ -9,7 +9,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from bfr_gym.control import loop, step
-from bfr_gym.control.inputs import Gains, KernelInputs, sample_task, workspace
+from bfr_gym.control.inputs import Gains, KernelInputs, TaskSampler, workspace
 from bfr_gym.control.region import FreeRegion
 from bfr_gym.errors import ConfigurationError, InputError
 from bfr_gym.paths import Timing
@@ -118,17 +118,19 @@ class BoundedRedundancyController:
         self.lookahead = float(lookahead)
         self._robot, self._work = compiled_robot(kinematics), workspace()
         self._gains = Gains(self.kp, self.self_motion_limit, self.tracking_tolerance, self.dt)
+        self._task, self._later_task = TaskSampler(timing, region), TaskSampler(timing, region, lookahead)
         self._window = max(2, round(WINDOW / self.dt))
         #: The compiled step's named inputs (robot, gains, task, scratch) for the loop: see :meth:`inputs_for`.
         self.inputs = self._sampled(0, self._window)
 
     def _sampled(self, first: int, count: int) -> KernelInputs:
-        times = np.arange(first, first + count) * self.dt
-        task = sample_task(self.timing, self.region, times, first, self.lookahead)
+        """Inputs whose task holds control steps ``first`` to ``first + count - 1``, with the later bounds."""
+        task = self._later_task(np.arange(first, first + count) * self.dt, first)
         return KernelInputs(self._robot, self._gains, task, self._work)
 
     def _at(self, times: FloatArray) -> KernelInputs:
-        return KernelInputs(self._robot, self._gains, sample_task(self.timing, self.region, times), self._work)
+        """Inputs whose task holds ``times`` [s] (n,) from row 0."""
+        return KernelInputs(self._robot, self._gains, self._task(times), self._work)
 
     def inputs_for(self, first_step: int, count: int) -> KernelInputs:
         """:attr:`inputs` with the task sampled at control steps ``first_step`` to ``first_step + count - 1``

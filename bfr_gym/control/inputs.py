@@ -68,36 +68,65 @@ class TaskSamples(NamedTuple):
     constrained: IntArray
 
 
+class TaskSampler:
+    """Samples one controller's task (:class:`TaskSamples`) at given times; what does not change is kept.
+
+    Args:
+        timing: Path and its timing.
+        region: Free axes, bounds and task frame.
+        lookahead: How far ahead the later bounds are [s].
+    """
+
+    def __init__(self, timing: Timing, region: FreeRegion, lookahead: float = 0.0) -> None:
+        self.timing, self.region, self.lookahead = timing, region, float(lookahead)
+        self._end = timing.path.sample(np.ones(1))[0][0]
+        self._free = np.array(region.indices, dtype=np.int64)
+        self._constrained = np.flatnonzero(~region.mask).astype(np.int64)
+        frame = region.constant_frame
+        self._frame_t = None if frame is None else np.ascontiguousarray(frame.T)
+
+    def __call__(self, times: ArrayLike, first: int = 0) -> TaskSamples:
+        """The task at ``times`` (n,) [s]: control steps ``first, first + 1, ...`` for the loop.
+
+        Raises:
+            ConfigurationError: if the bound schedule returns impossible bounds.
+        """
+        times = np.asarray(times, dtype=np.float64)
+        timing, region = self.timing, self.region
+        s, position, quat, velocity = timing.sample(times)
+        lower, upper = region.sample_bounds(s, times)
+        later_lower, later_upper = lower, upper
+        if self.lookahead != 0.0:
+            later_times = times + self.lookahead
+            later_lower, later_upper = region.sample_bounds(timing.sample(later_times)[0], later_times)
+        frame_t = np.empty((times.shape[0], 3, 3))
+        if self._frame_t is not None:
+            frame_t[:] = self._frame_t
+        else:
+            frame_t[:] = np.array([region.frame(float(s_i)).T for s_i in s]).reshape(-1, 3, 3)
+        return TaskSamples(
+            first=first,
+            progress=s,
+            position=position,
+            quat=quat,
+            velocity=velocity,
+            frame_t=frame_t,
+            error_lower=-upper,
+            error_upper=-lower,
+            later_error_lower=-later_upper,
+            later_error_upper=-later_lower,
+            remaining=self._end - position,
+            free=self._free,
+            constrained=self._constrained,
+        )
+
+
 def sample_task(
     timing: Timing, region: FreeRegion, times: ArrayLike, first: int = 0, lookahead: float = 0.0
 ) -> TaskSamples:
-    """:class:`TaskSamples` at ``times`` (n,) [s] (control steps ``first, first + 1, ...`` for the loop); the
-    later bounds ``lookahead`` [s] ahead.
-
-    Raises:
-        ConfigurationError: if the bound schedule returns impossible bounds.
-    """
-    times = np.asarray(times, dtype=np.float64)
-    s, position, quat, velocity = timing.sample(times)
-    lower, upper, frames = region.sample(s, times)
-    later_times = times + lookahead
-    later_lower, later_upper, _ = region.sample(timing.sample(later_times)[0], later_times)
-    end = timing.path.sample(np.ones(1))[0][0]
-    return TaskSamples(
-        first=first,
-        progress=s,
-        position=position,
-        quat=quat,
-        velocity=velocity,
-        frame_t=np.ascontiguousarray(frames.transpose(0, 2, 1)),
-        error_lower=-upper,
-        error_upper=-lower,
-        later_error_lower=-later_upper,
-        later_error_upper=-later_lower,
-        remaining=end - position,
-        free=np.array(region.indices, dtype=np.int64),
-        constrained=np.flatnonzero(~region.mask).astype(np.int64),
-    )
+    """:class:`TaskSamples` at ``times`` (n,) [s] (control steps ``first, first + 1, ...``); the later bounds
+    ``lookahead`` [s] ahead (:class:`TaskSampler` once)."""
+    return TaskSampler(timing, region, lookahead)(times, first)
 
 
 class KernelInputs(NamedTuple):

@@ -179,28 +179,21 @@ class FreeRegion:
         """Task frame at ``s``: rotation world from task, shape (3, 3)."""
         return self._frame(s)
 
-    def sample(self, s: FloatArray, t: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
-        """Bounds and frames at each of ``(s, t)`` (n,): lower and upper (n, k) [m, rad], frames (n, 3, 3).
+    def sample_bounds(self, s: FloatArray, t: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """Bounds at each of ``(s, t)`` (n,): lower and upper (n, k) [m, rad].
 
         Raises:
             ConfigurationError: if the schedule returns impossible bounds.
         """
-        n = s.shape[0]
         sampled = getattr(self.schedule, "sample", None)
-        if sampled is not None:
-            lower, upper = sampled(s, t)
-            finite = np.all(np.isfinite(lower)) and np.all(np.isfinite(upper))
-            if not finite or np.any(lower > 0.0) or np.any(upper < 0.0):
-                raise ConfigurationError(f"bounds for axes {self.axes} must be finite with lower <= 0 <= upper")
-        else:  # a user's schedule: checked at every sample
+        if sampled is None:  # a user's schedule: checked at every sample
             rows = [self.bounds(float(s_i), float(t_i)) for s_i, t_i in zip(s, t, strict=True)]
-            lower = np.array([row[0] for row in rows]).reshape(n, self.k)
-            upper = np.array([row[1] for row in rows]).reshape(n, self.k)
-        if self.constant_frame is not None:
-            frames = np.broadcast_to(self.constant_frame, (n, 3, 3))
-        else:
-            frames = np.array([self.frame(float(s_i)) for s_i in s]).reshape(n, 3, 3)
-        return lower, upper, frames
+            n = s.shape[0]
+            return np.array([r[0] for r in rows]).reshape(n, self.k), np.array([r[1] for r in rows]).reshape(n, self.k)
+        lower, upper = sampled(s, t)
+        if not (lower.max(initial=0.0) <= 0.0 <= upper.min(initial=0.0)):  # NaN fails too
+            raise ConfigurationError(f"bounds for axes {self.axes} must be finite with lower <= 0 <= upper")
+        return lower, upper
 
     def bounds(self, s: float, t: float) -> tuple[FloatArray, FloatArray]:
         """Deviation bounds of the free axes at ``(s, t)`` [m, rad], each shape (k,).

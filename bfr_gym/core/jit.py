@@ -6,6 +6,7 @@ from collections.abc import Callable
 from typing import Any, Protocol, TypeVar, cast
 
 import numba
+import numpy as np
 from numba.core import types
 from numba.extending import intrinsic
 from numpy.typing import NDArray
@@ -49,3 +50,42 @@ def _borrowed_typing(typingctx: Any, array: Any) -> Any:
 
 #: Compiled code only (numba intrinsic); see :func:`_borrowed_typing`.
 borrowed = cast(_Borrow, intrinsic(_borrowed_typing))
+
+
+def _layout(value: Any) -> Any:
+    """What decides an argument's numba type, cheaply: dtype, dimensions and layout of arrays, recursively."""
+    if isinstance(value, np.ndarray):
+        return value.dtype.char, value.ndim, value.flags.c_contiguous, value.flags.writeable
+    if isinstance(value, tuple):
+        return type(value), tuple(_layout(item) for item in value)
+    return type(value)
+
+
+class Specialised:
+    """A compiled function called without numba's type dispatch, which for nested named tuples of arrays costs
+    more than a short kernel (about 15 us for the control loop's inputs, against 2 to 8 us for the call itself).
+
+    The overload is resolved from the arguments' numba types on the first call, and again when the argument at
+    ``key`` (the named inputs) is another object whose arrays differ in dtype, dimensions or layout; the other
+    arguments must keep their types from call to call.
+    """
+
+    def __init__(self, dispatcher: Any, key: int) -> None:
+        self._dispatcher, self._key = dispatcher, key
+        self._entry: Callable[..., Any] | None = None
+        self._keyed: object = None
+        self._layout: Any = None
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return Specialised, (self._dispatcher, self._key)  # the resolved entry point does not pickle
+
+    def __call__(self, *args: Any) -> Any:
+        keyed = args[self._key]
+        if keyed is not self._keyed:
+            layout = _layout(keyed)
+            if self._entry is None or layout != self._layout:
+                types_ = tuple(numba.typeof(a) for a in args)  # type: ignore[no-untyped-call]
+                self._entry, self._layout = self._dispatcher.compile(types_), layout
+            self._keyed = keyed
+        assert self._entry is not None
+        return self._entry(*args)

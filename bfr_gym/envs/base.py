@@ -18,6 +18,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from bfr_gym.control.controller import DEFAULT_TRACKING_TOLERANCE, BoundedRedundancyController, controller_gains
 from bfr_gym.control.rollout import GOAL_ORIENTATION_TOLERANCE, GOAL_POSITION_TOLERANCE
+from bfr_gym.core.jit import Specialised
 from bfr_gym.envs import measurement, observation, overlay, rendering
 from bfr_gym.envs.plant import PLANT_NAMES, make_plant
 from bfr_gym.envs.reward import RewardWeights
@@ -113,6 +114,7 @@ class BoundedRedundancyEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self.action_space = cast(spaces.Space[NDArray[np.float32]], spaces.Box(-1.0, 1.0, (7,), np.float32))
         self.observation_space = cast(spaces.Space[NDArray[np.float32]], observation.observation_space())
         self._site = self.model.site("tcp").id
+        self._measure_compiled = Specialised(measurement.measure, key=3)
         self._renderer: rendering.View | None = None  # opened by the first render()
         self.task: Task | None = None
         self.controller: BoundedRedundancyController | None = None
@@ -273,7 +275,7 @@ class BoundedRedundancyEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         """Observation and info at the current state (:func:`bfr_gym.envs.measurement.measure`)."""
         assert self.controller is not None
         inputs = self.controller.inputs_for(self._control_step, 1)
-        obs, values = measurement.measure(self.data.qpos, self.data.qvel, self._control_step, inputs)
+        obs, values = self._measure_compiled(self.data.qpos, self.data.qvel, self._control_step, inputs)
         m = measurement.MEASUREMENT
         info = {
             "deviation": values[m["deviation"]],

@@ -24,6 +24,7 @@ from numpy.typing import NDArray
 
 from bfr_gym.control import loop
 from bfr_gym.control.controller import BoundedRedundancyController
+from bfr_gym.core.jit import Specialised
 from bfr_gym.errors import ConfigurationError
 from bfr_gym.robot.mjcf import SERVO_KP, SERVO_KV
 
@@ -159,6 +160,7 @@ class KinematicPlant:
     def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, stepwise: bool = False) -> None:
         self.model, self.data = model, data
         self.stepwise = stepwise
+        self._advance = Specialised(loop.advance_kinematic, key=5)
 
     def reset(self, q: FloatArray) -> None:
         mujoco.mj_resetData(self.model, self.data)
@@ -188,7 +190,7 @@ class KinematicPlant:
             result = advance_stepwise(self, controller, qdot_n, first_step, steps, tolerance, False)
         else:
             # The kernel works on a copy of qpos (no need to make one here).
-            q, qdot_c, done, joint, exceeded, bound_stop, scale_sum, limited = loop.advance_kinematic(
+            q, qdot_c, done, joint, exceeded, bound_stop, scale_sum, limited = self._advance(
                 self.data.qpos, first_step, qdot_n, steps, tolerance, controller.inputs_for(first_step, steps + 1)
             )
             self.data.qpos[:] = q
