@@ -1,5 +1,5 @@
-"""The compiled control step's inputs as named data, built in one place (:meth:`BoundedRedundancyController.inputs_for
-<bfr_gym.control.controller.BoundedRedundancyController.inputs_for>`, from :func:`sample_task`).
+"""The compiled control step's inputs as named data, built in one place (:class:`TaskSampler`, used by the
+controller's ``inputs_for``).
 
 A controller's inputs are named tuples of arrays: the robot (:class:`~bfr_gym.robot.chain.CompiledRobot`), the
 gains, the task sampled at each control step (:class:`TaskSamples`: any path, timing, bounds and task frame)
