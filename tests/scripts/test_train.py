@@ -263,7 +263,7 @@ def test_ctrl_c_leaves_a_checkpoint_and_a_readable_recording(tmp_path):
         if line.startswith("[eval @") or time.monotonic() > deadline:
             break
     process.send_signal(signal.SIGINT)
-    rest, _ = process.communicate(timeout=120)
+    rest, _ = process.communicate(timeout=300)  # a cold numba cache in a fresh clone makes the save slow
     output = "".join(lines) + rest
     assert process.returncode == 130, output
     assert "interrupted at" in output
