@@ -76,6 +76,13 @@ def matrix_from_quat(q: FloatArray) -> FloatArray:
     )
 
 
+def axis_angle_matrix(axis: FloatArray, angle: float) -> FloatArray:
+    """Rotation by ``angle`` [rad] about the unit ``axis`` (3,), shape (3, 3) (Rodrigues)."""
+    skew = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
+    result: FloatArray = np.eye(3) + np.sin(angle) * skew + (1.0 - np.cos(angle)) * skew @ skew
+    return result
+
+
 def rotation_about(axis: str, angle: float) -> FloatArray:
     """Elementary rotation ``R_axis(angle)`` for axis ``"x"``, ``"y"`` or ``"z"`` [rad], shape (3, 3)."""
     c, s = np.cos(angle), np.sin(angle)

@@ -9,7 +9,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from bfr_gym.control.region import AXIS_NAMES
-from bfr_gym.core.rotations import quat_from_matrix, rotation_about
+from bfr_gym.core.rotations import axis_angle_matrix, quat_from_matrix, rotation_about
 from bfr_gym.envs.base import BoundedRedundancyEnv
 from bfr_gym.envs.observation import joint_margins
 from bfr_gym.envs.task import SHOULDER, Task, make_region
@@ -120,7 +120,7 @@ class RandomLineEnv(BoundedRedundancyEnv):
         azimuth, tilt_direction, spin = rng.uniform(-np.pi, np.pi, size=3)
         tilt = rng.uniform(0.0, MAX_TILT)
         tilt_axis = np.array([np.cos(tilt_direction), np.sin(tilt_direction), 0.0])
-        rotation = _axis_angle(tilt_axis, tilt) @ rotation_about("y", np.pi) @ rotation_about("z", spin)
+        rotation = axis_angle_matrix(tilt_axis, tilt) @ rotation_about("y", np.pi) @ rotation_about("z", spin)
 
         radii, heights = rng.uniform(*RADIUS_RANGE, size=2), rng.uniform(*HEIGHT_RANGE, size=2)
         sweep = rng.uniform(*SWEEP_RANGE) * rng.choice([-1.0, 1.0])
@@ -175,10 +175,3 @@ class RandomLineEnv(BoundedRedundancyEnv):
             if self._probe_data.ncon == 0:
                 found.append(q)
         return found
-
-
-def _axis_angle(axis: FloatArray, angle: float) -> FloatArray:
-    """Rotation by ``angle`` [rad] about the unit ``axis`` (3,), shape (3, 3) (Rodrigues)."""
-    skew = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
-    result: FloatArray = np.eye(3) + np.sin(angle) * skew + (1.0 - np.cos(angle)) * skew @ skew
-    return result

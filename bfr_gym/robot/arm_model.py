@@ -20,6 +20,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
+from bfr_gym.core.rotations import axis_angle_matrix
 from bfr_gym.errors import ConfigurationError
 from bfr_gym.robot.dh import VELOCITY_LIMITS_NUMERIC
 
@@ -114,7 +115,7 @@ class ArmModel:
         transform = self.chain.fixed[0].copy()
         for angle, axis, fixed in zip(np.asarray(q, dtype=float), self.chain.axes, self.chain.fixed[1:], strict=True):
             turn = np.eye(4)
-            turn[:3, :3] = _axis_rotation(axis, float(angle))
+            turn[:3, :3] = axis_angle_matrix(axis, float(angle))
             transform = transform @ turn @ fixed
         result: FloatArray = transform
         return result
@@ -226,11 +227,3 @@ def _joint_chain(model: mujoco.MjModel, joints: list[int]) -> JointChain:
     fixed.append(pending @ _transform(model.site_pos[site], model.site_quat[site]))
     assert len(axes) == len(joints)
     return JointChain(np.array(fixed), np.array(axes))
-
-
-def _axis_rotation(axis: FloatArray, angle: float) -> FloatArray:
-    """Rodrigues' rotation by ``angle`` [rad] about the unit ``axis`` (3,)."""
-    x, y, z = axis
-    skew = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
-    result: FloatArray = np.eye(3) + np.sin(angle) * skew + (1.0 - np.cos(angle)) * (skew @ skew)
-    return result
