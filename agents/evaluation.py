@@ -28,7 +28,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from agents.statistics import wilson_interval
-from bfr_gym.envs.observation import SLICES
+from bfr_gym.envs.observation import joint_positions
 
 if TYPE_CHECKING:  # imported where it runs: the planner itself uses this module
     from agents.planner import SearchPlanner
@@ -121,7 +121,7 @@ def run_episode(env: gym.Env[Any, Any], policy: Policy, seed: int, record: bool 
         record: Keep the per-step arrays for :func:`bfr_gym.recording.log_trajectory`.
     """
     base = env.unwrapped
-    q_max = base.kinematics.position_limits()[1]  # type: ignore[attr-defined]
+    lower, upper = base.kinematics.position_limits()  # type: ignore[attr-defined]
     obs, info = env.reset(seed=seed)
     task = base.task  # type: ignore[attr-defined]
     timing = task.timing
@@ -142,7 +142,7 @@ def run_episode(env: gym.Env[Any, Any], policy: Policy, seed: int, record: bool 
         infos = [i for _, i in rows]
         trajectory = EpisodeTrajectory(
             time=np.array([i["time"] for i in infos], dtype=float),
-            q=np.array([o[SLICES["joint_position"]] for o, _ in rows], dtype=float) * q_max,
+            q=joint_positions(np.array([o for o, _ in rows]), lower, upper),
             deviation=np.array([i["deviation"] for i in infos], dtype=float),
             bound_lower=np.array([i["bound_lower"] for i in infos], dtype=float),
             bound_upper=np.array([i["bound_upper"] for i in infos], dtype=float),

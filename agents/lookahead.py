@@ -27,7 +27,7 @@ from numpy.typing import NDArray
 
 from agents.baselines import JointLimitAvoidancePolicy
 from bfr_gym.envs.base import BoundedRedundancyEnv
-from bfr_gym.envs.observation import SLICES
+from bfr_gym.envs.observation import SLICES, joint_positions
 from bfr_gym.robot.chain import compiled_robot, forward_kinematics, tcp_jacobian
 from bfr_gym.robot.ik import follow_poses
 
@@ -87,7 +87,7 @@ class LookaheadPolicy:
         if self.env.task is None:
             raise gym.error.ResetNeeded("reset the env before asking LookaheadPolicy for an action")
         action, _ = self.eq13.predict(observation)
-        q = obs[SLICES["joint_position"]] * self.upper
+        q = joint_positions(obs, self.lower, self.upper)
         now = float(obs[SLICES["progress"]][0]) * self.env.task.timing.duration
         direction, probe = self.null_vector(q), self.config.probe
         ahead = self.predicted_margin(q + probe * direction, now)

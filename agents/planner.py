@@ -39,20 +39,12 @@ from bfr_gym.control.equations import joint_limit_avoidance
 from bfr_gym.control.linalg import damped_pseudo_inverse
 from bfr_gym.control.rotations import matrix_from_quat
 from bfr_gym.envs.base import BOUND_TOLERANCE, BoundedRedundancyEnv, EnvSnapshot
-from bfr_gym.envs.observation import SLICES
-from bfr_gym.envs.task import SHOULDER
+from bfr_gym.envs.observation import SLICES, joint_positions
 from bfr_gym.robot.kinematics import Kinematics
-from bfr_gym.robot.lwr4 import DH_D, FLANGE_OFFSET, LWR4_JOINTS
 
 FloatArray = NDArray[np.float64]
 Observation = NDArray[np.float32]
 
-_UPPER_ARM, _FOREARM = DH_D[2], DH_D[4]  # shoulder to elbow, elbow to wrist centre [m]
-#: Wrist-centre distance from the shoulder at |q4| = its limit (elbow bent furthest) and at q4 = 0 [m].
-WRIST_MIN_DISTANCE: Final = math.sqrt(
-    _UPPER_ARM**2 + _FOREARM**2 + 2.0 * _UPPER_ARM * _FOREARM * math.cos(LWR4_JOINTS[3].position_limit)
-)
-WRIST_MAX_DISTANCE: Final = _UPPER_ARM + _FOREARM
 _SIGNS: Final = np.array(list(itertools.product((-1.0, 1.0), repeat=3)))  # box vertices (8, 3)
 
 
@@ -137,9 +129,10 @@ class ReplayPolicy:
 def wrist_reach_check(env: gym.Env[Any, Any], cells: int = 6) -> tuple[bool | None, str]:
     """Whether the current task is provably infeasible because the elbow cannot bend enough.
 
-    The wrist centre ``W = p - z (0.078 m + tool_length)`` (``z`` the tool axis) lies
-    ``sqrt(0.4^2 + 0.39^2 + 2 0.4 0.39 cos q4)`` m from the shoulder, so ``|q4| < 120 deg`` needs that
-    distance above :data:`WRIST_MIN_DISTANCE` (0.3951 m). Infeasible when, at some agent step of the path,
+    On an arm whose wrist centre ``W = p - z d`` lies on the tool axis ``z`` and whose shoulder-to-wrist
+    distance depends on the elbow alone (:attr:`bfr_gym.robot.reach.ArmReach.exact`: the LWR4+ and iiwa,
+    with ``sqrt(0.4^2 + 0.39^2 + 2 0.4 0.39 cos q4)`` m on the LWR4+), that distance must stay within the
+    elbow's reach (``|q4| < 120 deg``: above 0.3951 m on the LWR4+). Infeasible when, at some agent step of the path,
     :func:`wrist_distance_bounds` says no pose the bounds allow gets that far (or all are out of reach).
     Conservative: it never calls a feasible task infeasible (tests check it against solved tasks).
 
@@ -152,17 +145,21 @@ def wrist_reach_check(env: gym.Env[Any, Any], cells: int = 6) -> tuple[bool | No
     """
     base = env.unwrapped
     assert isinstance(base, BoundedRedundancyEnv) and base.task is not None, "a reset bfr_gym env"
+    reach = base.reach
+    if not (reach.exact and np.allclose(reach.wrist_in_tcp[:2], 0.0, atol=1e-12)):
+        return None, f"not checked: the wrist of {base.arm.name!r} is not a centre on the tool axis"
+    nearest, farthest = reach.elbow_reach
     closest = math.inf
     for k in range(int(base.task.timing.duration / base.agent_dt + 1e-9) + 1):  # states every episode has
         t = k * base.agent_dt
         far, near = wrist_distance_bounds(base, t, cells)
         closest = min(closest, far)
-        if far < WRIST_MIN_DISTANCE:
+        if far < nearest:
             return False, (
                 f"infeasible: at t = {t:.2f} s the wrist centre is at most {far:.5f} m from the shoulder, "
-                f"|q4| < {math.degrees(LWR4_JOINTS[3].position_limit):.0f} deg needs {WRIST_MIN_DISTANCE:.5f} m"
+                f"q4 within its limits needs {nearest:.5f} m"
             )
-        if near > WRIST_MAX_DISTANCE:
+        if near > farthest:
             return False, f"infeasible: at t = {t:.2f} s the wrist centre is at least {near:.4f} m from the shoulder"
     return None, f"not proven infeasible (the wrist centre can be {closest:.4f} m from the shoulder)"
 
@@ -178,7 +175,7 @@ def wrist_distance_bounds(env: BoundedRedundancyEnv, t: float, cells: int = 6) -
     """
     assert env.task is not None
     timing, region = env.task.timing, env.task.region
-    offset = FLANGE_OFFSET + env.kinematics.tool_length  # wrist centre to TCP [m]
+    offset, shoulder = -float(env.reach.wrist_in_tcp[2]), env.reach.shoulder  # wrist centre to TCP [m]
     s, p_d, quat_d, _ = timing.target(t)
     z_d, frame = matrix_from_quat(quat_d)[:, 2], region.frame(s)
     half = np.asarray(env.tracking_tolerance, dtype=float) + 2.0 * BOUND_TOLERANCE  # largest |deviation|
@@ -192,13 +189,13 @@ def wrist_distance_bounds(env: BoundedRedundancyEnv, t: float, cells: int = 6) -
     turn = np.linalg.norm(rotvec, axis=1, keepdims=True)
     unit = rotvec / np.maximum(turn, 1e-300)  # Rodrigues: the tool axis at the cell centres (m, 3)
     axis = z_d * np.cos(turn) + np.cross(unit, z_d) * np.sin(turn) + unit * (unit @ z_d)[:, None] * (1 - np.cos(turn))
-    wrist = p_d - SHOULDER + (_SIGNS * half[:3]) @ frame.T  # W + offset z, per position vertex (8, 3)
+    wrist = p_d - shoulder + (_SIGNS * half[:3]) @ frame.T  # W + offset z, per position vertex (8, 3)
     norm = np.linalg.norm(wrist, axis=1, keepdims=True)
     angle = np.arccos(np.clip(wrist @ axis.T / norm, -1.0, 1.0))  # between wrist and axis (8, m)
     widest = np.maximum(math.pi - angle - radius, 0.0)  # smallest angle between W + offset z and -z
     far = float(np.sqrt(norm**2 + offset**2 + 2.0 * offset * norm * np.cos(widest)).max())
     tilt = offset * min(float(np.linalg.norm(half[3:])), math.pi)  # |offset (z - z_d)| at most
-    near = float(np.linalg.norm(p_d - offset * z_d - SHOULDER) - np.linalg.norm(half[:3])) - tilt
+    near = float(np.linalg.norm(p_d - offset * z_d - shoulder) - np.linalg.norm(half[:3])) - tilt
     return far, near
 
 
@@ -268,7 +265,7 @@ class SearchPlanner:
         self.base = base
         spec = self.env.spec
         self.max_steps = spec.max_episode_steps if spec is not None and spec.max_episode_steps else 10**6
-        self.kinematics = Kinematics(base.kinematics.tool_length)  # own cache: the env's stays untouched
+        self.kinematics = Kinematics(base.arm)  # own cache: the env's stays untouched
         self.lower, self.upper, self.speed = base.lower_limits, base.upper_limits, base.null_space_speed
 
     # -- one task ----------------------------------------------------------------------------------------
@@ -375,7 +372,7 @@ class SearchPlanner:
     def _action(self, policy: _Steer, obs: Observation) -> NDArray[np.float32]:
         """``q̇_n / q̇_max`` of ``policy``, scaled (not clipped) into [-1, 1] so that its direction is kept."""
         if policy.corner is None:  # eq. 13 from the observation, exactly as agents.baselines computes it
-            q = obs[SLICES["joint_position"]].astype(np.float64) * self.upper
+            q = joint_positions(obs, self.lower, self.upper)
             qdot = joint_limit_avoidance(q, self.lower, self.upper, policy.critical_fraction, policy.gain)
             return np.clip(qdot / self.speed, -1.0, 1.0).astype(np.float32)
         q, region = np.array(self.base.data.qpos), self._region

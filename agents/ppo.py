@@ -47,7 +47,7 @@ from stable_baselines3.common.vec_env import VecEnv
 
 from bfr_gym.envs.observation import SLICES
 from bfr_gym.errors import ConfigurationError
-from bfr_gym.robot.lwr4 import position_limits, velocity_limits
+from bfr_gym.robot.catalog import load_robot
 
 #: Policies shipped with the package, by env id (trained by scripts/train.py; see agents/policies/README.md).
 SHIPPED_POLICIES: Final = {
@@ -159,9 +159,12 @@ class ResidualPolicy(ActorCriticPolicy):
         critical_fraction: ``a`` of eq. (13).
         gain: ``K_n`` [1/s].
         null_space_speed: The env's ``qdot_n`` per unit action [rad/s], (7,); default the velocity limits.
+        position_limits: The robot's ``(lower, upper)`` [rad], each (7,); default the default robot's.
     """
 
     _upper: torch.Tensor
+    _mid: torch.Tensor
+    _half: torch.Tensor
     _high: torch.Tensor
     _low: torch.Tensor
     _speed: torch.Tensor
@@ -172,28 +175,40 @@ class ResidualPolicy(ActorCriticPolicy):
         critical_fraction: float = 0.9,
         gain: float = 10.0,
         null_space_speed: list[float] | None = None,
+        position_limits: tuple[list[float], list[float]] | None = None,
         **kwargs: Any,
     ) -> None:
         super().__init__(*args, **kwargs)
-        lower, upper = position_limits()
-        speed = velocity_limits() if null_space_speed is None else np.asarray(null_space_speed, dtype=float)
+        default = load_robot()
+        lower, upper = (default.lower, default.upper) if position_limits is None else np.array(position_limits)
+        speed = default.velocity_limits if null_space_speed is None else np.asarray(null_space_speed, dtype=float)
         self.critical_fraction, self.gain = critical_fraction, gain
         self.null_space_speed = [float(v) for v in speed]
+        self.position_limits = ([float(v) for v in lower], [float(v) for v in upper])
+        mid, half = 0.5 * (lower + upper), 0.5 * (upper - lower)  # as agents.baselines and eq. 13
+        # _upper, _high, _low and _speed are saved in the model files; _mid and _half follow from the arguments.
         self.register_buffer("_upper", torch.as_tensor(upper, dtype=torch.float32))
-        self.register_buffer("_high", torch.as_tensor(critical_fraction * upper, dtype=torch.float32))
-        self.register_buffer("_low", torch.as_tensor(critical_fraction * lower, dtype=torch.float32))
+        self.register_buffer("_mid", torch.as_tensor(mid, dtype=torch.float32), persistent=False)
+        self.register_buffer("_half", torch.as_tensor(half, dtype=torch.float32), persistent=False)
+        self.register_buffer("_high", torch.as_tensor(mid + critical_fraction * half, dtype=torch.float32))
+        self.register_buffer("_low", torch.as_tensor(mid - critical_fraction * half, dtype=torch.float32))
         self.register_buffer("_speed", torch.as_tensor(speed, dtype=torch.float32))
         self._prior = torch.zeros(1)
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data: dict[str, Any] = super()._get_constructor_parameters()
-        data.update(critical_fraction=self.critical_fraction, gain=self.gain, null_space_speed=self.null_space_speed)
+        data.update(
+            critical_fraction=self.critical_fraction,
+            gain=self.gain,
+            null_space_speed=self.null_space_speed,
+            position_limits=self.position_limits,
+        )
         return data
 
     def prior(self, obs: PyTorchObs) -> torch.Tensor:
         """Eq. (13) as actions, (batch, 7)."""
         assert isinstance(obs, torch.Tensor), "Box observations only"
-        q = obs[..., SLICES["joint_position"]].float() * self._upper
+        q = self._mid + obs[..., SLICES["joint_position"]].float() * self._half
         zero = torch.zeros_like(q)
         push = torch.where(q > self._high, self._high - q, torch.where(q < self._low, self._low - q, zero))
         return torch.clamp(self.gain * push / self._speed, -1.0, 1.0)
@@ -256,8 +271,11 @@ def make_model(env: VecEnv, config: PPOConfig, seed: int, device: str = "auto", 
         "activation_fn": ACTIVATIONS[config.activation],
         "log_std_init": config.log_std_init,
     }
-    if config.policy == "residual":
+    if config.policy == "residual":  # the prior reads the env's robot
+        lower, upper = env.get_attr("lower_limits")[0], env.get_attr("upper_limits")[0]
         policy_kwargs["critical_fraction"] = config.prior_critical_fraction
+        policy_kwargs["null_space_speed"] = [float(v) for v in env.get_attr("null_space_speed")[0]]
+        policy_kwargs["position_limits"] = ([float(v) for v in lower], [float(v) for v in upper])
     model = PPO(
         POLICY_CLASSES[config.policy],
         env,

@@ -17,14 +17,15 @@ from bfr_gym.errors import BfrGymError, ConfigurationError, InputError
 
 __version__ = "0.1.0"
 
-#: Registered environment ids.
-ENV_IDS = ("bfr_gym/LineTracking-v1", "bfr_gym/RandomLine-v1")
+_REGISTRATIONS = (  # id, entry point in bfr_gym.envs, max_episode_steps (at the default 25 Hz)
+    ("bfr_gym/LineTracking-v1", "line_tracking:LineTrackingEnv", 250),
+    ("bfr_gym/RandomLine-v1", "random_line:RandomLineEnv", 300),
+    ("bfr_gym/RandomPath-v0", "random_path:RandomPathEnv", 450),
+)
+for _id, _entry_point, _max_steps in _REGISTRATIONS:
+    gymnasium.register(id=_id, entry_point=f"bfr_gym.envs.{_entry_point}", max_episode_steps=_max_steps)
 
-gymnasium.register(
-    id="bfr_gym/LineTracking-v1", entry_point="bfr_gym.envs.line_tracking:LineTrackingEnv", max_episode_steps=250
-)
-gymnasium.register(
-    id="bfr_gym/RandomLine-v1", entry_point="bfr_gym.envs.random_line:RandomLineEnv", max_episode_steps=300
-)
+#: Registered environment ids, read back from Gymnasium's registry.
+ENV_IDS = tuple(env_id for env_id in gymnasium.registry if env_id.startswith("bfr_gym/"))
 
 __all__ = ["ENV_IDS", "BfrGymError", "ConfigurationError", "InputError", "__version__"]

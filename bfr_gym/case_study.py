@@ -22,6 +22,7 @@ from bfr_gym.control.rollout import NullSpacePolicy
 from bfr_gym.core.rotations import quat_from_matrix, rotation_about
 from bfr_gym.errors import ConfigurationError
 from bfr_gym.paths import LinePath, PathTiming
+from bfr_gym.robot.catalog import load_robot
 from bfr_gym.robot.ik import solve_ik
 from bfr_gym.robot.kinematics import Kinematics
 
@@ -84,7 +85,7 @@ class CaseStudy:
 
 def build(scenario: str, tool_length: float = TOOL_LENGTH) -> CaseStudy:
     """Set up ``scenario`` (``"none"``, ``"ry"`` or ``"full"``) of Section 5."""
-    kinematics = Kinematics(tool_length)
+    kinematics = Kinematics(load_robot("lwr4plus", tool_length))
     timing = line_timing()
     controller = BoundedRedundancyController(
         kinematics, timing, region(scenario, timing), kp=KP, self_motion_limit=SELF_MOTION_LIMIT

@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from bfr_gym.core.rotations import matrix_from_quat, quat_log, quat_multiply
+from bfr_gym.core.rotations import matrix_from_quat, quat_conjugate, quat_log, quat_multiply
 from bfr_gym.errors import ConfigurationError
 from bfr_gym.validation import finite_array
 
@@ -61,7 +61,7 @@ class OrientationProfile:
         if m > 1 and (s[0] != 0.0 or s[-1] != 1.0 or np.any(np.diff(s) <= 0.0)):
             raise ConfigurationError(f"knots must increase from 0 to 1, got {np.asarray(s).tolist()}")
         pairs = itertools.pairwise(quats)
-        steps = np.array([2.0 * quat_log(quat_multiply(_conjugate(a), b)) for a, b in pairs])
+        steps = np.array([2.0 * quat_log(quat_multiply(quat_conjugate(a), b)) for a, b in pairs])
         object.__setattr__(self, "keys", quats)
         object.__setattr__(self, "knots", np.array([0.0]) if m == 1 else s)
         object.__setattr__(self, "smooth", bool(smooth))
@@ -76,13 +76,10 @@ class OrientationProfile:
         width = self.knots[segment + 1] - self.knots[segment]
         u = np.clip((s - self.knots[segment]) / width, 0.0, 1.0)
         h, dh = _smoothstep(u) if self.smooth else (u, np.ones_like(u))
-        quats, rates = np.empty((n, 4)), np.empty((n, 3))
-        for i in range(n):
-            step = self._steps[segment[i]]
-            start = self.keys[segment[i]]
-            quats[i] = _normalised(quat_multiply(start, _exp(h[i] * step)))
-            # omega = R(s) step h' / width in world axes; R(s) step = R_start step (step is the rotation's axis).
-            rates[i] = matrix_from_quat(start) @ step * (dh[i] / width[i])
+        steps, starts = self._steps[segment], self.keys[segment]
+        quats = _normalised(quat_multiply(starts, _exp(h[:, None] * steps)))
+        # omega = R(s) step h' / width in world axes; R(s) step = R_start step (step is the rotation's axis).
+        rates = (matrix_from_quat(starts) @ steps[:, :, None])[:, :, 0] * (dh / width)[:, None]
         quats[quats[:, 0] < 0.0] *= -1.0
         return quats, rates
 
@@ -159,7 +156,6 @@ class ArcPath(_Sampled):
         return position, quats, np.hstack([tangent, rates])
 
 
-
 @dataclass(frozen=True)
 class SplinePath(_Sampled):
     """Natural cubic spline through via-points (C2), parameterised by chord length.
@@ -212,7 +208,6 @@ class SplinePath(_Sampled):
         return position, quats, np.hstack([slope, rates])
 
 
-
 def _natural_second_derivatives(knots: FloatArray, points: FloatArray) -> FloatArray:
     """Second derivatives (m, 3) of the natural cubic spline (zero at both ends) through ``points`` at ``knots``."""
     m = len(knots)
@@ -232,18 +227,15 @@ def _natural_second_derivatives(knots: FloatArray, points: FloatArray) -> FloatA
     return second
 
 
-def _conjugate(q: FloatArray) -> FloatArray:
-    return np.array([q[0], -q[1], -q[2], -q[3]])
-
-
-def _exp(rotation_vector: FloatArray) -> FloatArray:
-    """Unit quaternion of a rotation vector [rad] (3,)."""
-    angle = float(np.linalg.norm(rotation_vector))
-    if angle < 1e-12:
-        return _normalised(np.concatenate([[1.0], 0.5 * rotation_vector]))
-    return np.concatenate([[np.cos(0.5 * angle)], np.sin(0.5 * angle) * rotation_vector / angle])
+def _exp(rotation_vectors: FloatArray) -> FloatArray:
+    """Unit quaternions (n, 4) of rotation vectors [rad] (n, 3)."""
+    angle = np.linalg.norm(rotation_vectors, axis=-1, keepdims=True)
+    small = angle < 1e-12
+    safe = np.where(small, 1.0, angle)
+    vector = np.where(small, 0.5 * rotation_vectors, np.sin(0.5 * safe) * rotation_vectors / safe)
+    return _normalised(np.concatenate([np.cos(0.5 * angle), vector], axis=-1))
 
 
 def _normalised(q: FloatArray) -> FloatArray:
-    result: FloatArray = q / np.linalg.norm(q)
+    result: FloatArray = q / np.linalg.norm(q, axis=-1, keepdims=True)
     return result

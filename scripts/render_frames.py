@@ -8,7 +8,9 @@ the tool's direction as a white ray); see ``bfr_gym/envs/overlay.py``.
 * ``render_line_tracking.png``: LineTracking with ``free_axes="full"`` (the paper's Fig. 3 case: x, z,
   rx, ry, rz free) when the target is at ``--progress`` of the line;
 * ``render_random_line.png``: the RandomLine task drawn by ``--seed`` at ``--progress`` of its line;
-* ``robots.png``: the shipped robots (``bfr_gym.robot.catalog``) side by side in one pose each.
+* ``robots.png``: the shipped robots (``bfr_gym.robot.catalog``) side by side in one pose each;
+* ``robot_paths.png``: each shipped robot on RandomPath, at ``--progress`` of the first arc or spline task
+  (seeds 0, 1, ...) with free axes that the eq. (13) baseline finishes inside its bounds.
 
 The PNGs are reduced to 256 colours, which keeps a 480 x 640 frame near 35 kB.
 
@@ -25,11 +27,13 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 from numpy.typing import NDArray
-from PIL import Image
+from PIL import Image, ImageDraw
 
 import bfr_gym
 from agents.baselines import JointLimitAvoidancePolicy
-from bfr_gym.robot.catalog import robot_mjcf
+from agents.evaluation import run_episode
+from bfr_gym.curves import ArcPath, SplinePath
+from bfr_gym.robot.catalog import ROBOT_NAMES, robot_mjcf
 
 
 def env_id(name: str) -> str:
@@ -80,6 +84,34 @@ def robots_frame(size: tuple[int, int]) -> NDArray[np.uint8]:
     return np.concatenate(panels, axis=1)
 
 
+def is_curved(path: object) -> bool:
+    return isinstance(path, ArcPath) or (isinstance(path, SplinePath) and len(path.points) > 2)
+
+
+def first_curved_success(robot: str, max_seed: int = 40) -> int:
+    """The first RandomPath seed whose task is an arc or a spline with free axes that eq. (13) finishes."""
+    env = gym.make(env_id("RandomPath"), robot=robot)
+    policy = JointLimitAvoidancePolicy.for_env(env)
+    for seed in range(max_seed):
+        env.reset(seed=seed)
+        task = env.unwrapped.task  # type: ignore[attr-defined]
+        if is_curved(task.timing.path) and task.region.k and run_episode(env, policy, seed).success:
+            return seed
+    raise RuntimeError(f"no curved task that eq. 13 finishes on {robot} in seeds 0-{max_seed - 1}")
+
+
+def robot_paths_frame(progress: float, size: tuple[int, int]) -> NDArray[np.uint8]:
+    """One panel per shipped robot on its :func:`first_curved_success` task, captioned."""
+    panels = []
+    for robot in ROBOT_NAMES:
+        seed = first_curved_success(robot)
+        frame = frame_at(env_id("RandomPath"), progress, seed, size, robot=robot)
+        image = Image.fromarray(frame)
+        ImageDraw.Draw(image).text((8, 8), f"{robot}, RandomPath seed {seed}", fill=(255, 255, 255))
+        panels.append(np.asarray(image))
+    return np.concatenate(panels, axis=1)
+
+
 def save_png(frame: NDArray[np.uint8], path: Path) -> int:
     """Write ``frame`` as a 256-colour PNG; returns its size [bytes]."""
     image = Image.fromarray(frame).quantize(colors=256, method=Image.Quantize.MEDIANCUT)
@@ -102,6 +134,7 @@ def main(argv: Sequence[str] | None = None) -> None:
         "render_line_tracking.png": frame_at(env_id("LineTracking"), args.progress, 0, size, free_axes="full"),
         "render_random_line.png": frame_at(env_id("RandomLine"), args.progress, args.seed, size),
         "robots.png": robots_frame((size[0], size[1] * 2)),
+        "robot_paths.png": robot_paths_frame(max(args.progress, 0.7), (size[0] * 3 // 4, size[1] * 3 // 4)),
     }
     for name, frame in frames.items():
         print(f"{args.out / name}: {save_png(frame, args.out / name) / 1000:.0f} kB")

@@ -16,7 +16,6 @@ the algorithm (``Algorithm.from_checkpoint``) at the end and on Ctrl-C/SIGTERM (
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import signal
 import sys
@@ -34,7 +33,7 @@ from ray.rllib.utils.metrics import (
     NUM_ENV_STEPS_SAMPLED_LIFETIME,
 )
 
-import bfr_gym
+from agents.cli import add_env_arguments, env_kwargs
 from agents.ray_workers import SETUP_HOOK
 
 INTERRUPTED_STATUS: Final = 130
@@ -55,16 +54,7 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         epilog="Exit status: 0 on completion, 1 when an iteration sampled no env step, 130 after Ctrl-C/SIGTERM, "
         "2 for bad arguments.",
     )
-    parser.add_argument(
-        "--env", default="bfr_gym/RandomLine-v1", choices=bfr_gym.ENV_IDS, help="env id (default: %(default)s)"
-    )
-    parser.add_argument(
-        "--env-kwargs",
-        type=json.loads,
-        default={},
-        metavar="JSON",
-        help="gymnasium.make keyword arguments (default: none)",
-    )
+    add_env_arguments(parser)
     parser.add_argument(
         "--iterations", type=int, default=5, metavar="N", help="Algorithm.train() calls (default: %(default)s)"
     )
@@ -99,8 +89,7 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         "--out", type=Path, default=None, metavar="DIR", help="save the algorithm there at the end (default: not saved)"
     )
     args = parser.parse_args(argv)
-    if not isinstance(args.env_kwargs, dict):
-        parser.error("--env-kwargs takes a JSON object")
+    args.env_kwargs = env_kwargs(parser, args)
     if (
         min(args.iterations, args.train_batch, args.minibatch, args.epochs, args.num_cpus) < 1
         or args.num_env_runners < 0

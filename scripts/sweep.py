@@ -35,8 +35,8 @@ import gymnasium as gym
 import ray
 from ray import tune
 
-import bfr_gym
 from agents import seeds as seed_ranges
+from agents.cli import add_env_arguments, env_kwargs
 from agents.files import write_json, write_text
 from agents.ppo import PPOConfig, describe_config
 from agents.ray_workers import SETUP_HOOK
@@ -103,16 +103,7 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     )  # fmt: skip
     parser.add_argument("--space", type=Path, default=None, metavar="FILE", help="a JSON/YAML file with 'grid' and/or "
                         "'seeds' instead of --grid/--seeds")  # fmt: skip
-    parser.add_argument(
-        "--env", default="bfr_gym/RandomLine-v1", choices=bfr_gym.ENV_IDS, help="environment id (default: %(default)s)"
-    )
-    parser.add_argument(
-        "--env-kwargs",
-        type=json.loads,
-        default={},
-        metavar="JSON",
-        help="gymnasium.make keyword arguments (default: none)",
-    )
+    add_env_arguments(parser)
     parser.add_argument(
         "--timesteps", type=int, default=100_000, metavar="N", help="training steps per trial (default: %(default)s)"
     )
@@ -166,8 +157,7 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         help="continue the sweep in --out (Tune's restore): finished trials are not run again",
     )
     args = parser.parse_args(argv)
-    if not isinstance(args.env_kwargs, dict):
-        parser.error("--env-kwargs takes a JSON object")
+    args.env_kwargs = env_kwargs(parser, args)
     if args.space is not None and (args.grid is not None or args.seeds is not None):
         parser.error("--space replaces --grid and --seeds: give one or the other")
     if min(args.timesteps, args.n_envs, args.eval_episodes, args.num_cpus) < 1:

@@ -9,6 +9,7 @@ from bfr_gym import case_study
 from bfr_gym.control import Rollout, run_kinematic
 from bfr_gym.errors import ConfigurationError
 from bfr_gym.robot import Kinematics
+from bfr_gym.robot.catalog import load_robot
 
 
 @cache
@@ -18,7 +19,7 @@ def outcome(scenario: str) -> Rollout:
 
 
 def test_the_start_is_at_p1_with_the_tool_pointing_down():
-    kin = Kinematics(case_study.TOOL_LENGTH)
+    kin = Kinematics(load_robot("lwr4plus", case_study.TOOL_LENGTH))
     q0 = case_study.start_configuration(kin)
     kin.update(q0)
     np.testing.assert_allclose(kin.position(), case_study.P1, atol=1e-9)

@@ -131,6 +131,10 @@ def joint_limit_avoidance(
     """Eq. (13): ``qdot_n,i = K_n,i (a q_max,i - q_i)`` above ``a q_max,i``, ``K_n,i (a q_min,i - q_i)``
     below ``a q_min,i``, 0 in between. A policy for ``qdot_n`` (numpy: also for batches of ``q``).
 
+    The paper's limits are symmetric; here ``a q_max`` and ``a q_min`` are taken about mid-range,
+    ``q_mid +- a (q_max - q_min) / 2``, which is the same for symmetric limits and keeps the band inside
+    asymmetric ones (the Panda's elbow, -176 to -4 deg).
+
     Args:
         q: Joint positions [rad], shape (..., 7).
         lower: ``q_min`` [rad], shape (7,).
@@ -141,6 +145,7 @@ def joint_limit_avoidance(
     Returns:
         ``qdot_n`` [rad/s], shape of ``q``.
     """
-    high, low = critical_fraction * upper, critical_fraction * lower
+    mid, half = 0.5 * (lower + upper), 0.5 * (upper - lower)
+    high, low = mid + critical_fraction * half, mid - critical_fraction * half
     result: FloatArray = gain * np.where(q > high, high - q, np.where(q < low, low - q, 0.0))
     return result

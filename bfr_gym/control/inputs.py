@@ -103,7 +103,7 @@ class TaskSampler:
         if self._frame_t is not None:
             frame_t[:] = self._frame_t
         else:
-            frame_t[:] = np.array([region.frame(float(s_i)).T for s_i in s]).reshape(-1, 3, 3)
+            frame_t[:] = np.swapaxes(region.sample_frames(s), 1, 2)
         return TaskSamples(
             first=first,
             progress=s,

@@ -179,6 +179,24 @@ class FreeRegion:
         """Task frame at ``s``: rotation world from task, shape (3, 3)."""
         return self._frame(s)
 
+    def sample_frames(self, s: FloatArray) -> FloatArray:
+        """Task frames at each of ``s`` (n,): (n, 3, 3), in one call where the frame function offers
+        ``sample(s)`` (as :class:`bfr_gym.envs.random_path.ToolFrame` does), else one call per ``s``.
+
+        Raises:
+            ConfigurationError: if a frame is not a rotation.
+        """
+        if self.constant_frame is not None:
+            return np.broadcast_to(self.constant_frame, (s.shape[0], 3, 3))
+        sampled = getattr(self._frame.frame, "sample", None)  # type: ignore[attr-defined]
+        if sampled is None:
+            return np.array([self.frame(float(s_i)) for s_i in s]).reshape(-1, 3, 3)
+        frames = np.asarray(sampled(s), dtype=float).reshape(-1, 3, 3)
+        product = frames @ np.swapaxes(frames, 1, 2)
+        if not (np.allclose(product, np.eye(3), atol=1e-9) and np.all(np.linalg.det(frames) > 0.0)):
+            raise ConfigurationError("frame must be a rotation matrix (orthonormal, det +1) at every s")
+        return frames
+
     def sample_bounds(self, s: FloatArray, t: FloatArray) -> tuple[FloatArray, FloatArray]:
         """Bounds at each of ``(s, t)`` (n,): lower and upper (n, k) [m, rad].
 

@@ -11,10 +11,10 @@ FloatArray = NDArray[np.float64]
 
 
 def quat_multiply(a: FloatArray, b: FloatArray) -> FloatArray:
-    """Hamilton product ``a b`` of quaternions (w, x, y, z), shape (4,)."""
-    aw, ax, ay, az = a
-    bw, bx, by, bz = b
-    return np.array(
+    """Hamilton product ``a b`` of quaternions (w, x, y, z), shape (..., 4) each (batches broadcast)."""
+    aw, ax, ay, az = (a[..., i] for i in range(4))
+    bw, bx, by, bz = (b[..., i] for i in range(4))
+    product = np.array(
         [
             aw * bw - ax * bx - ay * by - az * bz,
             aw * bx + ax * bw + ay * bz - az * by,
@@ -22,6 +22,8 @@ def quat_multiply(a: FloatArray, b: FloatArray) -> FloatArray:
             aw * bz + ax * by - ay * bx + az * bw,
         ]
     )
+    result: FloatArray = np.moveaxis(product, 0, -1)
+    return result
 
 
 def quat_conjugate(q: FloatArray) -> FloatArray:
@@ -65,15 +67,17 @@ def quat_from_matrix(rotation: FloatArray) -> FloatArray:
 
 
 def matrix_from_quat(q: FloatArray) -> FloatArray:
-    """Rotation matrix of a unit quaternion (w, x, y, z), shape (4,) -> (3, 3)."""
-    w, x, y, z = q
-    return np.array(
+    """Rotation matrix of a unit quaternion (w, x, y, z), shape (..., 4) -> (..., 3, 3)."""
+    w, x, y, z = (q[..., i] for i in range(4))
+    matrix = np.array(
         [
             [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
             [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
             [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
         ]
     )
+    result: FloatArray = np.moveaxis(matrix, (0, 1), (-2, -1))  # the batch axes first
+    return result
 
 
 def axis_angle_matrix(axis: FloatArray, angle: float) -> FloatArray:
@@ -133,4 +137,3 @@ def rotation_error_into(quat_d: FloatArray, quat: FloatArray, out: FloatArray) -
     sin_half = np.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
     factor = 2.0 if sin_half < 1e-12 else 2.0 * np.arctan2(sin_half, w) / sin_half
     out[0], out[1], out[2] = factor * v0, factor * v1, factor * v2
-

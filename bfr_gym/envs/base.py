@@ -24,9 +24,10 @@ from bfr_gym.envs.plant import PLANT_NAMES, make_plant
 from bfr_gym.envs.reward import RewardWeights
 from bfr_gym.envs.task import Task
 from bfr_gym.errors import ConfigurationError, InputError
+from bfr_gym.robot.catalog import RobotSpec, load_robot
 from bfr_gym.robot.kinematics import Kinematics
-from bfr_gym.robot.lwr4 import DEFAULT_TOOL_LENGTH
-from bfr_gym.robot.mjcf import MAX_TOOL_LENGTH, TIMESTEP, lwr4_mjcf
+from bfr_gym.robot.mjcf import MAX_TOOL_LENGTH, TIMESTEP
+from bfr_gym.robot.reach import ArmReach
 from bfr_gym.validation import real_array, real_number
 
 FloatArray = NDArray[np.float64]
@@ -55,7 +56,8 @@ class BoundedRedundancyEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     def __init__(
         self,
         *,
-        tool_length: float = DEFAULT_TOOL_LENGTH,
+        robot: RobotSpec = "lwr4plus",
+        tool_length: float | None = None,
         kp: float | ArrayLike = 100.0,
         self_motion_limit: float | ArrayLike = 1.0,
         tracking_tolerance: float | ArrayLike = DEFAULT_TRACKING_TOLERANCE,
@@ -76,9 +78,12 @@ class BoundedRedundancyEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             raise ConfigurationError(
                 f"controller_implementation must be 'auto' or 'reference', got {controller_implementation!r}"
             )
-        tool_length = real_number(
-            "tool_length", tool_length, low=0.0, low_inclusive=True, high=MAX_TOOL_LENGTH, unit="m"
-        )
+        if tool_length is not None:
+            tool_length = real_number(
+                "tool_length", tool_length, low=0.0, low_inclusive=True, high=MAX_TOOL_LENGTH, unit="m"
+            )
+        #: The robot (:func:`bfr_gym.robot.catalog.load_robot`): everything below reads its one MJCF file.
+        self.arm = load_robot(robot, tool_length)
         control_rate = real_number("control_rate", control_rate, low=500.0, low_inclusive=True, high=1e5, unit="Hz")
         action_rate = real_number("action_rate", action_rate, low=0.0, high=control_rate, unit="Hz")
         substeps = control_rate / action_rate
@@ -102,8 +107,9 @@ class BoundedRedundancyEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         # The instance lists only the modes that work here: Gymnasium's checker makes each one it lists.
         self.metadata = {**self.metadata, "render_modes": rendering.render_modes(), "render_fps": round(action_rate)}
 
-        self.kinematics = Kinematics(tool_length)
-        self.model = mujoco.MjModel.from_xml_string(lwr4_mjcf(tool_length))
+        self.kinematics = Kinematics(self.arm)
+        self.reach = ArmReach.of(self.arm)
+        self.model = mujoco.MjModel.from_xml_string(self.arm.mjcf)
         self.data = mujoco.MjData(self.model)
         self.lower_limits, self.upper_limits = self.kinematics.position_limits()
         self.velocity_limits = self.kinematics.velocity_limits()

@@ -14,15 +14,17 @@ from bfr_gym.envs.base import BoundedRedundancyEnv
 from bfr_gym.envs.task import MAX_SPEED, BoundsSpec, Task, check_in_workspace, make_region
 from bfr_gym.errors import ConfigurationError
 from bfr_gym.paths import LinePath, PathTiming
-from bfr_gym.robot.ik import solve_ik, solve_ik_from_any
+from bfr_gym.robot.catalog import ROBOT_NAMES
+from bfr_gym.robot.ik import solve_ik_from_any
 from bfr_gym.validation import boolean, real_array, real_number
 
 #: Bound caps per axis when none are given: the paper's values (y, not in the paper, like x).
 DEFAULT_CAPS: Final = {"x": 0.1, "y": 0.1, "z": 0.05, "rx": 0.2, "ry": 0.4, "rz": 0.6}
 #: Distance within which a given start configuration must put the TCP on the path start [m].
 START_TOLERANCE: Final = 1e-6
-#: Fixed IK seeds tried to show that the goal pose is reachable.
-REACH_SEEDS: Final = 32
+#: Fixed IK seeds tried for the start (after the paper's, :data:`bfr_gym.case_study.START_SEED`) and to show
+#: that the goal pose is reachable: the Panda needs about a hundred for the paper's line.
+REACH_SEEDS: Final = 256
 
 
 class LineTrackingEnv(BoundedRedundancyEnv):
@@ -69,7 +71,10 @@ class LineTrackingEnv(BoundedRedundancyEnv):
     ``free_axes`` (``"none"``, ``"ry"``, ``"full"`` or names from ``x, y, z, rx, ry, rz``; default
     ``"ry"``), ``bounds`` (symmetric caps (k,) or (lower, upper) [m, rad]; default: the paper's),
     ``shrink_to_goal`` (bounds ``min(2 ||p(s) - p(1)||, cap)``, default True), ``start``, ``end`` [m],
-    ``orientation`` (quaternion w, x, y, z), ``speed`` [m/s], ``q0`` [rad], ``tool_length`` [m], ``kp``
+    ``orientation`` (quaternion w, x, y, z), ``speed`` [m/s], ``q0`` [rad], ``robot`` (``"lwr4plus"``,
+    ``"iiwa14"``, ``"panda"``, the path of an MJCF file or an ``ArmModel``; default the paper's LWR4+, whose
+    start is the paper's; on another robot the first of fixed IK seeds that reaches P1), ``tool_length`` [m]
+    (shipped robots only), ``kp``
     [1/s], ``self_motion_limit`` [m/s, rad/s], ``tracking_tolerance`` (largest deviation of a non-free axis,
     scalar or per axis (6,) [m, rad]; default 1e-3), ``null_space_speed`` [rad/s], ``plant`` (``"kinematic"`` or
     ``"dynamic"``), ``control_rate`` (>= 500 Hz, default 500), ``action_rate`` (default 25 Hz),
@@ -96,20 +101,26 @@ class LineTrackingEnv(BoundedRedundancyEnv):
         q0: ArrayLike | None = None,
         **kwargs: Any,
     ) -> None:
-        kwargs.setdefault("tool_length", case_study.TOOL_LENGTH)
+        if isinstance(kwargs.get("robot", "lwr4plus"), str) and kwargs.get("robot", "lwr4plus") in ROBOT_NAMES:
+            kwargs.setdefault("tool_length", case_study.TOOL_LENGTH)
         super().__init__(**kwargs)
         default_quat = quat_from_matrix(case_study.ORIENTATION)
         quat = default_quat if orientation is None else real_array("orientation", orientation, (4,))
         points = [real_array(name, value, (3,)) for name, value in (("start", start), ("end", end))]
         for name, point in zip(("start", "end"), points, strict=True):
-            check_in_workspace(name, point, self.kinematics.tool_length)
+            check_in_workspace(name, point, self.reach)
         speed = real_number("speed", speed, low=0.0, high=MAX_SPEED, unit="m/s")
         timing = PathTiming(LinePath(points[0], points[1], quat), speed)
         shrink = boolean("shrink_to_goal", shrink_to_goal)
         region = make_region(free_axes, bounds, timing, shrink, default_caps=DEFAULT_CAPS)
         rotation = matrix_from_quat(timing.path.quaternion(0.0))
+        lower, upper = self.kinematics.position_limits()
+        seeds = np.vstack(
+            [case_study.START_SEED, np.random.default_rng(0).uniform(lower, upper, size=(REACH_SEEDS, 7))]
+        )
         if q0 is None:
-            start_q = solve_ik(self.kinematics, timing.path.position(0.0), rotation, case_study.START_SEED)
+            # The paper's start on the LWR4+; on another robot the first of the fixed seeds that converges.
+            start_q = solve_ik_from_any(self.kinematics, timing.path.position(0.0), rotation, seeds, max_iterations=200)
         else:
             start_q = real_array("q0", q0, (7,))
             if np.any(start_q <= self.lower_limits) or np.any(start_q >= self.upper_limits):
@@ -120,9 +131,8 @@ class LineTrackingEnv(BoundedRedundancyEnv):
             position, _ = self.kinematics.pose_at(start_q)
             if np.linalg.norm(position - timing.path.position(0.0)) > START_TOLERANCE:
                 raise ConfigurationError(f"q0 puts the TCP at {position.round(4).tolist()}, not on the path start")
-        lower, upper = self.kinematics.position_limits()
-        seeds = np.vstack([start_q, np.random.default_rng(0).uniform(lower, upper, size=(REACH_SEEDS, 7))])
-        solve_ik_from_any(self.kinematics, timing.path.position(1.0), rotation, seeds)  # goal reachable?
+        seeds[0] = start_q
+        solve_ik_from_any(self.kinematics, timing.path.position(1.0), rotation, seeds, max_iterations=200)  # goal?
         self._task = Task(timing, region, start_q)
 
     def _make_task(self) -> Task:

@@ -84,7 +84,7 @@ def measure(
         low, high = robot.lower_limits[i], robot.upper_limits[i]
         joint_margin = min(max(min(q[i] - low, high - q[i]) / (0.5 * (high - low)), 0.0), 1.0)
         margin = min(margin, joint_margin)
-        obs[_O_Q + i] = q[i] / high
+        obs[_O_Q + i] = (q[i] - 0.5 * (low + high)) / (0.5 * (high - low))  # q / q_max for symmetric limits
         obs[_O_QD + i] = qdot[i] / robot.velocity_limits[i]
         obs[_O_MARGIN + i] = joint_margin
     s = task.progress[row]

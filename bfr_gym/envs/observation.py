@@ -2,7 +2,7 @@
 
 | slice | size | entry | scaling |
 |---|---|---|---|
-| ``joint_position`` | 7 | ``q`` | ``q / q_max`` |
+| ``joint_position`` | 7 | ``q`` | ``(q - q_mid) / q_half_range`` (``q / q_max`` for symmetric limits) |
 | ``joint_velocity`` | 7 | measured ``qdot`` | ``qdot / qdot_max``, clipped |
 | ``joint_margin`` | 7 | distance to the nearer limit | 1 at mid-range, 0 at the limit |
 | ``progress`` | 1 | path parameter ``s`` | as is, in [0, 1] |
@@ -65,6 +65,13 @@ def joint_margins(q: FloatArray, lower: FloatArray, upper: FloatArray) -> FloatA
     """Normalised distance of each joint to its nearer limit: 1 at mid-range, 0 at the limit, (7,)."""
     half_range = 0.5 * (upper - lower)
     result: FloatArray = np.clip(np.minimum(q - lower, upper - q) / half_range, 0.0, 1.0)
+    return result
+
+
+def joint_positions(observation: NDArray[np.floating], lower: FloatArray, upper: FloatArray) -> FloatArray:
+    """``q`` [rad] (..., 7) back from observations (..., SIZE): the inverse of the ``joint_position`` scaling."""
+    obs = np.asarray(observation, dtype=np.float64)[..., SLICES["joint_position"]]
+    result: FloatArray = 0.5 * (lower + upper) + obs * (0.5 * (upper - lower))
     return result
 
 

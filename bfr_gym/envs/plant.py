@@ -26,7 +26,6 @@ from bfr_gym.control import loop
 from bfr_gym.control.controller import BoundedRedundancyController
 from bfr_gym.core.jit import Specialised
 from bfr_gym.errors import ConfigurationError
-from bfr_gym.robot.mjcf import SERVO_KP, SERVO_KV
 
 FloatArray = NDArray[np.float64]
 PlantName = Literal["kinematic", "dynamic"]
@@ -209,7 +208,14 @@ class DynamicPlant:
 
     def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, speed_limits: FloatArray) -> None:
         self.model, self.data = model, data
-        self._feedforward = np.array(SERVO_KV) / np.array(SERVO_KP)
+        # Position servos (MJCF <position kp kv>): gain kp, bias (0, -kp, -kv), read from the robot's file.
+        kp, kv = model.actuator_gainprm[:, 0], -model.actuator_biasprm[:, 2]
+        if model.nu != model.nq or np.any(kp <= 0.0):
+            raise ConfigurationError(
+                f"the dynamic plant needs one <position kp=... kv=...> servo per joint; the model has {model.nu} "
+                f"actuators for {model.nq} joints"
+            )
+        self._feedforward = kv / kp
         self._q_cmd = np.zeros(model.nq)
         self._lower, self._upper = model.jnt_range[:, 0].copy(), model.jnt_range[:, 1].copy()
         self._speed_limits = speed_limits

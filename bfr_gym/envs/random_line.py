@@ -12,11 +12,10 @@ from bfr_gym.control.region import AXIS_NAMES
 from bfr_gym.core.rotations import axis_angle_matrix, quat_from_matrix, rotation_about
 from bfr_gym.envs.base import BoundedRedundancyEnv
 from bfr_gym.envs.observation import joint_margins
-from bfr_gym.envs.task import SHOULDER, Task, make_region
+from bfr_gym.envs.task import Task, make_region
 from bfr_gym.errors import ConfigurationError
 from bfr_gym.paths import LinePath, PathTiming
 from bfr_gym.robot.ik import solve_ik_batch, solve_ik_from_any
-from bfr_gym.robot.lwr4 import FLANGE_OFFSET
 
 FloatArray = NDArray[np.float64]
 
@@ -37,8 +36,6 @@ IK_SEEDS: Final = 12
 DISTINCT_BRANCH: Final = 0.2
 MIN_START_MARGIN: Final = 0.05
 MAX_ATTEMPTS: Final = 2000  # about 4 % of draws are accepted: 2000 failures in a row is ~1e-37
-#: Range of wrist distances from the shoulder (:data:`bfr_gym.envs.task.SHOULDER`) the arm can reach [m].
-WRIST_REACH: Final = (0.40, 0.78)
 
 
 def _segment_axis_distance(start: FloatArray, end: FloatArray) -> float:
@@ -91,8 +88,8 @@ class RandomLineEnv(BoundedRedundancyEnv):
     Drawn as above; the same seed gives the same task.
 
     ## Arguments
-    ``tool_length`` [m], ``kp``, ``self_motion_limit``, ``tracking_tolerance``, ``null_space_speed``, ``plant``,
-    ``control_rate``, ``action_rate``, ``reward_weights``, ``render_mode``, ``render_size``, as for
+    ``robot``, ``tool_length`` [m], ``kp``, ``self_motion_limit``, ``tracking_tolerance``, ``null_space_speed``,
+    ``plant``, ``control_rate``, ``action_rate``, ``reward_weights``, ``render_mode``, ``render_size``, as for
     ``LineTracking-v1``.
 
     ## Version History
@@ -130,7 +127,7 @@ class RandomLineEnv(BoundedRedundancyEnv):
         )
         if np.linalg.norm(end - start) < MIN_LENGTH or _segment_axis_distance(start, end) < MIN_AXIS_CLEARANCE:
             return None
-        if not all(self._wrist_reachable(point, rotation) for point in (start, end)):
+        if not all(self.reach.wrist_reachable(point, rotation) for point in (start, end)):
             return None
         timing = PathTiming(LinePath(start, end, quat_from_matrix(rotation)), rng.uniform(*SPEED_RANGE))
 
@@ -148,13 +145,6 @@ class RandomLineEnv(BoundedRedundancyEnv):
         except ConfigurationError:
             return None
         return Task(timing, make_region(axes, caps, timing, shrink_to_goal=True, frame=rotation), q0)
-
-    def _wrist_reachable(self, position: FloatArray, rotation: FloatArray) -> bool:
-        """Cheap necessary test before any IK: the wrist centre must lie within the elbow's reach of the
-        shoulder (upper arm 0.4 m, forearm 0.39 m, elbow within +-120 deg)."""
-        wrist = position - rotation[:, 2] * (FLANGE_OFFSET + self.kinematics.tool_length)
-        distance = float(np.linalg.norm(wrist - SHOULDER))
-        return WRIST_REACH[0] <= distance <= WRIST_REACH[1]
 
     def _start_configurations(
         self, rng: np.random.Generator, position: FloatArray, rotation: FloatArray

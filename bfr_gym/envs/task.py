@@ -2,16 +2,17 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Final
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from bfr_gym.control.region import ConstantBounds, FreeRegion, GoalShrinkingBounds, parse_axes
 from bfr_gym.errors import ConfigurationError
-from bfr_gym.paths import PathTiming
+from bfr_gym.paths import Timing
+from bfr_gym.robot.reach import ArmReach
 
 FloatArray = NDArray[np.float64]
 #: Largest bound a free position axis [m] or rotation axis [rad] may have: more than the arm's reach, and
@@ -21,13 +22,10 @@ MAX_ROTATION_BOUND: Final = np.pi
 #: Lowest height of a path point above the floor [m], and the fastest path speed accepted [m/s].
 MIN_HEIGHT: Final = 0.02
 MAX_SPEED: Final = 1.0
-#: Shoulder (joint 2) position [m] and the longest reach from it to the flange at full stretch [m].
-SHOULDER: Final = np.array([0.0, 0.0, 0.3105])
-SHOULDER_TO_FLANGE: Final = 0.4 + 0.39 + 0.078
 
 
-def check_in_workspace(name: str, point: FloatArray, tool_length: float) -> None:
-    """Refuse a path point (3,) [m] under the floor or beyond the arm's reach with a ``tool_length`` [m] tool.
+def check_in_workspace(name: str, point: FloatArray, reach: ArmReach) -> None:
+    """Refuse a path point (3,) [m] under the floor or beyond the arm's ``reach`` from its shoulder.
 
     Raises:
         ConfigurationError: saying which limit the point breaks.
@@ -36,12 +34,11 @@ def check_in_workspace(name: str, point: FloatArray, tool_length: float) -> None
         raise ConfigurationError(
             f"{name} = {point.round(4).tolist()} m lies below the floor clearance: z must be >= {MIN_HEIGHT} m"
         )
-    reach = SHOULDER_TO_FLANGE + tool_length
-    distance = float(np.linalg.norm(point - SHOULDER))
-    if distance > reach:
+    distance = float(np.linalg.norm(point - reach.shoulder))
+    if distance > reach.tcp_reach:
         raise ConfigurationError(
-            f"{name} = {point.round(4).tolist()} m is {distance:.3f} m from the shoulder {SHOULDER.tolist()}, "
-            f"beyond the arm's reach of {reach:.3f} m"
+            f"{name} = {point.round(4).tolist()} m is {distance:.3f} m from the shoulder "
+            f"{reach.shoulder.round(4).tolist()}, beyond the arm's reach of {reach.tcp_reach:.3f} m"
         )
 
 
@@ -59,7 +56,7 @@ class Task:
         q0: Start configuration [rad], (7,), with the TCP on the path start.
     """
 
-    timing: PathTiming
+    timing: Timing
     region: FreeRegion
     q0: FloatArray
 
@@ -67,9 +64,9 @@ class Task:
 def make_region(
     axes: str | Sequence[str],
     bounds: BoundsSpec | None,
-    timing: PathTiming,
+    timing: Timing,
     shrink_to_goal: bool,
-    frame: FloatArray | None = None,
+    frame: FloatArray | Callable[[float], ArrayLike] | None = None,
     default_caps: dict[str, float] | None = None,
 ) -> FreeRegion:
     """Free region from user-facing settings.
@@ -79,7 +76,8 @@ def make_region(
         bounds: Symmetric caps (k,), or ``(lower, upper)`` each (k,); ``None`` takes ``default_caps``.
         timing: The path (the goal for shrinking bounds).
         shrink_to_goal: Bounds ``min(2 ||p(s) - p(1)||, cap)`` (the paper's) instead of constant ones.
-        frame: Task frame (world from task), (3, 3); ``None`` for world axes.
+        frame: Task frame (world from task), (3, 3), or a function of ``s`` returning one; ``None`` for world
+            axes.
         default_caps: Cap per axis name, used when ``bounds`` is ``None``.
 
     Raises:

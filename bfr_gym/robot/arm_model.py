@@ -93,7 +93,7 @@ class ArmModel:
         limited = model.jnt_limited[joints].astype(bool)
         if not limited.all():
             unlimited = [name for name, ok in zip(names, limited, strict=True) if not ok]
-            raise ConfigurationError(f"joints {unlimited} have no range: every hinge needs range=\"lower upper\" [rad]")
+            raise ConfigurationError(f'joints {unlimited} have no range: every hinge needs range="lower upper" [rad]')
         lower, upper = model.jnt_range[joints, 0].copy(), model.jnt_range[joints, 1].copy()
         return cls(
             name=bytes(model.names).split(b"\0", 1)[0].decode() or "robot",  # the model name comes first
@@ -109,6 +109,11 @@ class ArmModel:
     @property
     def n_joints(self) -> int:
         return len(self.joint_names)
+
+    def chain_to(self, site: str) -> JointChain:
+        """The chain from the world to another site of the file (its last transform ends there)."""
+        model = mujoco.MjModel.from_xml_string(self.mjcf)
+        return _joint_chain(model, _chain_joints(model), _site(model, site))
 
     def tcp_pose(self, q: ArrayLike) -> FloatArray:
         """TCP pose in the world (4, 4) [m] at ``q`` (n,) [rad], from :attr:`chain`."""
@@ -137,16 +142,17 @@ class ArmModel:
         return model
 
 
-def _tcp_site(model: mujoco.MjModel) -> int:
-    site = int(mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, TCP_SITE))
+def _site(model: mujoco.MjModel, name: str = TCP_SITE) -> int:
+    site = int(mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, name))
     if site < 0:
-        raise ConfigurationError(f"the robot's MJCF has no site named {TCP_SITE!r} at the tool-centre point")
+        where = " at the tool-centre point" if name == TCP_SITE else ""
+        raise ConfigurationError(f"the robot's MJCF has no site named {name!r}{where}")
     return site
 
 
 def _chain_bodies(model: mujoco.MjModel) -> list[int]:
     """Body ids from the world's child down to the ``tcp`` site's body."""
-    bodies, body = [], int(model.site_bodyid[_tcp_site(model)])
+    bodies, body = [], int(model.site_bodyid[_site(model)])
     while body != 0:
         bodies.append(body)
         body = int(model.body_parentid[body])
@@ -213,9 +219,12 @@ def _translation(offset: FloatArray) -> FloatArray:
     return result
 
 
-def _joint_chain(model: mujoco.MjModel, joints: list[int]) -> JointChain:
-    """Fold each body's pose in its parent and the joint anchors into the ``F_i`` of :class:`JointChain`."""
-    site = _tcp_site(model)
+def _joint_chain(model: mujoco.MjModel, joints: list[int], site: int | None = None) -> JointChain:
+    """Fold each body's pose in its parent and the joint anchors into the ``F_i`` of :class:`JointChain`,
+    ending at ``site`` (the TCP by default), which must sit on the chain's last body."""
+    site = _site(model) if site is None else site
+    if int(model.site_bodyid[site]) != int(model.site_bodyid[_site(model)]):
+        raise ConfigurationError(f"site {model.site(site).name!r} is not on the body of the {TCP_SITE!r} site")
     fixed, axes, pending = [], [], np.eye(4)
     for body in _chain_bodies(model):
         pending = pending @ _transform(model.body_pos[body], model.body_quat[body])

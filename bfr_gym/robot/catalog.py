@@ -8,10 +8,12 @@ your own file.
 from __future__ import annotations
 
 from collections.abc import Callable
+from functools import lru_cache
 from pathlib import Path
 from typing import Final
 
 from bfr_gym.errors import ConfigurationError
+from bfr_gym.robot.arm_model import ArmModel
 from bfr_gym.robot.dh import arm_mjcf
 from bfr_gym.robot.iiwa14 import IIWA14
 from bfr_gym.robot.lwr4 import DEFAULT_TOOL_LENGTH
@@ -44,3 +46,42 @@ def asset_path(name: str) -> Path:
     """Path of robot ``name``'s shipped MJCF file (generated with the default tool)."""
     robot_mjcf(name)  # checks the name
     return ASSETS / ("lwr4plus.xml" if name == "lwr4plus" else f"{name}.xml")
+
+
+#: What the envs' ``robot`` kwarg accepts: a name of :data:`ROBOT_NAMES`, the path of an MJCF file, or a model.
+RobotSpec = str | Path | ArmModel
+
+
+def load_robot(robot: RobotSpec = "lwr4plus", tool_length: float | None = None) -> ArmModel:
+    """The robot ``robot`` names: a shipped one with a straight tool (``tool_length`` [m], default
+    :data:`~bfr_gym.robot.lwr4.DEFAULT_TOOL_LENGTH`), or your own file or model, whose ``tcp`` site sets the
+    tool (so ``tool_length`` must be ``None`` there).
+
+    Raises:
+        ConfigurationError: for an unknown name, an unreadable or invalid file, a tool length given with a
+            file or model, or a robot that does not have 7 joints (what the envs' spaces are built for).
+    """
+    if isinstance(robot, ArmModel) or (isinstance(robot, Path) or str(robot).endswith(".xml")):
+        if tool_length is not None:
+            raise ConfigurationError(
+                f"tool_length applies to the shipped robots {ROBOT_NAMES}; the tcp site of your robot file sets "
+                f"its tool, got tool_length={tool_length!r}"
+            )
+        arm = robot if isinstance(robot, ArmModel) else ArmModel.from_file(robot)
+    elif isinstance(robot, str) and robot in GENERATORS:
+        arm = _shipped(robot, DEFAULT_TOOL_LENGTH if tool_length is None else float(tool_length))
+    else:
+        raise ConfigurationError(
+            f"unknown robot {robot!r}; accepted are {ROBOT_NAMES}, the path of an MJCF file (*.xml) or an ArmModel"
+        )
+    if arm.n_joints != 7:
+        raise ConfigurationError(
+            f"robot {arm.name!r} has {arm.n_joints} joints; bfr_gym's controller and spaces are built for 7"
+        )
+    return arm
+
+
+@lru_cache(maxsize=16)
+def _shipped(name: str, tool_length: float) -> ArmModel:
+    """Parsing the generated text costs ~10 ms; envs of one robot share the (immutable) result."""
+    return ArmModel.from_mjcf(robot_mjcf(name, tool_length))

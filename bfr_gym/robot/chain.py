@@ -6,28 +6,31 @@ this size, temporaries and views cost as much as the arithmetic.
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
 
 from bfr_gym.core.jit import jit
-from bfr_gym.robot.kinematics import Kinematics
-from bfr_gym.robot.lwr4 import FLANGE_OFFSET, LWR4_JOINTS
+from bfr_gym.robot.arm_model import JointChain
+
+if TYPE_CHECKING:
+    from bfr_gym.robot.kinematics import Kinematics
 
 FloatArray = NDArray[np.float64]
 
 #: Layout of a forward-kinematics result (:func:`chain_into`'s ``out``): TCP position (3), rotation row-major
 #: (9), joint positions (7 x 3), joint axes (7 x 3), world frame.
 FK_P, FK_R, FK_JP, FK_JA, FK_SIZE = 0, 3, 12, 33, 54
+#: Columns of a chain row (:func:`compiled_chain`): translation, rotation row-major, joint axis.
+ROW_T, ROW_R, ROW_AXIS, ROW_SIZE = 0, 3, 12, 15
 
 
 class CompiledRobot(NamedTuple):
     """The robot as the compiled kernels read it.
 
     Attributes:
-        chain: Rows 0-6 joint offsets in the previous body [m], 7-13 joint axes, 14 the frame's offset along
-            the last body's z [m] (flange offset + tool length for the TCP), shape (15, 3).
+        chain: :func:`compiled_chain` of the robot at its frame, shape (8, 15).
         velocity_limits: [rad/s], shape (7,).
         lower_limits, upper_limits: Position limits [rad], shape (7,).
     """
@@ -38,31 +41,64 @@ class CompiledRobot(NamedTuple):
     upper_limits: FloatArray
 
 
-def lwr4_chain(frame_offset: float) -> FloatArray:
-    """The LWR4+ chain (15, 3) (see :class:`CompiledRobot`) with the frame ``frame_offset`` [m] past a7."""
-    rows = [j.offset for j in LWR4_JOINTS] + [j.axis for j in LWR4_JOINTS] + [(0.0, 0.0, frame_offset)]
-    return np.array(rows, dtype=np.float64)
+def compiled_chain(chain: JointChain) -> FloatArray:
+    """The chain ``F_0 R_0(q_0) F_1 ... R_6(q_6) F_7`` as rows (8, 15): row ``i`` holds ``F_i``'s translation
+    [m] (3) and rotation, row-major (9), then joint ``i``'s unit axis in its frame (3; zero in the last row)."""
+    n = chain.axes.shape[0]
+    rows = np.zeros((n + 1, ROW_SIZE))
+    rows[:, ROW_T:ROW_R] = chain.fixed[:, :3, 3]
+    rows[:, ROW_R:ROW_AXIS] = chain.fixed[:, :3, :3].reshape(n + 1, 9)
+    rows[:n, ROW_AXIS:] = chain.axes
+    return rows
 
 
 def compiled_robot(kinematics: Kinematics) -> CompiledRobot:
-    """:class:`CompiledRobot` of ``kinematics``' robot at its frame (flange or TCP)."""
-    offset = FLANGE_OFFSET + (kinematics.tool_length if kinematics.frame == "tcp" else 0.0)
+    """:class:`CompiledRobot` of ``kinematics``' robot at its frame (TCP or flange)."""
     lower, upper = kinematics.position_limits()
-    return CompiledRobot(lwr4_chain(offset), kinematics.velocity_limits(), lower, upper)
+    return CompiledRobot(compiled_chain(kinematics.chain), kinematics.velocity_limits(), lower, upper)
 
 
 @jit
 def chain_into(q: FloatArray, chain: FloatArray, out: FloatArray) -> None:
-    """Walk the chain (15, 3) in scalars into the flat ``out`` (FK_SIZE,): no temporaries and no views, which
+    """Walk the chain (8, 15) in scalars into the flat ``out`` (FK_SIZE,): no temporaries and no views, which
     at this size cost as much as the arithmetic."""
     r00, r01, r02, r10, r11, r12, r20, r21, r22 = 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0
     px, py, pz = 0.0, 0.0, 0.0
-    for i in range(7):
+    for i in range(8):
         ox, oy, oz = chain[i, 0], chain[i, 1], chain[i, 2]
         px += r00 * ox + r01 * oy + r02 * oz
         py += r10 * ox + r11 * oy + r12 * oz
         pz += r20 * ox + r21 * oy + r22 * oz
-        x, y, z = chain[7 + i, 0], chain[7 + i, 1], chain[7 + i, 2]
+        f00, f01, f02, f10, f11, f12, f20, f21, f22 = (
+            chain[i, 3],
+            chain[i, 4],
+            chain[i, 5],
+            chain[i, 6],
+            chain[i, 7],
+            chain[i, 8],
+            chain[i, 9],
+            chain[i, 10],
+            chain[i, 11],
+        )
+        # R <- R F_i (exact for an identity F_i, as the LWR4+'s are)
+        r00, r01, r02 = (
+            r00 * f00 + r01 * f10 + r02 * f20,
+            r00 * f01 + r01 * f11 + r02 * f21,
+            r00 * f02 + r01 * f12 + r02 * f22,
+        )
+        r10, r11, r12 = (
+            r10 * f00 + r11 * f10 + r12 * f20,
+            r10 * f01 + r11 * f11 + r12 * f21,
+            r10 * f02 + r11 * f12 + r12 * f22,
+        )
+        r20, r21, r22 = (
+            r20 * f00 + r21 * f10 + r22 * f20,
+            r20 * f01 + r21 * f11 + r22 * f21,
+            r20 * f02 + r21 * f12 + r22 * f22,
+        )
+        if i == 7:
+            break
+        x, y, z = chain[i, 12], chain[i, 13], chain[i, 14]
         out[FK_JP + 3 * i], out[FK_JP + 3 * i + 1], out[FK_JP + 3 * i + 2] = px, py, pz
         out[FK_JA + 3 * i] = r00 * x + r01 * y + r02 * z
         out[FK_JA + 3 * i + 1] = r10 * x + r11 * y + r12 * z
@@ -87,13 +123,10 @@ def chain_into(q: FloatArray, chain: FloatArray, out: FloatArray) -> None:
             r20 * a01 + r21 * a11 + r22 * a21,
             r20 * a02 + r21 * a12 + r22 * a22,
         )
+    out[FK_P], out[FK_P + 1], out[FK_P + 2] = px, py, pz
     out[FK_R], out[FK_R + 1], out[FK_R + 2] = r00, r01, r02
     out[FK_R + 3], out[FK_R + 4], out[FK_R + 5] = r10, r11, r12
     out[FK_R + 6], out[FK_R + 7], out[FK_R + 8] = r20, r21, r22
-    tx, ty, tz = chain[14, 0], chain[14, 1], chain[14, 2]
-    out[FK_P] = px + r00 * tx + r01 * ty + r02 * tz
-    out[FK_P + 1] = py + r10 * tx + r11 * ty + r12 * tz
-    out[FK_P + 2] = pz + r20 * tx + r21 * ty + r22 * tz
 
 
 @jit

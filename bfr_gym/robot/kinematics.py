@@ -1,4 +1,4 @@
-"""Pinocchio kinematics of the LWR4+ at a named frame (the tool-centre point by default)."""
+"""Pinocchio kinematics of a robot (:class:`~bfr_gym.robot.arm_model.ArmModel`) at a named frame (TCP by default)."""
 
 from __future__ import annotations
 
@@ -7,9 +7,7 @@ import pinocchio as pin
 from numpy.typing import ArrayLike, NDArray
 
 from bfr_gym.errors import ConfigurationError
-from bfr_gym.robot import lwr4
-from bfr_gym.robot.arm_model import ArmModel
-from bfr_gym.robot.mjcf import lwr4_mjcf
+from bfr_gym.robot.arm_model import ArmModel, JointChain
 from bfr_gym.validation import finite_array
 
 #: Frames of the model that :class:`Kinematics` can be attached to.
@@ -30,15 +28,25 @@ class Kinematics:
     from that cache without recomputing.
 
     Args:
-        tool_length: Flange to TCP distance along the flange z axis [m].
-        frame: Name of the frame to track, one of :data:`FRAME_NAMES`.
+        arm: The robot; ``None`` for the LWR4+ with its default tool (:func:`bfr_gym.robot.catalog.load_robot`).
+        frame: Name of the frame to track, one of :data:`FRAME_NAMES` (a site of the robot's file).
     """
 
-    def __init__(self, tool_length: float = lwr4.DEFAULT_TOOL_LENGTH, frame: str = "tcp") -> None:
+    def __init__(self, arm: ArmModel | None = None, frame: str = "tcp") -> None:
         if frame not in FRAME_NAMES:
             raise ConfigurationError(f"unknown frame {frame!r}; accepted frames are {FRAME_NAMES}")
-        self.tool_length = float(tool_length)
-        self.model = build_pinocchio_model(lwr4_mjcf(tool_length))
+        if arm is None:
+            from bfr_gym.robot.catalog import load_robot  # the catalog builds on this module's siblings
+
+            arm = load_robot()
+        if not isinstance(arm, ArmModel):
+            raise ConfigurationError(
+                f"Kinematics takes an ArmModel (bfr_gym.robot.catalog.load_robot(name, tool_length)), got {arm!r}"
+            )
+        self.arm = arm
+        #: The chain from the world to :attr:`frame`, which the compiled kernels walk.
+        self.chain: JointChain = arm.chain if frame == "tcp" else arm.chain_to(frame)
+        self.model = arm.pinocchio_model()
         self.data = self.model.createData()
         self.frame = frame
         self._frame_id = self.model.getFrameId(frame)

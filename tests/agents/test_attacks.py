@@ -15,7 +15,7 @@ import bfr_gym
 from agents.attacks import ATTACKER_NAMES, Greedy, Judge, make_attacker, rotation_vector, run_attack
 
 SCRIPT = Path(__file__).resolve().parents[2] / "scripts" / "attack.py"
-LINE, RANDOM = bfr_gym.ENV_IDS
+LINE, RANDOM = bfr_gym.ENV_IDS[:2]
 
 
 def mujoco_rotation_vector(matrix):
@@ -185,7 +185,8 @@ def test_script_writes_the_reports(tmp_path, capsys, monkeypatch):
     ]
     assert module.main(args) == 0
     summary = json.loads((tmp_path / "summary.json").read_text())
-    assert summary["episodes"] == 4 and summary["violations"] == 0 and len(summary["results"]) == 4
+    runs = 2 * len(bfr_gym.ENV_IDS)  # two attackers on every id
+    assert summary["episodes"] == runs and summary["violations"] == 0 and len(summary["results"]) == runs
     assert "| RandomLine-v1 | kinematic | greedy |" in (tmp_path / "attack.md").read_text()
     with pytest.raises(SystemExit):
         module.main(["--seed", "10000000"])  # the held-out range is refused

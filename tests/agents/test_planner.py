@@ -7,7 +7,6 @@ import pytest
 from agents.baselines import JointLimitAvoidancePolicy
 from agents.evaluation import run_episode
 from agents.planner import (
-    WRIST_MIN_DISTANCE,
     PlannerConfig,
     ReplayPolicy,
     SearchPlanner,
@@ -38,7 +37,17 @@ def hard_plan(planner):
 
 def test_elbow_geometry():
     # |q4| = 120 deg: the triangle shoulder-elbow-wrist with sides 0.4 m and 0.39 m and 60 deg at the elbow.
-    assert np.sqrt(0.4**2 + 0.39**2 - 2 * 0.4 * 0.39 * np.cos(np.pi / 3)) == pytest.approx(WRIST_MIN_DISTANCE)
+    reach = gym.make(ENV_ID).unwrapped.reach
+    assert reach.exact
+    assert np.sqrt(0.4**2 + 0.39**2 - 2 * 0.4 * 0.39 * np.cos(np.pi / 3)) == pytest.approx(reach.elbow_reach[0])
+    assert reach.elbow_reach[1] == pytest.approx(0.79)
+
+
+def test_the_proof_is_not_claimed_for_an_offset_wrist():
+    env = gym.make(ENV_ID, robot="panda")
+    env.reset(seed=0)
+    verdict, why = wrist_reach_check(env)
+    assert verdict is None and "not checked" in why
 
 
 def test_planner_solves_a_task_the_baseline_fails(planner, hard_plan):
@@ -132,7 +141,7 @@ def test_distance_bounds_contain_every_sampled_pose(seed):
     base = env.unwrapped
     assert isinstance(base, BoundedRedundancyEnv)
     task, rng = base.task, np.random.default_rng(seed)
-    offset = 0.078 + base.kinematics.tool_length
+    offset = 0.078 + 0.12  # the default tool
     for t in np.linspace(0.0, task.timing.duration, 7):
         far, near = wrist_distance_bounds(base, float(t))
         s, p_d, quat_d, _ = task.timing.target(float(t))

@@ -15,6 +15,7 @@ from bfr_gym.core.rotations import quat_from_matrix, rotation_about
 from bfr_gym.errors import BfrGymError, ConfigurationError, InputError
 from bfr_gym.paths import LinePath, PathTiming
 from bfr_gym.robot import Kinematics
+from bfr_gym.robot.catalog import load_robot
 from tests.control.oracle import ReferenceController
 from tests.control.support import BOUND_TOLERANCE, SPEED_TOLERANCE, path_from, run_loop, smallest_singular_value
 
@@ -50,7 +51,7 @@ def make_controller(
 
 def independent_command(controller, q, t, qdot_n):
     """Eqs. (5)-(11) written out with numpy's pinv and pinocchio's log3 (world task frame, static bounds)."""
-    kin = Kinematics(controller.kinematics.tool_length)
+    kin = Kinematics(controller.kinematics.arm)
     kin.update(q)
     timing = controller.timing
     s = timing.progress(t)
@@ -251,7 +252,7 @@ TIGHT_Y_OFFSET = (0.0499, 0.0, 0.0499, 0.0499, 0.0499, 0.0499)
 
 
 def tight_y_controller(self_motion_limit: float, implementation: str) -> tuple[BoundedRedundancyController, np.ndarray]:
-    kin = Kinematics(case_study.TOOL_LENGTH)
+    kin = Kinematics(load_robot("lwr4plus", case_study.TOOL_LENGTH))
     q0 = case_study.start_configuration(kin)
     assert smallest_singular_value(kin, q0) > 0.15  # away from singularities
     controller = make_controller(

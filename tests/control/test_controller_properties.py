@@ -15,6 +15,7 @@ a violation is exact, with no proviso at all.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cache
 
 import numpy as np
 from hypothesis import HealthCheck, assume, given, settings
@@ -27,7 +28,8 @@ from bfr_gym.core.linalg import SINGULAR_VALUE_THRESHOLD
 from bfr_gym.core.rotations import quat_multiply
 from bfr_gym.curves import ArcPath, OrientationProfile, SplinePath
 from bfr_gym.paths import LinePath, Path, PathTiming, SmoothTiming
-from bfr_gym.robot import Kinematics
+from bfr_gym.robot import ROBOT_NAMES, Kinematics
+from bfr_gym.robot.catalog import load_robot
 from bfr_gym.robot.lwr4 import position_limits
 from tests.control.support import (
     BOUND_TOLERANCE,
@@ -131,7 +133,7 @@ def outside_the_proviso(controller: BoundedRedundancyController, inward_rates: f
 
     ``inward_rates``: fastest inward motion of each free axis' bounds [m/s, rad/s], scalar or (k,).
     """
-    kin = Kinematics()
+    kin = Kinematics(controller.kinematics.arm)
     free = controller.region.indices
     rates = np.broadcast_to(np.asarray(inward_rates, dtype=float), free.shape)
 
@@ -385,14 +387,15 @@ def test_predicted_violation_is_the_violation_that_the_step_causes(q0, direction
 
 
 @st.composite
-def curved_tasks(draw, q0):
+def curved_tasks(draw, q0, kin):
     """A line, an arc or a spline from the TCP pose of ``q0`` (turning the tool by up to 0.3 rad per axis for
     arcs and splines), travelled at constant speed or with a trapezoidal speed profile."""
-    kin = shared_kinematics()
     kin.update(q0)
     start, quat = kin.position(), kin.quaternion()
-    offsets = st.lists(st.floats(-0.12, 0.12), min_size=3, max_size=3).map(np.array).filter(
-        lambda v: np.linalg.norm(v) > 0.03
+    offsets = (
+        st.lists(st.floats(-0.12, 0.12), min_size=3, max_size=3)
+        .map(np.array)
+        .filter(lambda v: np.linalg.norm(v) > 0.03)
     )
     kind = draw(st.sampled_from(["line", "arc", "spline"]), label="kind")
     turn = np.array(draw(st.lists(st.floats(-0.3, 0.3), min_size=3, max_size=3), label="turn"))
@@ -418,13 +421,39 @@ def curved_tasks(draw, q0):
 @given(q0=configurations(), axes=free_axes, data=st.data(), null_space=null_spaces)
 def test_every_path_type_keeps_its_bounds(q0, axes, data, null_space):
     """Lines, arcs and splines with orientation profiles and either timing, constant or goal-shrinking bounds."""
-    timing = data.draw(curved_tasks(q0), label="timing")
+    check_path_task(shared_kinematics(), q0, axes, data, null_space)
+
+
+@cache
+def robot_kinematics(name: str) -> Kinematics:
+    return Kinematics(load_robot(name))
+
+
+@examples(30)
+@given(
+    robot=st.sampled_from(ROBOT_NAMES),
+    fractions=st.lists(st.floats(-0.85, 0.85), min_size=7, max_size=7).map(np.array),
+    axes=free_axes,
+    data=st.data(),
+    null_space=null_spaces,
+)
+def test_every_robot_keeps_its_bounds_on_every_path_type(robot, fractions, axes, data, null_space):
+    """The same on each shipped robot, from configurations within 85 % of its (possibly asymmetric) range."""
+    kin = robot_kinematics(robot)
+    lower, upper = kin.position_limits()
+    q0 = 0.5 * (lower + upper) + fractions * 0.5 * (upper - lower)
+    assume(smallest_singular_value(kin, q0) > START_SINGULAR_VALUE)
+    check_path_task(kin, q0, axes, data, null_space)
+
+
+def check_path_task(kin: Kinematics, q0: np.ndarray, axes, data, null_space: NullSpace) -> None:
+    timing = data.draw(curved_tasks(q0, kin), label="timing")
     k = len(axes)
     caps = st.lists(st.floats(0.04, 0.2), min_size=k, max_size=k)
     lower, upper = -np.array(data.draw(caps, label="lower")), np.array(data.draw(caps, label="upper"))
     shrink = data.draw(st.booleans(), label="shrink")
     schedule = GoalShrinkingBounds(timing.path, lower, upper) if shrink else ConstantBounds(lower, upper)
-    controller = BoundedRedundancyController(shared_kinematics(), timing, FreeRegion(axes, schedule))
+    controller = BoundedRedundancyController(kin, timing, FreeRegion(axes, schedule))
     steps = min(round(timing.duration / controller.dt) + 50, 400)
     fastest = np.abs(timing.sample(np.arange(steps) * controller.dt)[3][:, :3]).max()  # the bounds close as fast
     stop = outside_the_proviso(controller, 2.0 * np.sqrt(3) * fastest if shrink else 0.0)

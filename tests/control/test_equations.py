@@ -307,6 +307,19 @@ def test_eq13_pushes_back_towards_the_band_with_the_paper_magnitude():
 
 
 def test_eq13_mixed_joints_and_asymmetric_limits():
+    # The band q_mid +- a (q_max - q_min) / 2: [-0.85, 1.85], [0.55, 1.45], [-1.925, -0.575].
     lower, upper = np.array([-1.0, 0.5, -2.0]), np.array([2.0, 1.5, -0.5])
-    q = np.array([1.9, 0.2, -1.5])  # above a*q_max; below a*q_min = 0.45; inside [-1.8, -0.45]
-    np.testing.assert_allclose(eq.joint_limit_avoidance(q, lower, upper, 0.9, 3.0), [3 * (1.8 - 1.9), 3 * 0.25, 0])
+    q = np.array([1.9, 0.2, -1.5])  # above the band; below it; inside it
+    np.testing.assert_allclose(eq.joint_limit_avoidance(q, lower, upper, 0.9, 3.0), [3 * (1.85 - 1.9), 3 * 0.35, 0])
+
+
+def test_eq13_is_the_papers_formula_for_symmetric_limits_and_stays_inside_asymmetric_ones():
+    upper = np.radians([170.0, 120.0, 170.0])
+    q = np.radians([160.0, -115.0, 10.0])
+    np.testing.assert_array_equal(
+        eq.joint_limit_avoidance(q, -upper, upper, 0.9, 10.0),
+        10.0 * np.where(q > 0.9 * upper, 0.9 * upper - q, np.where(q < -0.9 * upper, -0.9 * upper - q, 0.0)),
+    )
+    # The Panda's elbow, -176 .. -4 deg: a q_max would be -3.6 deg, beyond the limit; the band ends inside it.
+    lower, upper = np.radians([-176.0]), np.radians([-4.0])
+    assert eq.joint_limit_avoidance(np.radians([-6.0]), lower, upper, 0.9, 10.0)[0] < 0.0

@@ -1,4 +1,4 @@
-"""Both registered environments: API conformance, determinism, vectorisation, the safety guarantee."""
+"""Every registered environment: API conformance, determinism, vectorisation, the safety guarantee."""
 
 import warnings
 
@@ -14,6 +14,7 @@ from stable_baselines3.common.vec_env import SubprocVecEnv
 
 import bfr_gym
 from bfr_gym.envs.base import BOUND_TOLERANCE
+from bfr_gym.robot import ROBOT_NAMES
 
 INFO_KEYS = {
     "deviation": (6,),
@@ -27,26 +28,27 @@ INFO_KEYS = {
 }
 
 
-def test_env_ids_are_registered():
-    assert bfr_gym.ENV_IDS == ("bfr_gym/LineTracking-v1", "bfr_gym/RandomLine-v1")
-    for env_id in bfr_gym.ENV_IDS:
-        assert env_id in gym.registry
+def test_env_ids_are_read_from_the_registry():
+    assert bfr_gym.ENV_IDS == ("bfr_gym/LineTracking-v1", "bfr_gym/RandomLine-v1", "bfr_gym/RandomPath-v0")
+    assert set(bfr_gym.ENV_IDS) == {env_id for env_id in gym.registry if env_id.startswith("bfr_gym/")}
 
 
+@pytest.mark.parametrize("robot", ROBOT_NAMES)
 @pytest.mark.parametrize("env_id", bfr_gym.ENV_IDS)
-def test_gymnasium_checker_passes_without_warnings(env_id):
+def test_gymnasium_checker_passes_without_warnings(env_id, robot):
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        env = gym.make(env_id, render_mode="rgb_array", render_size=(96, 128))
+        env = gym.make(env_id, robot=robot, render_mode="rgb_array", render_size=(96, 128))
         gym_check_env(env.unwrapped)
         env.close()
 
 
+@pytest.mark.parametrize("robot", ROBOT_NAMES)
 @pytest.mark.parametrize("env_id", bfr_gym.ENV_IDS)
-def test_sb3_checker_passes_without_warnings(env_id):
+def test_sb3_checker_passes_without_warnings(env_id, robot):
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        env = gym.make(env_id)
+        env = gym.make(env_id, robot=robot)
         sb3_check_env(env.unwrapped, warn=True)
         env.close()
 

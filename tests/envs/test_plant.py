@@ -17,7 +17,9 @@ def test_dynamic_plant_never_exceeds_joint_speed_or_position_limits_under_bang_b
     robot = env.unwrapped
     rng = np.random.default_rng(0)
     fastest = 0.0
-    for seed in (0, 1):
+    for seed in range(4):  # RandomPath's first two tasks are gentler
+        if seed >= 2 and fastest > 0.99:
+            break
         env.reset(seed=seed)
         sign = rng.choice([-1.0, 1.0], 7)
         for _ in range(150):

@@ -8,6 +8,7 @@ from bfr_gym.core.linalg import SINGULAR_VALUE_THRESHOLD
 from bfr_gym.core.rotations import quat_from_matrix
 from bfr_gym.errors import ConfigurationError
 from bfr_gym.robot import Kinematics
+from bfr_gym.robot.catalog import load_robot
 from bfr_gym.robot.ik import follow_poses, rotation_error, solve_ik, solve_ik_from_any
 from bfr_gym.robot.lwr4 import position_limits
 
@@ -25,7 +26,7 @@ def pose_error(kin: Kinematics, q: np.ndarray, position: np.ndarray, rotation: n
 def test_random_reachable_poses_are_solved_within_the_limits(fast_path, tool_length):
     """Poses of random configurations away from singularities (near them, the damped steps converge too slowly
     for 200 iterations: see the report of this test suite)."""
-    kin = Kinematics(tool_length)
+    kin = Kinematics(load_robot("lwr4plus", tool_length))
     rng = np.random.default_rng(int(tool_length * 100) + fast_path)
     solved = 0
     while solved < 30:

@@ -7,6 +7,7 @@ import pytest
 
 from bfr_gym.errors import BfrGymError, ConfigurationError, InputError
 from bfr_gym.robot import Kinematics, lwr4_mjcf
+from bfr_gym.robot.catalog import load_robot
 from bfr_gym.robot.lwr4 import DH_ALPHA, DH_D, position_limits, velocity_limits
 
 TOOL_LENGTHS = (0.0, 0.12, 0.31)
@@ -19,7 +20,7 @@ def random_configurations(count: int, seed: int) -> np.ndarray:
 
 @pytest.mark.parametrize("tool_length", TOOL_LENGTHS)
 def test_pinocchio_matches_mujoco_site_and_jacobian(tool_length):
-    kin = Kinematics(tool_length)
+    kin = Kinematics(load_robot("lwr4plus", tool_length))
     model = mujoco.MjModel.from_xml_string(lwr4_mjcf(tool_length))
     data = mujoco.MjData(model)
     site = model.site("tcp").id

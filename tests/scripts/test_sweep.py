@@ -135,7 +135,11 @@ def test_help_explains_every_option(capsys):
 )
 def test_bad_input_is_refused_before_ray_starts(tmp_path, capsys, args, message):
     out = tmp_path / "sweep"
-    assert load_module().main(["--out", str(out), *args]) == 2
+    try:
+        status = load_module().main(["--out", str(out), *args])
+    except SystemExit as exc:  # argparse's own exit, for the env options (agents.cli)
+        status = exc.code
+    assert status == 2
     assert message in capsys.readouterr().err
     assert not out.exists()
 

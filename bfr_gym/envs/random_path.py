@@ -1,0 +1,148 @@
+"""``bfr_gym/RandomPath-v0``: a new line, arc or spline every episode, with a changing tool orientation."""
+
+from __future__ import annotations
+
+from typing import Final
+
+import numpy as np
+from numpy.typing import NDArray
+
+from bfr_gym.control.region import AXIS_NAMES
+from bfr_gym.core.rotations import axis_angle_matrix, matrix_from_quat, quat_from_matrix, rotation_about
+from bfr_gym.curves import ArcPath, OrientationProfile, SplinePath
+from bfr_gym.envs.random_line import (
+    FREE_PROBABILITY,
+    HEIGHT_RANGE,
+    MAX_TILT,
+    MIN_AXIS_CLEARANCE,
+    MIN_LENGTH,
+    POSITION_CAP_RANGE,
+    RADIUS_RANGE,
+    ROTATION_CAP_RANGE,
+    SPEED_RANGE,
+    SWEEP_RANGE,
+    RandomLineEnv,
+)
+from bfr_gym.envs.task import Task, make_region
+from bfr_gym.errors import ConfigurationError
+from bfr_gym.paths import Path, SmoothTiming
+from bfr_gym.robot.ik import solve_ik_from_any
+
+FloatArray = NDArray[np.float64]
+
+#: Path kinds, drawn with equal probability.
+PATH_KINDS: Final = ("line", "arc", "spline")
+#: Interior via-points of a spline (at even azimuths between its ends).
+SPLINE_VIA_POINTS: Final = 2
+#: Largest change of the tool orientation from the path's start to its end [rad].
+MAX_TURN: Final = np.radians(40.0)
+MAX_LENGTH: Final = 1.2  # [m]: at the slowest speed the longest path lasts 16 s
+ACCELERATION_RANGE: Final = (0.2, 0.6)  # [m/s^2]
+#: Points along the path whose wrist centre must be within reach (a necessary test before any IK).
+REACH_SAMPLES: Final = 17
+
+
+class ToolFrame:
+    """The task frame that turns with the tool: the path's orientation at ``s`` (a class, so that it pickles)."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+
+    def __call__(self, s: float) -> FloatArray:
+        return matrix_from_quat(self.path.quaternion(s))
+
+    def sample(self, s: FloatArray) -> FloatArray:
+        """The frames at each of ``s`` (n,), (n, 3, 3), in one call."""
+        return matrix_from_quat(self.path.sample(s)[1])
+
+
+class RandomPathEnv(RandomLineEnv):
+    """Follow a random line, circular arc or spline while the tool turns, with a random free region.
+
+    ## Description
+    As :class:`bfr_gym.envs.random_line.RandomLineEnv`, with more kinds of path. Each ``reset`` draws, from
+    the env's ``np_random``:
+
+    * The kind: line, arc or spline, equally likely.
+    * P1 and P2 as RandomLine's (radius 0.3-0.7 m, height 0.2-0.7 m, 40-150 deg apart about the base); an
+      arc passes through a third point, and a spline through two more, at even azimuths between them with
+      radius and height drawn the same way.
+    * Tool orientation: at P1 as RandomLine's (down, tilted up to 45 deg, spun about its axis); at P2 that
+      turned by up to 40 deg about a uniform axis, smoothly interpolated between (zero angular velocity at
+      the ends).
+    * Timing: cruise speed 0.08-0.16 m/s, trapezoidal with acceleration 0.2-0.6 m/s^2, so the path starts
+      and ends at rest.
+    * Free axes and bounds as RandomLine's, in the tool frame, which turns with the tool.
+    * Rejected: paths shorter than 0.3 m or longer than 1.2 m, passing closer than 0.2 m to the base axis
+      or below 0.1 m, or with a wrist centre out of the arm's reach at any of 17 points along the path; then
+      the start configuration as RandomLine's, and the goal pose must be reachable.
+
+    ## Action Space, Observation Space, Rewards
+    As ``RandomLine-v1``.
+
+    ## Episode End
+    As ``RandomLine-v1``; ``max_episode_steps`` is 450 at 25 Hz (the longest path lasts about 16 s).
+
+    ## Arguments
+    As ``RandomLine-v1``, including ``robot``.
+
+    ## Version History
+    * v0: initial release.
+    """
+
+    def _draw(self, rng: np.random.Generator) -> Task | None:
+        kind = PATH_KINDS[int(rng.integers(len(PATH_KINDS)))]
+        azimuth, tilt_direction, spin = rng.uniform(-np.pi, np.pi, size=3)
+        tilt_axis = np.array([np.cos(tilt_direction), np.sin(tilt_direction), 0.0])
+        first = axis_angle_matrix(tilt_axis, rng.uniform(0.0, MAX_TILT)) @ rotation_about("y", np.pi)
+        first = first @ rotation_about("z", spin)
+        turn_axis = rng.normal(size=3)
+        last = axis_angle_matrix(turn_axis / np.linalg.norm(turn_axis), rng.uniform(0.0, MAX_TURN)) @ first
+        orientation = OrientationProfile([quat_from_matrix(first), quat_from_matrix(last)])
+
+        sweep = rng.uniform(*SWEEP_RANGE) * rng.choice([-1.0, 1.0])
+        interior = {"line": 0, "arc": 1, "spline": SPLINE_VIA_POINTS}[kind]
+        fractions = np.linspace(0.0, 1.0, interior + 2)
+        points = np.array(
+            [
+                [r * np.cos(azimuth + f * sweep), r * np.sin(azimuth + f * sweep), z]
+                for f, r, z in zip(
+                    fractions,
+                    rng.uniform(*RADIUS_RANGE, size=fractions.size),
+                    rng.uniform(*HEIGHT_RANGE, size=fractions.size),
+                    strict=True,
+                )
+            ]
+        )
+        try:
+            path: Path = (
+                ArcPath(points[0], points[1], points[2], orientation)
+                if kind == "arc"
+                else SplinePath(points, orientation)
+            )
+        except ConfigurationError:  # degenerate draws (points on one line, too close)
+            return None
+        if not MIN_LENGTH <= path.length <= MAX_LENGTH:
+            return None
+        s = np.linspace(0.0, 1.0, REACH_SAMPLES)
+        positions, quats, _ = path.sample(s)
+        if np.linalg.norm(positions[:, :2], axis=1).min() < MIN_AXIS_CLEARANCE or positions[:, 2].min() < 0.1:
+            return None
+        if not all(self.reach.wrist_reachable(p, matrix_from_quat(q)) for p, q in zip(positions, quats, strict=True)):
+            return None
+        timing = SmoothTiming(path, rng.uniform(*SPEED_RANGE), rng.uniform(*ACCELERATION_RANGE))
+
+        free = rng.uniform(size=6) < np.array(FREE_PROBABILITY)
+        axes = tuple(name for name, is_free in zip(AXIS_NAMES, free, strict=True) if is_free)
+        caps = np.array(
+            [rng.uniform(*(POSITION_CAP_RANGE if a in ("x", "y", "z") else ROTATION_CAP_RANGE)) for a in axes]
+        )
+        starts = self._start_configurations(rng, points[0], first)
+        if not starts:
+            return None
+        q0 = starts[int(rng.integers(len(starts)))]
+        try:
+            solve_ik_from_any(self.kinematics, points[-1], last, [q0, *starts])
+        except ConfigurationError:
+            return None
+        return Task(timing, make_region(axes, caps, timing, shrink_to_goal=True, frame=ToolFrame(path)), q0)
