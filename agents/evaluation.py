@@ -233,7 +233,9 @@ class Evaluator:
         if setup.model_path is not None:
             from stable_baselines3 import PPO  # torch only where a learned policy runs
 
-            self.policies["ppo"] = PPO.load(setup.model_path, device="cpu")
+            from agents.residual import learned_policy
+
+            self.policies["ppo"] = learned_policy(self.env, PPO.load(setup.model_path, device="cpu"))
 
         self._setup = setup
         self._planner: SearchPlanner | None = None  # made for the first search job

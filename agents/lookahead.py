@@ -58,6 +58,23 @@ class LookaheadConfig:
     eq13_gain: float = 10.0
 
 
+@dataclass(frozen=True)
+class Anticipation:
+    """One :meth:`LookaheadPolicy.analyse`: its action and the predictions behind it.
+
+    Attributes:
+        action: The policy's action (7,) in [-1, 1].
+        margins: (k, 7) predicted joint margins at the k distinct horizons (the mean of the two probes).
+        slope: ``dm/dσ``, the soft-minimum margin's derivative along ``direction`` [1/rad].
+        direction: The unit null vector of the Jacobian (7,).
+    """
+
+    action: Observation
+    margins: FloatArray
+    slope: float
+    direction: FloatArray
+
+
 class LookaheadPolicy:
     """Eq. 13 plus anticipation (module docstring), with stable-baselines3's ``predict`` signature.
 
@@ -81,6 +98,10 @@ class LookaheadPolicy:
     def predict(
         self, observation: Observation, state: Any = None, episode_start: Any = None, deterministic: bool = True
     ) -> tuple[Observation, Any]:
+        return self.analyse(observation).action, state
+
+    def analyse(self, observation: Observation) -> Anticipation:
+        """The action for ``observation`` and what it was computed from (for learned residuals on top)."""
         obs = np.asarray(observation, dtype=np.float64)
         if obs.ndim != 1:
             raise ValueError(f"LookaheadPolicy acts on one observation of its env, got shape {obs.shape}")
@@ -90,11 +111,12 @@ class LookaheadPolicy:
         q = obs[SLICES["joint_position"]] * self.upper
         now = float(obs[SLICES["progress"]][0]) * self.env.task.timing.duration
         direction, probe = self.null_vector(q), self.config.probe
-        ahead = self.predicted_margin(q + probe * direction, now)
-        slope = (ahead - self.predicted_margin(q - probe * direction, now)) / (2.0 * probe)
+        plus = self.joint_margins(self.predicted_configurations(q + probe * direction, now))
+        minus = self.joint_margins(self.predicted_configurations(q - probe * direction, now))
+        slope = (self.soft_minimum(plus) - self.soft_minimum(minus)) / (2.0 * probe)
         qdot = self.config.gain * slope * direction
         result: Observation = np.clip(action + qdot / self.env.null_space_speed, -1.0, 1.0).astype(np.float32)
-        return result, state
+        return Anticipation(action=result, margins=0.5 * (plus + minus), slope=slope, direction=direction)
 
     def null_vector(self, q: FloatArray) -> FloatArray:
         """Unit vector (7,) spanning the null space of the TCP Jacobian at ``q`` (its last right-singular
@@ -106,18 +128,30 @@ class LookaheadPolicy:
     def predicted_margin(self, q: FloatArray, now: float) -> float:
         """Soft minimum of the joint margins (1 at mid-range, 0 at a limit, negative beyond) of the
         configurations the path from time ``now`` [s] on takes the arm to from ``q`` without self-motion."""
-        assert self.env.task is not None, "reset the env first"  # predict() checks it
+        return self.soft_minimum(self.joint_margins(self.predicted_configurations(q, now)))
+
+    def predicted_configurations(self, q: FloatArray, now: float) -> FloatArray:
+        """(k, 7) configurations at the distinct times ``min(now + horizon, end)``, in time order [rad]."""
+        assert self.env.task is not None, "reset the env first"  # analyse() checks it
         timing = self.env.task.timing
         times = sorted({min(now + h, timing.duration) for h in self.config.horizons})
         targets = [timing.target(t) for t in times]
-        configurations = follow_poses(
+        configurations: FloatArray = follow_poses(
             self.env.kinematics,
             np.array([p for _, p, _, _ in targets]),
             np.array([quat for _, _, quat, _ in targets]),
             q,
             self.config.iterations,
         )
+        return configurations
+
+    def joint_margins(self, configurations: FloatArray) -> FloatArray:
+        """Per joint margin of each configuration: 1 at mid-range, 0 at a limit, negative beyond."""
         half_range = 0.5 * (self.upper - self.lower)
-        margins = np.minimum(configurations - self.lower, self.upper - configurations) / half_range
+        margins: FloatArray = np.minimum(configurations - self.lower, self.upper - configurations) / half_range
+        return margins
+
+    def soft_minimum(self, margins: FloatArray) -> float:
+        """Soft minimum (the configured temperature) over all entries of ``margins``."""
         temperature = self.config.temperature
         return float(-temperature * np.log(np.sum(np.exp(-margins / temperature))))

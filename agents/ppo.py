@@ -33,7 +33,7 @@ import inspect
 import itertools
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Final, SupportsFloat
+from typing import Any, Final
 
 import gymnasium as gym
 import numpy as np
@@ -45,6 +45,7 @@ from stable_baselines3.common.policies import ActorCriticPolicy
 from stable_baselines3.common.type_aliases import PyTorchObs
 from stable_baselines3.common.vec_env import VecEnv
 
+from agents.wrappers import CostPenalty, RetryReset
 from bfr_gym.envs.observation import SLICES
 from bfr_gym.errors import ConfigurationError
 from bfr_gym.robot.lwr4 import position_limits, velocity_limits
@@ -94,7 +95,20 @@ class PPOConfig:
     policy: str = "residual"
     """'mlp': the network's output is the action mean; 'residual': it is added to the eq. (13) joint-limit
     avoidance computed from the observation (the output layer starts near 0, so training starts from that
-    prior)."""
+    prior); 'lookahead': the env is wrapped in agents.residual.LookaheadResidualEnv, the action is a residual
+    on agents.lookahead.LookaheadPolicy and the observation adds its predictions."""
+    use_sde: bool = False
+    """Generalised state-dependent exploration (SB3's gSDE): noise that stays the same for sde_sample_freq
+    steps, so a small exploration drifts the arm consistently instead of averaging out step by step."""
+    sde_sample_freq: int = -1
+    """gSDE only: resample the noise every this many steps (-1: once per rollout)."""
+    residual_scale: float = 0.5
+    """'lookahead' only: the residual's size at action 1, as a fraction of the joint velocity limits."""
+    residual_cost: float = 0.0
+    """'lookahead', training only: per-step penalty times mean(residual^2)."""
+    hard_fraction: float = 0.0
+    """'lookahead', training only: probability that a training episode replays one of the training tasks the
+    lookahead fails (train.py --hard-seeds, from agents.screening)."""
     prior_critical_fraction: float = 0.85
     """'residual' only: ``a`` of the eq. (13) prior, the fraction of each joint's range beyond which it pushes
     the joint back (the paper's and the baseline's: 0.9; 0.85 gave the best validation results, as a
@@ -120,6 +134,11 @@ class PPOConfig:
         for name in ("n_steps", "batch_size", "n_epochs"):
             if int(getattr(self, name)) < 1:
                 raise ConfigurationError(f"{name} must be >= 1, got {getattr(self, name)!r}")
+        if not 0.0 <= self.hard_fraction <= 1.0 or self.residual_scale <= 0.0 or self.residual_cost < 0.0:
+            raise ConfigurationError(
+                f"need 0 <= hard_fraction <= 1, residual_scale > 0, residual_cost >= 0; got {self.hard_fraction}, "
+                f"{self.residual_scale}, {self.residual_cost}"
+            )
         if not 0.0 < self.prior_critical_fraction < 1.0:
             raise ConfigurationError(f"prior_critical_fraction must be in (0, 1), got {self.prior_critical_fraction!r}")
         if not 0.0 < self.gamma <= 1.0 or not 0.0 <= self.gae_lambda <= 1.0:
@@ -220,10 +239,14 @@ class ResidualPolicy(ActorCriticPolicy):
 
 
 #: Fields that only shape the training envs' reward: these may change when a run is resumed.
-TRAINING_REWARD_FIELDS: Final = ("margin_reward", "failure_reward", "cost_penalty")
+TRAINING_REWARD_FIELDS: Final = ("margin_reward", "failure_reward", "cost_penalty", "residual_cost", "hard_fraction")
 
 #: ``PPOConfig.policy`` -> policy class.
-POLICY_CLASSES: dict[str, type[ActorCriticPolicy]] = {"mlp": ActorCriticPolicy, "residual": ResidualPolicy}
+POLICY_CLASSES: dict[str, type[ActorCriticPolicy]] = {
+    "mlp": ActorCriticPolicy,
+    "residual": ResidualPolicy,
+    "lookahead": ActorCriticPolicy,
+}
 
 
 def field_docs() -> dict[str, str]:
@@ -272,6 +295,8 @@ def make_model(env: VecEnv, config: PPOConfig, seed: int, device: str = "auto", 
         vf_coef=config.vf_coef,
         max_grad_norm=config.max_grad_norm,
         target_kl=config.target_kl,
+        use_sde=config.use_sde,
+        sde_sample_freq=config.sde_sample_freq,
         policy_kwargs=policy_kwargs,
         seed=seed,
         device=device,
@@ -292,8 +317,14 @@ def config_of(model: PPO) -> PPOConfig | None:
 def check_spaces(model: PPO, env: gym.Env[Any, Any] | VecEnv, source: str, env_id: str) -> None:
     """Raise :class:`PolicyMismatchError` unless ``model``'s spaces equal ``env``'s."""
     problems = []
-    if model.observation_space != env.observation_space:
-        problems.append(f"observations {model.observation_space} (the env gives {env.observation_space})")
+    config = config_of(model)
+    expected = env.observation_space
+    if config is not None and config.policy == "lookahead" and not isinstance(env, VecEnv):
+        from agents.residual import augmented_space
+
+        expected = augmented_space(env)  # the model sees the env's observation plus the lookahead's
+    if model.observation_space != expected:
+        problems.append(f"observations {model.observation_space} (the env gives {expected})")
     if model.action_space != env.action_space:
         problems.append(f"actions {model.action_space} (the env takes {env.action_space})")
     if problems:
@@ -319,54 +350,19 @@ def load_policy(path: Path, env: gym.Env[Any, Any] | VecEnv, env_id: str, device
     return model
 
 
-class CostPenalty(gym.Wrapper[Any, Any, Any, Any]):
-    """Training only: ``reward - penalty`` on every step with ``info["cost"] > 0``."""
-
-    def __init__(self, env: gym.Env[Any, Any], penalty: float) -> None:
-        super().__init__(env)
-        self.penalty = penalty
-
-    def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
-        obs, reward, terminated, truncated, info = self.env.step(action)
-        if info.get("cost", 0.0) > 0.0:
-            reward = float(reward) - self.penalty
-        return obs, reward, terminated, truncated, info
-
-
-class RetryReset(gym.Wrapper[Any, Any, Any, Any]):
-    """Draw again when an unseeded ``reset`` finds no feasible task (RandomLine-v1 gives up after a fixed
-    number of draws and raises ``ConfigurationError``; its RNG has moved on, so the next try draws anew).
-
-    A seeded reset is not retried: the same seed would fail the same way.
-    """
-
-    def __init__(self, env: gym.Env[Any, Any], attempts: int = 10) -> None:
-        super().__init__(env)
-        self.attempts = attempts
-        #: Resets that needed another try.
-        self.retries = 0
-
-    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Any, dict[str, Any]]:
-        for attempt in range(self.attempts):
-            try:
-                return self.env.reset(seed=seed, options=options)
-            except ConfigurationError:
-                if seed is not None or attempt == self.attempts - 1:
-                    raise
-                self.retries += 1
-        raise AssertionError("unreachable")
-
-
 def make_training_env(
     env_id: str,
     env_kwargs: dict[str, Any],
     margin_reward: float | None = None,
     cost_penalty: float = 0.0,
     failure_reward: float | None = None,
+    config: PPOConfig | None = None,
+    hard_seeds: list[int] | None = None,
 ) -> gym.Env[Any, Any]:
     """One training env (``gymnasium.make`` + :class:`RetryReset` + :class:`CostPenalty` + SB3's
     ``Monitor``), for ``DummyVecEnv`` or ``SubprocVecEnv``; ``margin_reward`` and ``failure_reward``
-    override ``RewardWeights.margin`` and ``RewardWeights.failure``.
+    override ``RewardWeights.margin`` and ``RewardWeights.failure``; a ``config`` with policy 'lookahead'
+    wraps it in :class:`agents.residual.LookaheadResidualEnv` (replaying ``hard_seeds``).
 
     In a worker process it registers the envs itself (``import bfr_gym``) and ignores SIGINT: on Ctrl-C the
     main process saves its work and closes the workers.
@@ -388,6 +384,12 @@ def make_training_env(
         weights = kwargs.get("reward_weights") or RewardWeights()
         kwargs["reward_weights"] = dataclasses.replace(weights, **overrides)
     env: gym.Env[Any, Any] = RetryReset(gym.make(env_id, **kwargs))
+    if config is not None and config.policy == "lookahead":
+        from agents.residual import LookaheadResidualEnv
+
+        env = LookaheadResidualEnv(
+            env, config.residual_scale, config.residual_cost, hard_seeds, config.hard_fraction if hard_seeds else 0.0
+        )
     if cost_penalty:
         env = CostPenalty(env, cost_penalty)
     return Monitor(env)

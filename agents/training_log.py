@@ -265,6 +265,8 @@ class TrainingCallback(BaseCallback):
         self.last_eval_step = self.last_checkpoint_step = 0
         self.rollout_start = (0, time.perf_counter())
         self.last_eval_success_rate: float | None = None
+        #: Every evaluation of this run: (step, success rate, mean joint margin), for learning curves.
+        self.history: list[tuple[int, float, float]] = []
 
     def _on_training_start(self) -> None:
         self.current = [_EpisodeStats() for _ in range(self.training_env.num_envs)]
@@ -332,11 +334,12 @@ class TrainingCallback(BaseCallback):
         margin = float(np.mean([e.joint_margin for e in episodes]))
         self.recorder.log_evaluation(step, episodes, self.eval_env.unwrapped.kinematics)  # type: ignore[attr-defined]
         self.report(
-            f"[eval @ {step:,} steps] success rate {rate:.2f} on {len(episodes)} validation tasks, mean joint margin "
+            f"[eval @ {step:,} steps] success rate {rate:.3f} on {len(episodes)} validation tasks, mean joint margin "
             f"{margin:.3f}, violations {sum(e.violations for e in episodes)} ({time.perf_counter() - start:.1f} s)"
         )
         self.last_eval_step = step
         self.last_eval_success_rate = rate
+        self.history.append((step, rate, margin))
         self.consider_best(step, rate, margin)
         return rate
 

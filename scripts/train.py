@@ -61,6 +61,8 @@ from agents.training_log import TrainingCallback, TrainingRecorder
 from bfr_gym.errors import BfrGymError
 
 APP_ID: Final = "bfr_gym_train"
+#: Training tasks the lookahead policy fails (agents.screening), replayed by the 'lookahead' residual policy.
+HARD_SEEDS: Final = Path(__file__).resolve().parents[1] / "agents" / "policies" / "lookahead_failures.json"
 #: Exit status after Ctrl-C (128 + SIGINT), as shells report it.
 INTERRUPTED_STATUS: Final = 130
 #: How long to wait for a worker's step result that may be in flight when closing after Ctrl-C [s].
@@ -173,6 +175,14 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         help="write checkpoints/ppo_<steps>.zip after every N steps; 0: none (default: %(default)s)",
     )
     parser.add_argument(
+        "--hard-seeds",
+        type=Path,
+        default=None,
+        metavar="FILE.json",
+        help="policy 'lookahead' with hard_fraction > 0: the training tasks to replay, as written by "
+        f"python -m agents.screening (default: {HARD_SEEDS.relative_to(HARD_SEEDS.parents[2])})",
+    )
+    parser.add_argument(
         "--device",
         default="auto",
         help="torch device: 'auto' (a GPU when present, else the CPU), 'cpu', 'cuda' (default: %(default)s)",
@@ -198,13 +208,17 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     return args
 
 
-def make_vec_env(env_id: str, env_kwargs: dict[str, Any], n_envs: int, config: PPOConfig | None) -> VecEnv:
-    """``n_envs`` training envs with ``config``'s training-only reward terms; seeded later by PPO (``seed + i``)."""
+def make_vec_env(
+    env_id: str, env_kwargs: dict[str, Any], n_envs: int, config: PPOConfig | None, hard_seeds: list[int] | None = None
+) -> VecEnv:
+    """``n_envs`` training envs with ``config``'s training-only reward terms and, for policy 'lookahead', its
+    residual wrapper (replaying ``hard_seeds``); seeded later by PPO (``seed + i``)."""
     margin = None if config is None else config.margin_reward
     penalty = 0.0 if config is None else config.cost_penalty
     failure = None if config is None else config.failure_reward
     factories: list[Callable[[], gym.Env[Any, Any]]] = [
-        partial(make_training_env, env_id, env_kwargs, margin, penalty, failure) for _ in range(n_envs)
+        partial(make_training_env, env_id, env_kwargs, margin, penalty, failure, config, hard_seeds)
+        for _ in range(n_envs)
     ]
     return SubprocVecEnv(factories) if n_envs > 1 else DummyVecEnv(factories)
 
@@ -289,7 +303,20 @@ def main(argv: list[str] | None = None) -> int:
     torch.set_num_threads(min(torch.get_num_threads(), max(1, (os.cpu_count() or 1) - args.n_envs)))
     start = time.perf_counter()
 
-    venv = make_vec_env(args.env, args.env_kwargs, args.n_envs, config)
+    hard_seeds: list[int] | None = None
+    if config is not None and config.policy == "lookahead":
+        from agents.residual import LookaheadResidualEnv
+        from agents.screening import load_seed_pool
+
+        if config.hard_fraction > 0.0:
+            try:
+                hard_seeds = load_seed_pool(args.hard_seeds or HARD_SEEDS)
+            except (OSError, ValueError, KeyError, BfrGymError) as exc:
+                print(f"train.py: error: --hard-seeds: {exc}", file=sys.stderr)
+                eval_env.close()
+                return 2
+        eval_env = LookaheadResidualEnv(eval_env, config.residual_scale)  # validation without training terms
+    venv = make_vec_env(args.env, args.env_kwargs, args.n_envs, config, hard_seeds)
     try:
         if args.resume is not None:
             model = PPO.load(args.resume, env=venv, device=args.device)
@@ -428,6 +455,9 @@ def train(
         "hyperparameters": None if config is None else config.as_dict(),
         "resumed_from": None if args.resume is None else str(args.resume),
         "validation": dataclasses.asdict(best_file.validation),
+        "evaluations": [
+            dict(zip(("timesteps", "success_rate", "mean_joint_margin"), h, strict=True)) for h in callback.history
+        ],
         "best_eval": None
         if callback.best is None
         else dict(zip(("success_rate", "mean_joint_margin", "timesteps"), callback.best, strict=True)),

@@ -16,7 +16,6 @@ from agents.ppo import (
     SHIPPED_POLICIES,
     PolicyMismatchError,
     PPOConfig,
-    RetryReset,
     check_spaces,
     config_of,
     field_docs,
@@ -24,6 +23,7 @@ from agents.ppo import (
     make_model,
     make_training_env,
 )
+from agents.wrappers import RetryReset
 from bfr_gym.errors import ConfigurationError
 
 

@@ -286,7 +286,7 @@ def test_help_explains_every_option(capsys):
     text = " ".join(capsys.readouterr().out.split())  # argparse re-wraps lines
     for option in (
         "--env", "--env-kwargs", "--n-envs", "--seed", "--timesteps", "--out", "--resume", "--hyperparams",
-        "--eval-every", "--eval-episodes", "--checkpoint-every", "--device", "--spawn", "SubprocVecEnv",
+        "--eval-every", "--eval-episodes", "--checkpoint-every", "--hard-seeds", "--device", "--spawn", "SubprocVecEnv",
         "learning_rate", "log_std_init", "model.zip", "summary.json", "train.rrd", "joint margin",
     ):  # fmt: skip
         assert option in text, option
@@ -304,4 +304,47 @@ def test_resume_may_change_only_the_training_reward(tmp_path, capsys):
     with pytest.raises(SystemExit) as exit_info:
         module.main(["--resume", str(tmp_path / "x.zip"), "--hyperparams", '{"n_steps": 64}'])
     assert exit_info.value.code == 2
-    assert "may only change margin_reward, failure_reward, cost_penalty" in capsys.readouterr().err
+    expected = "may only change margin_reward, failure_reward, cost_penalty, residual_cost, hard_fraction"
+    assert expected in capsys.readouterr().err
+
+
+LOOKAHEAD = '{"policy": "lookahead", "hard_fraction": 1.0, "n_steps": 32, "batch_size": 32, "n_epochs": 1}'
+
+
+def test_the_lookahead_residual_trains_on_replayed_tasks_and_acts_on_the_plain_env(tmp_path):
+    """policy 'lookahead' with --hard-seeds: a run that records its evaluations, whose model starts near the
+    lookahead policy and acts on the env's own observations through agents.residual.learned_policy."""
+    import gymnasium as gym
+    import numpy as np
+    from stable_baselines3 import PPO
+
+    import bfr_gym  # noqa: F401
+    from agents.lookahead import LookaheadPolicy
+    from agents.residual import LookaheadResidualPolicy, learned_policy
+
+    pool = tmp_path / "pool.json"
+    pool.write_text(json.dumps({"failures": [244]}))
+    out = tmp_path / "run"
+    completed = run_script(
+        "--out", str(out), "--timesteps", "64", "--n-envs", "1", "--eval-every", "32", "--eval-episodes", "1",
+        "--checkpoint-every", "0", "--hard-seeds", str(pool), "--hyperparams", LOOKAHEAD,
+    )  # fmt: skip
+    assert completed.returncode == 0, completed.stdout + completed.stderr
+    summary = json.loads((out / "summary.json").read_text())
+    assert [e["timesteps"] for e in summary["evaluations"]] == [32, 64]
+    assert summary["hyperparameters"]["policy"] == "lookahead"
+    env = gym.make("bfr_gym/RandomLine-v1")
+    policy = learned_policy(env, PPO.load(out / "model.zip", device="cpu"))
+    assert isinstance(policy, LookaheadResidualPolicy)
+    obs, _ = env.reset(seed=5)
+    action = policy.predict(obs)[0]
+    assert action.shape == (7,) and np.abs(action - LookaheadPolicy(env).predict(obs)[0]).max() < 0.05
+
+
+def test_a_bad_hard_seed_file_is_refused(tmp_path, capsys):
+    module = load_module()
+    pool = tmp_path / "pool.json"
+    pool.write_text(json.dumps({"failures": [10_000_000]}))  # a held-out seed
+    argv = ["--out", str(tmp_path / "run"), "--hard-seeds", str(pool), "--hyperparams", LOOKAHEAD]
+    assert module.main(argv) == 2
+    assert "training seeds" in capsys.readouterr().err

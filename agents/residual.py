@@ -1,0 +1,187 @@
+"""Residual learning on top of the lookahead policy: the agent's action is a correction of
+:class:`agents.lookahead.LookaheadPolicy`'s ``q̇_n``, and its observation says what lies ahead.
+
+Why: every PPO run from eq. 13 lost success as it trained (agents/policies/README.md), and the switching
+trial found the env's observation barely predicts a task's outcome; the lookahead policy (not learned) is
+stronger than any learned policy so far. A residual that starts at zero starts at the lookahead's success,
+and the extra observation carries exactly what the lookahead computed:
+
+* the lookahead's action (7), its predicted joint margins at each horizon (5 x 7; when horizons coincide
+  near the path's end the last row repeats) and its margin slope along the null vector (1, squashed);
+* the goal position relative to the TCP (3, [m]) and the remaining path time (1, per 10 s).
+
+The env action is ``clip(lookahead + scale * clip(residual, -1, 1), -1, 1)``. The same code serves
+training (:class:`LookaheadResidualEnv`, a wrapper) and evaluation (:class:`LookaheadResidualPolicy`, a
+``predict`` on the plain env's observations), so a trained model acts identically in both. Agent side
+only: the env ids and their spaces do not change.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Final, SupportsFloat
+
+import gymnasium as gym
+import numpy as np
+from numpy.typing import NDArray
+
+from agents import seeds
+from agents.lookahead import LookaheadPolicy
+from bfr_gym.envs.observation import SLICES
+from bfr_gym.errors import ConfigurationError
+from bfr_gym.robot.chain import forward_kinematics
+
+FloatArray = NDArray[np.float64]
+Observation = NDArray[np.float32]
+
+#: Horizon rows of the predicted margins (LookaheadConfig().horizons has 5).
+HORIZON_ROWS: Final = 5
+#: Entries added to the env's observation.
+EXTRA_SIZE: Final = 7 + HORIZON_ROWS * 7 + 1 + 3 + 1
+#: Remaining time is divided by this [s] (RandomLine paths last up to about 10 s).
+TIME_SCALE: Final = 10.0
+#: The margin slope [1/rad] is squashed by ``tanh(slope / SLOPE_SCALE)``.
+SLOPE_SCALE: Final = 5.0
+
+
+class LookaheadFeatures:
+    """The lookahead prior's action and the extra observation, for one ``bfr_gym`` env."""
+
+    def __init__(self, env: gym.Env[Any, Any]) -> None:
+        self.lookahead = LookaheadPolicy(env)
+        self.env = self.lookahead.env
+
+    def __call__(self, observation: Observation) -> tuple[Observation, Observation]:
+        """``(prior action (7,), augmented observation (62 + EXTRA_SIZE,))`` for the env's current state."""
+        found = self.lookahead.analyse(observation)
+        rows = found.margins[:HORIZON_ROWS]
+        if len(rows) < HORIZON_ROWS:
+            rows = np.vstack([rows, np.repeat(rows[-1:], HORIZON_ROWS - len(rows), axis=0)])
+        task = self.env.task
+        assert task is not None, "analyse() checks that the env was reset"
+        timing = task.timing
+        now = float(observation[SLICES["progress"]][0]) * timing.duration
+        _, goal, _, _ = timing.target(timing.duration)
+        q = np.asarray(observation[SLICES["joint_position"]], dtype=np.float64) * self.lookahead.upper
+        tcp = forward_kinematics(q, self.lookahead.chain)[0]
+        extra = np.concatenate(
+            [
+                found.action,
+                rows.ravel(),
+                [np.tanh(found.slope / SLOPE_SCALE)],
+                np.asarray(goal, dtype=float) - tcp,
+                [(timing.duration - now) / TIME_SCALE],
+            ]
+        )
+        augmented = np.clip(np.concatenate([observation, extra]), -1.0, 1.0).astype(np.float32)
+        return found.action, augmented
+
+
+def combine(prior: Observation, residual: Any, scale: float) -> Observation:
+    """The env action: ``clip(prior + scale * clip(residual, -1, 1), -1, 1)``."""
+    correction = np.clip(np.asarray(residual, dtype=np.float64).reshape(7), -1.0, 1.0)
+    action: Observation = np.clip(prior + scale * correction, -1.0, 1.0).astype(np.float32)
+    return action
+
+
+def augmented_space(env: gym.Env[Any, Any]) -> gym.spaces.Box:
+    """The observation space of :class:`LookaheadResidualEnv` on ``env``."""
+    size = int(np.prod(env.observation_space.shape or (0,))) + EXTRA_SIZE
+    return gym.spaces.Box(-1.0, 1.0, (size,), np.float32)
+
+
+class LookaheadResidualEnv(gym.Wrapper[Observation, Observation, Observation, Observation]):
+    """Training wrapper: actions are residuals on the lookahead, observations the augmented ones.
+
+    Args:
+        env: A ``bfr_gym`` env (possibly wrapped).
+        scale: Residual magnitude at action 1, as a fraction of the joint velocity limits.
+        residual_cost: Subtracted per step times ``mean(residual²)``: keeps corrections that do not pay off
+            at zero (training only; 0 for evaluation).
+        hard_seeds: Training seeds to replay (``agents.screening``), drawn with probability ``hard_fraction``
+            at each unseeded reset; the other unseeded resets draw a fresh training seed. Both draws use one
+            generator seeded from the first seeded reset, so a run is reproducible.
+        hard_fraction: See ``hard_seeds``.
+    """
+
+    def __init__(
+        self,
+        env: gym.Env[Any, Any],
+        scale: float = 0.5,
+        residual_cost: float = 0.0,
+        hard_seeds: list[int] | None = None,
+        hard_fraction: float = 0.0,
+    ) -> None:
+        super().__init__(env)
+        self.features = LookaheadFeatures(env)
+        self.scale, self.residual_cost = scale, residual_cost
+        self.hard_seeds, self.hard_fraction = list(hard_seeds or []), hard_fraction
+        self.observation_space = augmented_space(env)  # type: ignore[assignment]  # a Box of float32
+        self.action_space = gym.spaces.Box(-1.0, 1.0, (7,), np.float32)
+        self._prior = np.zeros(7, dtype=np.float32)
+        self._draws: np.random.Generator | None = None
+
+    def _seed_for(self, seed: int | None) -> int | None:
+        if seed is not None:
+            self._draws = np.random.default_rng([seed, 12])
+            return seed
+        if self._draws is None or not (self.hard_seeds or self.hard_fraction):
+            return None  # the env's own RNG stream, as without this wrapper
+        if self.hard_seeds and self._draws.random() < self.hard_fraction:
+            return int(self.hard_seeds[int(self._draws.integers(len(self.hard_seeds)))])
+        return int(self._draws.integers(seeds.TRAIN_SEED_END))
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[Observation, dict[str, Any]]:
+        for attempt in range(10):
+            drawn = self._seed_for(seed)
+            try:
+                obs, info = self.env.reset(seed=drawn, options=options)
+                break
+            except ConfigurationError:  # RandomLine found no feasible task for a drawn seed: draw another
+                if drawn is None or seed is not None or attempt == 9:
+                    raise
+        self._prior, augmented = self.features(obs)
+        return augmented, info
+
+    def step(self, action: Observation) -> tuple[Observation, SupportsFloat, bool, bool, dict[str, Any]]:
+        obs, reward, terminated, truncated, info = self.env.step(combine(self._prior, action, self.scale))
+        if self.residual_cost:
+            residual = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
+            reward = float(reward) - self.residual_cost * float(np.mean(residual**2))
+        if not (terminated or truncated):
+            self._prior, obs = self.features(obs)
+        else:
+            obs = np.clip(np.concatenate([obs, np.zeros(EXTRA_SIZE)]), -1.0, 1.0).astype(np.float32)
+        return obs, reward, terminated, truncated, info
+
+
+class LookaheadResidualPolicy:
+    """A trained residual model acting on the plain env's observations (``predict`` as in SB3), e.g. for
+    ``scripts/evaluate.py``: one per env, called on that env's observations, as :class:`LookaheadPolicy`.
+
+    Args:
+        env: The ``bfr_gym`` env it acts in.
+        model: Anything with SB3's ``predict`` taking the augmented observation (a PPO trained on
+            :class:`LookaheadResidualEnv`).
+        scale: The ``scale`` it was trained with.
+    """
+
+    def __init__(self, env: gym.Env[Any, Any], model: Any, scale: float) -> None:
+        self.features, self.model, self.scale = LookaheadFeatures(env), model, scale
+
+    def predict(
+        self, observation: Observation, state: Any = None, episode_start: Any = None, deterministic: bool = True
+    ) -> tuple[Observation, Any]:
+        prior, augmented = self.features(np.asarray(observation, dtype=np.float32))
+        residual, _ = self.model.predict(augmented, deterministic=deterministic)
+        return combine(prior, residual, self.scale), state
+
+
+def learned_policy(env: gym.Env[Any, Any], model: Any) -> Any:
+    """``model`` ready to act on ``env``'s own observations: a PPO trained with policy 'lookahead' (its
+    settings travel in the archive, ``bfr_config``) inside :class:`LookaheadResidualPolicy`, any other as it is."""
+    settings = getattr(model, "bfr_config", None)
+    if isinstance(settings, dict) and settings.get("policy") == "lookahead":
+        return LookaheadResidualPolicy(env, model, float(settings["residual_scale"]))
+    return model

@@ -1,0 +1,81 @@
+"""Which training tasks a hand-coded policy fails: the pool that residual training oversamples.
+
+Under the lookahead policy about 94 % of RandomLine-v1 tasks succeed, so uniformly drawn training episodes
+carry almost no signal about the tasks that matter (an episode's outcome is its main reward). Screening a
+range of *training* seeds once (agents/seeds.py: never validation or held-out ones) and replaying the
+failures more often lets PPO see them a few times per rollout.
+
+    python -m agents.screening --start 0 --count 3000 --out agents/policies/lookahead_failures.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+import gymnasium as gym
+
+from agents import seeds
+from agents.evaluation import run_episode
+from agents.lookahead import LookaheadPolicy
+from bfr_gym.errors import ConfigurationError
+
+
+def screen(env_id: str, task_seeds: Sequence[int]) -> dict[int, str]:
+    """Run the lookahead policy on each seed; return ``{seed: end reason}`` of the episodes it fails."""
+    for seed in task_seeds:
+        if not 0 <= seed < seeds.TRAIN_SEED_END:
+            raise ConfigurationError(f"screening uses training seeds only (below {seeds.TRAIN_SEED_END}), got {seed}")
+    env = gym.make(env_id)
+    policy = LookaheadPolicy(env)
+    failures: dict[int, str] = {}
+    try:
+        for seed in task_seeds:
+            episode = run_episode(env, policy, seed)
+            if not episode.success:
+                failures[seed] = episode.end_reason
+    finally:
+        env.close()
+    return failures
+
+
+def load_seed_pool(path: Path) -> list[int]:
+    """The failing training seeds in a file written by this module's ``main``."""
+    data = json.loads(path.read_text())
+    pool = [int(s) for s in data["failures"]]
+    if not pool or any(not 0 <= s < seeds.TRAIN_SEED_END for s in pool):
+        raise ConfigurationError(f"{path}: need a non-empty list of training seeds (below {seeds.TRAIN_SEED_END})")
+    return pool
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m agents.screening", description=__doc__.splitlines()[0])
+    parser.add_argument("--env", default="bfr_gym/RandomLine-v1")
+    parser.add_argument("--start", type=int, default=0, help="first training seed (default: %(default)s)")
+    parser.add_argument("--count", type=int, default=3000, help="seeds to screen (default: %(default)s)")
+    parser.add_argument("--out", type=Path, required=True, help="JSON file to write")
+    args = parser.parse_args(argv)
+    import bfr_gym  # noqa: F401  (registers the ids)
+
+    begin = time.perf_counter()
+    task_seeds = list(range(args.start, args.start + args.count))
+    failures = screen(args.env, task_seeds)
+    record = {
+        "env_id": args.env,
+        "policy": "agents.lookahead.LookaheadPolicy()",
+        "screened": [args.start, args.start + args.count],
+        "failures": sorted(failures),
+        "end_reasons": {str(s): r for s, r in sorted(failures.items())},
+        "wall_time_s": round(time.perf_counter() - begin, 1),
+    }
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(record) + "\n")
+    print(f"{len(failures)} of {args.count} tasks failed; wrote {args.out} ({record['wall_time_s']} s)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
