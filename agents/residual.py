@@ -26,7 +26,7 @@ from numpy.typing import NDArray
 
 from agents import seeds
 from agents.lookahead import LookaheadPolicy
-from bfr_gym.envs.observation import SLICES
+from bfr_gym.envs.observation import SLICES, joint_positions
 from bfr_gym.errors import ConfigurationError
 from bfr_gym.robot.chain import forward_kinematics
 
@@ -61,7 +61,7 @@ class LookaheadFeatures:
         timing = task.timing
         now = float(observation[SLICES["progress"]][0]) * timing.duration
         _, goal, _, _ = timing.target(timing.duration)
-        q = np.asarray(observation[SLICES["joint_position"]], dtype=np.float64) * self.lookahead.upper
+        q = joint_positions(observation, self.lookahead.lower, self.lookahead.upper)
         tcp = forward_kinematics(q, self.lookahead.chain)[0]
         extra = np.concatenate(
             [
