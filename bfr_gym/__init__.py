@@ -21,10 +21,16 @@ __version__ = "0.1.0"
 ENV_IDS = ("bfr_gym/LineTracking-v1", "bfr_gym/RandomLine-v1")
 
 gymnasium.register(
-    id="bfr_gym/LineTracking-v1", entry_point="bfr_gym.envs.line_tracking:LineTrackingEnv", max_episode_steps=250
+    id="bfr_gym/LineTracking-v1",
+    entry_point="bfr_gym.envs.line_tracking:LineTrackingEnv",
+    vector_entry_point="bfr_gym.envs.vector:line_tracking",
+    max_episode_steps=250,
 )
 gymnasium.register(
-    id="bfr_gym/RandomLine-v1", entry_point="bfr_gym.envs.random_line:RandomLineEnv", max_episode_steps=300
+    id="bfr_gym/RandomLine-v1",
+    entry_point="bfr_gym.envs.random_line:RandomLineEnv",
+    vector_entry_point="bfr_gym.envs.vector:random_line",
+    max_episode_steps=300,
 )
 
 __all__ = ["ENV_IDS", "BfrGymError", "ConfigurationError", "InputError", "__version__"]

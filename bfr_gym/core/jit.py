@@ -20,6 +20,12 @@ def jit(function: _Function) -> _Function:
     return cast(_Function, numba.njit(cache=True, error_model="numpy")(function))
 
 
+def jit_parallel(function: _Function) -> _Function:
+    """:func:`jit` with numba's parallel loops (``numba.prange`` runs on numba's threads): for kernels over many
+    independent items, such as the envs of a vector env."""
+    return cast(_Function, numba.njit(cache=True, error_model="numpy", parallel=True)(function))
+
+
 class _Borrow(Protocol):
     def __call__(self, array: _Array) -> _Array: ...
 

@@ -17,9 +17,8 @@ from gymnasium import spaces
 from numpy.typing import ArrayLike, NDArray
 
 from bfr_gym.control.controller import DEFAULT_TRACKING_TOLERANCE, BoundedRedundancyController, controller_gains
-from bfr_gym.control.rollout import GOAL_ORIENTATION_TOLERANCE, GOAL_POSITION_TOLERANCE
 from bfr_gym.core.jit import Specialised
-from bfr_gym.envs import measurement, observation, overlay, rendering
+from bfr_gym.envs import actions, measurement, observation, outcome, overlay, rendering
 from bfr_gym.envs.plant import PLANT_NAMES, make_plant
 from bfr_gym.envs.reward import RewardWeights
 from bfr_gym.envs.task import Task
@@ -33,8 +32,7 @@ FloatArray = NDArray[np.float64]
 
 #: Largest amount a free-direction deviation may exceed its bound before a step costs 1 [m, rad].
 BOUND_TOLERANCE = 1e-5
-#: Time after the path's end allowed for reaching the goal tolerance [s].
-SETTLE_TIME = 0.5
+SETTLE_TIME = outcome.SETTLE_TIME
 
 
 class EnvSnapshot(NamedTuple):
@@ -188,21 +186,12 @@ class BoundedRedundancyEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         info["bound_stop"] = advance.bound_stop
         info["self_motion_scale"] = advance.mean_scale
         info["task_velocity_limited"] = advance.task_velocity_limited
-        duration = self._duration
-        at_goal = (
-            self._time >= duration - 1e-9
-            and float(np.linalg.norm(info["deviation"][:3])) <= GOAL_POSITION_TOLERANCE
-            and float(np.linalg.norm(info["deviation"][3:])) <= GOAL_ORIENTATION_TOLERANCE
+        terminated, succeeded, failed = outcome.outcome(
+            self._time, self._duration, info["deviation"], info["joint_limit_reached"], advance.bound_stop, collision
         )
-        failed = (
-            limit_joint is not None
-            or advance.bound_stop
-            or collision
-            or (not at_goal and self._time >= duration + SETTLE_TIME)
-        )
-        terminated = at_goal or failed
-        self._needs_reset = terminated
-        info["is_success"] = bool(at_goal and not failed)
+        self._needs_reset = terminated = bool(terminated)
+        info["is_success"] = bool(succeeded)
+        failed = bool(failed)
         terms = self._get_rew(info, clipped, succeeded=info["is_success"], failed=failed)
         info.update(terms)
         if self.render_mode == "human":
@@ -227,13 +216,10 @@ class BoundedRedundancyEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     def _get_rew(self, info: dict[str, Any], action: FloatArray, *, succeeded: bool, failed: bool) -> dict[str, float]:
         """The reward's terms (their sum is the reward; each goes into ``info`` under its name, which must
         start with ``reward_``): override to shape the reward. ``action`` is the clipped action (7,)."""
-        weights = self.reward_weights
-        return {
-            "reward_completion": weights.success if succeeded else (weights.failure if failed else 0.0),
-            "reward_margin": self.agent_dt * weights.margin * info["joint_margin"],
-            "reward_deviation": -self.agent_dt * weights.deviation * info["bound_usage"],
-            "reward_action": -self.agent_dt * weights.action * float((action * action).sum() / action.size),
-        }
+        terms = outcome.reward_terms(
+            self.reward_weights, self.agent_dt, info["joint_margin"], info["bound_usage"], action, succeeded, failed
+        )
+        return {name: float(value) for name, value in terms.items()}
 
     def render(self) -> NDArray[np.uint8] | None:  # type: ignore[override]
         """``rgb_array``: the frame, (height, width, 3) uint8 (``render_size``); ``human``: redraw the window
@@ -255,21 +241,7 @@ class BoundedRedundancyEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     def _clipped_action(self, action: NDArray[np.float32]) -> FloatArray:
         """``clip(action, -1, 1)`` as float64 (7,); a wrong shape or NaN raises. ``qdot_n`` is this times
         ``null_space_speed`` [rad/s]."""
-        try:
-            values = np.asarray(action)
-        except (TypeError, ValueError) as exc:  # ragged sequences
-            raise InputError(f"action must be a real array of shape (7,), got {action!r}") from exc
-        if values.dtype.kind not in "iuf":  # bool, complex, strings and objects are no velocities
-            raise InputError(f"action must hold real numbers (int or float), got dtype {values.dtype}: {action!r}")
-        if values.shape != (7,):
-            raise InputError(f"action must have shape (7,), got shape {values.shape}")
-        finite = np.isfinite(values)
-        if not finite.all():
-            bad = np.flatnonzero(~finite)
-            raise InputError(f"action must be finite; entries {bad.tolist()} are {values[bad].tolist()}")
-        # Huge finite values are clipped like any other (= np.clip for finite values, without its wrapper).
-        result: FloatArray = np.minimum(np.maximum(values.astype(np.float64), -1.0), 1.0)
-        return result
+        return actions.clipped("action", action, (7,))
 
     def _measure(self, cost: float, collision: bool) -> tuple[NDArray[np.float32], dict[str, Any]]:
         """Observation and info at the current state (:func:`bfr_gym.envs.measurement.measure`)."""
