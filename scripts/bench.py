@@ -8,7 +8,11 @@ repeated batches after a warm-up.
     python scripts/bench.py --out /tmp/b --budget 0.2   # a quick smoke run
 
 Writes ``summary.json`` with the keys controller_step_us, kinematics_floor_us, env_steps_per_s ({id: value}),
-pusher_v5_steps_per_s, vec_scaling_2, ppo_steps_per_s and ratio_vs_pusher ({id: value}).
+pusher_v5_steps_per_s, vec_scaling_2, ppo_steps_per_s and ratio_vs_pusher ({id: value}); and for the native
+vector env (``gymnasium.make_vec(..., vectorization_mode="vector_entry_point")``) vector_steps_per_s ({id: total
+steps per second of N = 64 envs}, in the same rounds as the single envs and Pusher), vector_ratio_vs_pusher ({id:
+value}), best_vector_n ({id: [N, steps per second]}, from a scan of N), reset_ms ({id: median}) and
+ppo_native_steps_per_s (SB3 PPO on agents/sb3_vec.py's NativeVecEnv, in turns with ppo_steps_per_s).
 """
 
 from __future__ import annotations
@@ -33,6 +37,11 @@ from bfr_gym import case_study
 
 #: Gymnasium's 7-DoF MuJoCo arm, the yardstick.
 PUSHER_ID = "Pusher-v5"
+#: Sub-envs of the native vector env in the rounds with the single envs, and those scanned for the best.
+VECTOR_N = 64
+VECTOR_SCAN = (8, 16, 32, 64, 128, 256)
+#: Envs of the native vector env that PPO trains on (its rollout as long as the 1-env run's).
+PPO_NATIVE_ENVS = 8
 
 
 def median_call_us(function: Callable[[], object], budget_s: float, batch: int = 200) -> float:
@@ -128,18 +137,59 @@ class _RandomStepper:
         return steps / (time.perf_counter() - start)
 
 
-def env_steps_per_s(env_ids: list[str], budget_s: float, rounds: int = 5) -> dict[str, float]:
+class _VectorStepper:
+    """The native vector env of ``num_envs`` envs of ``env_id``, stepped with random actions (autoreset)."""
+
+    def __init__(self, env_id: str, num_envs: int, seed: int = 0) -> None:
+        self.env = gym.make_vec(env_id, num_envs=num_envs, vectorization_mode="vector_entry_point")
+        self.env.reset(seed=seed)
+        self._rng = np.random.default_rng(seed)
+        self.rate(0.0)  # warm-up
+
+    def rate(self, seconds: float) -> float:
+        """Total steps of all envs per second over batches of 10 vector steps filling ``seconds``."""
+        env, steps, start = self.env, 0, time.perf_counter()
+        shape = (env.num_envs, 7)
+        while steps == 0 or time.perf_counter() - start < seconds:
+            for _ in range(10):
+                env.step(self._rng.uniform(-1.0, 1.0, size=shape).astype(np.float32))
+            steps += 10 * env.num_envs
+        return steps / (time.perf_counter() - start)
+
+
+def env_steps_per_s(
+    env_ids: list[str], budget_s: float, rounds: int = 5, vector_n: int | None = None
+) -> dict[str, float]:
     """Steps per second through ``gym.make`` with random actions, resets included, for each of ``env_ids``:
     the median over ``rounds`` rounds in which the ids take turns, so that a change of the machine's speed
-    during the run affects them alike (this machine is shared)."""
-    steppers = {env_id: _RandomStepper(env_id) for env_id in env_ids}
-    samples: dict[str, list[float]] = {env_id: [] for env_id in env_ids}
+    during the run affects them alike (this machine is shared). With ``vector_n``, the native vector env of
+    ``vector_n`` envs of each bfr_gym id takes its turns too, under the key ``"<id> xN"``."""
+    steppers: dict[str, _RandomStepper | _VectorStepper] = {env_id: _RandomStepper(env_id) for env_id in env_ids}
+    if vector_n is not None:
+        for env_id in env_ids:
+            if env_id.startswith("bfr_gym/"):
+                steppers[f"{env_id} x{vector_n}"] = _VectorStepper(env_id, vector_n)
+    samples: dict[str, list[float]] = {name: [] for name in steppers}
     for _ in range(rounds):
-        for env_id, stepper in steppers.items():
-            samples[env_id].append(stepper.rate(budget_s / rounds / len(env_ids)))
+        for name, stepper in steppers.items():
+            samples[name].append(stepper.rate(budget_s / rounds / len(steppers)))
     for stepper in steppers.values():
         stepper.env.close()
-    return {env_id: statistics.median(values) for env_id, values in samples.items()}
+    return {name: statistics.median(values) for name, values in samples.items()}
+
+
+def best_vector_n(env_id: str, budget_s: float, sizes: tuple[int, ...] = VECTOR_SCAN) -> tuple[int, float]:
+    """The native vector env's size with the most steps per second among ``sizes``, and that rate: each size in
+    turn over 2 rounds, the better round of each counted."""
+    steppers = {n: _VectorStepper(env_id, n) for n in sizes}
+    rates = {n: 0.0 for n in sizes}
+    for _ in range(2):
+        for n, stepper in steppers.items():
+            rates[n] = max(rates[n], stepper.rate(budget_s / 2 / len(sizes)))
+    for stepper in steppers.values():
+        stepper.env.close()
+    best = max(rates, key=lambda n: rates[n])
+    return best, rates[best]
 
 
 def _make_random_line() -> gym.Env[Any, Any]:
@@ -197,19 +247,39 @@ def vec_steps_per_s(budget_s: float, rounds: int = 5) -> tuple[float, float]:
     return statistics.median(samples[0]), statistics.median(samples[1])
 
 
-def ppo_steps_per_s(budget_s: float) -> float:
-    """stable-baselines3 PPO (the training script's defaults, one env) learning steps per second."""
+def ppo_steps_per_s(budget_s: float, rounds: int = 2) -> tuple[float, float]:
+    """stable-baselines3 PPO (the training script's defaults, rollouts of 256 steps, minibatches of 64) learning
+    steps per second on RandomLine-v1: ``(one env in DummyVecEnv, PPO_NATIVE_ENVS envs in the native vector env)``,
+    medians over ``rounds`` rounds in which the two take turns."""
     from stable_baselines3.common.vec_env import DummyVecEnv
 
     from agents.ppo import PPOConfig, make_model
+    from agents.sb3_vec import NativeVecEnv
 
-    config = PPOConfig(n_steps=256, batch_size=64)
-    model = make_model(DummyVecEnv([_make_random_line]), config, seed=0, device="cpu")
-    model.learn(256)  # warm-up: first rollout and update
-    steps = max(256, int(budget_s * 400) // 256 * 256)
-    start = time.perf_counter()
-    model.learn(steps, reset_num_timesteps=False)
-    return steps / (time.perf_counter() - start)
+    models = [
+        make_model(DummyVecEnv([_make_random_line]), PPOConfig(n_steps=256, batch_size=64), seed=0, device="cpu"),
+        make_model(
+            NativeVecEnv("bfr_gym/RandomLine-v1", PPO_NATIVE_ENVS),
+            PPOConfig(n_steps=256 // PPO_NATIVE_ENVS, batch_size=64),
+            seed=0,
+            device="cpu",
+        ),
+    ]
+    samples: list[list[float]] = [[], []]
+    for model in models:
+        model.learn(256)  # warm-up: first rollout and update
+    for _ in range(rounds):
+        for model, rates in zip(models, samples, strict=True):
+            steps, start = 0, time.perf_counter()
+            while steps == 0 or time.perf_counter() - start < budget_s / rounds / 2:
+                model.learn(256, reset_num_timesteps=False)
+                steps += 256
+            rates.append(steps / (time.perf_counter() - start))
+    for model in models:
+        env = model.get_env()
+        if env is not None:
+            env.close()
+    return statistics.median(samples[0]), statistics.median(samples[1])
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -235,10 +305,16 @@ def main(argv: list[str] | None = None) -> int:
     step_us, call_us = controller_step_us(budget / 4)
     progress("kinematics floor")
     floor_us = kinematics_floor_us(budget / 4)
-    progress(f"{', '.join(bfr_gym.ENV_IDS)} and {PUSHER_ID}, in turns")
-    env_rates = env_steps_per_s([*bfr_gym.ENV_IDS, PUSHER_ID], (len(bfr_gym.ENV_IDS) + 1) * budget)
+    progress(f"{', '.join(bfr_gym.ENV_IDS)}, {PUSHER_ID} and the native vector envs of {VECTOR_N}, in turns")
+    env_rates = env_steps_per_s([*bfr_gym.ENV_IDS, PUSHER_ID], 2 * (len(bfr_gym.ENV_IDS) + 1) * budget, 5, VECTOR_N)
     pusher = env_rates.pop(PUSHER_ID)
+    vector_rates = {env_id: env_rates.pop(f"{env_id} x{VECTOR_N}") for env_id in bfr_gym.ENV_IDS}
     ratios = {env_id: rate / pusher for env_id, rate in env_rates.items()}
+    vector_ratios = {env_id: rate / pusher for env_id, rate in vector_rates.items()}
+    best_n = {}
+    for env_id in bfr_gym.ENV_IDS:
+        progress(f"{env_id} native vector env sizes {VECTOR_SCAN}")
+        best_n[env_id] = best_vector_n(env_id, budget)
     resets = {}
     for env_id in bfr_gym.ENV_IDS:
         progress(f"{env_id} reset")
@@ -246,8 +322,8 @@ def main(argv: list[str] | None = None) -> int:
     progress("1 and 2 worker processes")
     one, two = vec_steps_per_s(2 * budget)
     ceiling = parallel_ceiling_2(budget / 4)
-    progress("PPO training")
-    ppo = ppo_steps_per_s(2 * budget)
+    progress("PPO training, 1 env and the native vector env in turns")
+    ppo, ppo_native = ppo_steps_per_s(4 * budget)
 
     summary = {
         "controller_step_us": step_us,
@@ -257,6 +333,11 @@ def main(argv: list[str] | None = None) -> int:
         "vec_scaling_2": two / one,
         "ppo_steps_per_s": ppo,
         "ratio_vs_pusher": ratios,
+        "vector_steps_per_s": vector_rates,
+        "vector_ratio_vs_pusher": vector_ratios,
+        "best_vector_n": {env_id: [n, rate] for env_id, (n, rate) in best_n.items()},
+        "reset_ms": resets,
+        "ppo_native_steps_per_s": ppo_native,
     }
     write_json(args.out / "summary.json", summary)
 
@@ -281,7 +362,21 @@ def main(argv: list[str] | None = None) -> int:
             f"{two / one:.2f}",
             f"{one:.0f} -> {two:.0f} steps/s (target >= 1.7); 2 independent busy processes give {ceiling:.2f}",
         ),
+        *[
+            (
+                f"vector_steps_per_s {i}",
+                f"{r:.0f}",
+                f"N = {VECTOR_N}: ratio vs Pusher {vector_ratios[i]:.2f}; best N {best_n[i][0]} "
+                f"({best_n[i][1]:.0f}, ratio {best_n[i][1] / pusher:.2f})",
+            )
+            for i, r in vector_rates.items()
+        ],
         ("ppo_steps_per_s", f"{ppo:.0f}", "SB3 PPO on RandomLine-v1, 1 env"),
+        (
+            "ppo_native_steps_per_s",
+            f"{ppo_native:.0f}",
+            f"the same on the native vector env of {PPO_NATIVE_ENVS}: {ppo_native / ppo:.2f} x 1 env",
+        ),
     ]
     width = max(len(r[0]) for r in rows)
     print()

@@ -57,6 +57,7 @@ from agents.ppo import (
     make_model,
     make_training_env,
 )
+from agents.sb3_vec import NativeVecEnv, training_kwargs
 from agents.training_log import TrainingCallback, TrainingRecorder
 from bfr_gym.errors import BfrGymError
 
@@ -65,6 +66,8 @@ APP_ID: Final = "bfr_gym_train"
 INTERRUPTED_STATUS: Final = 130
 #: How long to wait for a worker's step result that may be in flight when closing after Ctrl-C [s].
 STEP_RESULT_WAIT: Final = 2.0
+#: ``--vec`` choices.
+VEC_KINDS: Final = ("auto", "native", "subproc")
 
 
 def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
@@ -107,6 +110,14 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         metavar="N",
         help="parallel environments: N > 1 runs each in its own process (SubprocVecEnv), 1 in this process "
         "(DummyVecEnv) (default: %(default)s)",
+    )
+    parser.add_argument(
+        "--vec",
+        choices=VEC_KINDS,
+        default="auto",
+        help="how the N envs run: 'native' steps all in one compiled call in this process (agents/sb3_vec.py; "
+        "kinematic plant only), 'subproc' one process each (SubprocVecEnv; DummyVecEnv for 1); 'auto' is native "
+        "where it applies, the faster (README, Speed) (default: %(default)s)",
     )
     parser.add_argument(
         "--seed",
@@ -198,11 +209,16 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     return args
 
 
-def make_vec_env(env_id: str, env_kwargs: dict[str, Any], n_envs: int, config: PPOConfig | None) -> VecEnv:
-    """``n_envs`` training envs with ``config``'s training-only reward terms; seeded later by PPO (``seed + i``)."""
+def make_vec_env(
+    env_id: str, env_kwargs: dict[str, Any], n_envs: int, config: PPOConfig | None, vec: str = "auto"
+) -> VecEnv:
+    """``n_envs`` training envs with ``config``'s training-only reward terms; seeded later by PPO (``seed + i``).
+    ``vec``: see ``--vec``."""
     margin = None if config is None else config.margin_reward
     penalty = 0.0 if config is None else config.cost_penalty
     failure = None if config is None else config.failure_reward
+    if vec == "native" or (vec == "auto" and env_kwargs.get("plant", "kinematic") == "kinematic"):
+        return NativeVecEnv(env_id, n_envs, training_kwargs(env_kwargs, margin, failure), cost_penalty=penalty)
     factories: list[Callable[[], gym.Env[Any, Any]]] = [
         partial(make_training_env, env_id, env_kwargs, margin, penalty, failure) for _ in range(n_envs)
     ]
@@ -241,6 +257,7 @@ def about_text(args: argparse.Namespace, config: PPOConfig | None) -> str:
         "env": args.env,
         "env_kwargs": args.env_kwargs,
         "n_envs": args.n_envs,
+        "vec": args.vec,
         "seed": args.seed,
         "timesteps": args.timesteps,
         "resume": None if args.resume is None else str(args.resume),
@@ -286,10 +303,12 @@ def main(argv: list[str] | None = None) -> int:
         for leftover in remove_stale_temporaries(folder):
             print(leftover, flush=True)
     # No more than torch was given (OMP_NUM_THREADS; scripts/sweep.py sets it to a trial's CPUs): runs side by side.
-    torch.set_num_threads(min(torch.get_num_threads(), max(1, (os.cpu_count() or 1) - args.n_envs)))
     start = time.perf_counter()
+    venv = make_vec_env(args.env, args.env_kwargs, args.n_envs, config, args.vec)
+    # The native envs step in this process, taking turns with torch; worker processes run beside it.
+    processes = 0 if isinstance(venv, NativeVecEnv) else args.n_envs
+    torch.set_num_threads(min(torch.get_num_threads(), max(1, (os.cpu_count() or 1) - processes)))
 
-    venv = make_vec_env(args.env, args.env_kwargs, args.n_envs, config)
     try:
         if args.resume is not None:
             model = PPO.load(args.resume, env=venv, device=args.device)

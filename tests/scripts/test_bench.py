@@ -17,6 +17,20 @@ KEYS = {
     "vec_scaling_2",
     "ppo_steps_per_s",
     "ratio_vs_pusher",
+    "vector_steps_per_s",
+    "vector_ratio_vs_pusher",
+    "best_vector_n",
+    "reset_ms",
+    "ppo_native_steps_per_s",
+}
+#: Keys holding one value per bfr_gym id.
+PER_ID = {
+    "env_steps_per_s",
+    "ratio_vs_pusher",
+    "vector_steps_per_s",
+    "vector_ratio_vs_pusher",
+    "best_vector_n",
+    "reset_ms",
 }
 
 
@@ -31,11 +45,15 @@ def test_bench_writes_the_schema(tmp_path):
     assert result.returncode == 0, result.stderr
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert set(summary) == KEYS
-    assert set(summary["env_steps_per_s"]) == set(bfr_gym.ENV_IDS) == set(summary["ratio_vs_pusher"])
+    for key in PER_ID:
+        assert set(summary[key]) == set(bfr_gym.ENV_IDS), key
     for env_id in bfr_gym.ENV_IDS:
-        ratio = summary["env_steps_per_s"][env_id] / summary["pusher_v5_steps_per_s"]
-        assert abs(summary["ratio_vs_pusher"][env_id] - ratio) < 1e-9
-    for key in KEYS - {"env_steps_per_s", "ratio_vs_pusher"}:
+        for rates, ratios in (("env_steps_per_s", "ratio_vs_pusher"), ("vector_steps_per_s", "vector_ratio_vs_pusher")):
+            ratio = summary[rates][env_id] / summary["pusher_v5_steps_per_s"]
+            assert abs(summary[ratios][env_id] - ratio) < 1e-9
+        n, rate = summary["best_vector_n"][env_id]
+        assert n in (8, 16, 32, 64, 128, 256) and rate > 0 and summary["reset_ms"][env_id] > 0
+    for key in KEYS - PER_ID:
         assert summary[key] > 0, key
     assert "controller_step_us" in result.stdout and "vec_scaling_2" in result.stdout
     assert [p.name for p in tmp_path.iterdir()] == ["summary.json"]
