@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import Any, Final
 
 import mujoco
@@ -15,7 +16,7 @@ from bfr_gym.envs.observation import joint_margins
 from bfr_gym.envs.task import SHOULDER, Task, make_region
 from bfr_gym.errors import ConfigurationError
 from bfr_gym.paths import LinePath, PathTiming
-from bfr_gym.robot.ik import solve_ik_batch, solve_ik_from_any
+from bfr_gym.robot.ik import CompiledIK
 from bfr_gym.robot.lwr4 import FLANGE_OFFSET
 
 FloatArray = NDArray[np.float64]
@@ -47,6 +48,51 @@ def _segment_axis_distance(start: FloatArray, end: FloatArray) -> float:
     delta = b - a
     t = float(np.clip(-a @ delta / max(float(delta @ delta), 1e-12), 0.0, 1.0))
     return float(np.linalg.norm(a + t * delta))
+
+
+_SIGNS: Final = (-1.0, 1.0)
+#: How far inside a rejection threshold the quick pre-check must find a draw to reject it [m]: far more than
+#: the rounding by which its arithmetic differs from the exact test's, so both reject the same draws.
+_QUICK_MARGIN: Final = 1e-9
+
+
+def _scaled(u: Any, low: Any, high: Any) -> Any:
+    """``rng.uniform(low, high)`` from ``u = rng.random()``: numpy's own expression, so the same bits."""
+    return low + (high - low) * u
+
+
+def _clearly_infeasible(u: FloatArray, sign: float, wrist_offset: float) -> bool:
+    """Whether the line drawn from ``u`` (9,) and ``sign`` fails a test of :meth:`RandomLineEnv._draw` by more than
+    :data:`_QUICK_MARGIN`: too short, too close to the base axis, or an end's wrist out of reach, in plain float
+    arithmetic (a few microseconds; the exact tests build arrays for tens). Draws near a threshold pass on to the
+    exact tests, so the accepted tasks are the exact tests' own."""
+    values = u.tolist()
+    azimuth, tilt_direction = _scaled(values[0], -math.pi, math.pi), _scaled(values[1], -math.pi, math.pi)
+    tilt = _scaled(values[3], 0.0, MAX_TILT)
+    sweep = _scaled(values[8], *SWEEP_RANGE) * sign
+    points = []
+    for r, a, z in (
+        (_scaled(values[4], *RADIUS_RANGE), azimuth, _scaled(values[6], *HEIGHT_RANGE)),
+        (_scaled(values[5], *RADIUS_RANGE), azimuth + sweep, _scaled(values[7], *HEIGHT_RANGE)),
+    ):
+        points.append((r * math.cos(a), r * math.sin(a), z))
+    (x0, y0, z0), (x1, y1, z1) = points
+    dx, dy, dz = x1 - x0, y1 - y0, z1 - z0
+    if math.sqrt(dx * dx + dy * dy + dz * dz) < MIN_LENGTH - _QUICK_MARGIN:
+        return True
+    t = min(max(-(x0 * dx + y0 * dy) / max(dx * dx + dy * dy, 1e-12), 0.0), 1.0)
+    if math.hypot(x0 + t * dx, y0 + t * dy) < MIN_AXIS_CLEARANCE - _QUICK_MARGIN:
+        return True
+    # The tool axis: R_tilt (Rodrigues about (cos d, sin d, 0)) of R_y(pi) R_z(spin) e_z = (0, 0, -1).
+    sin_tilt = math.sin(tilt)
+    axis = (-math.sin(tilt_direction) * sin_tilt, math.cos(tilt_direction) * sin_tilt, -math.cos(tilt))
+    sx, sy, sz = SHOULDER.tolist()
+    for x, y, z in points:
+        wx, wy, wz = x - axis[0] * wrist_offset - sx, y - axis[1] * wrist_offset - sy, z - axis[2] * wrist_offset - sz
+        distance = math.sqrt(wx * wx + wy * wy + wz * wz)
+        if distance < WRIST_REACH[0] - _QUICK_MARGIN or distance > WRIST_REACH[1] + _QUICK_MARGIN:
+            return True
+    return False
 
 
 class RandomLineEnv(BoundedRedundancyEnv):
@@ -107,6 +153,7 @@ class RandomLineEnv(BoundedRedundancyEnv):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(**kwargs)
         self._probe_data = mujoco.MjData(self.model)
+        self._ik = CompiledIK(self.kinematics)
 
     def _make_task(self) -> Task:
         rng = self.np_random
@@ -117,13 +164,52 @@ class RandomLineEnv(BoundedRedundancyEnv):
         raise ConfigurationError(f"no feasible random task found in {MAX_ATTEMPTS} draws")
 
     def _draw(self, rng: np.random.Generator) -> Task | None:
-        azimuth, tilt_direction, spin = rng.uniform(-np.pi, np.pi, size=3)
-        tilt = rng.uniform(0.0, MAX_TILT)
+        # The line's nine uniform numbers and the sweep's sign, drawn as ``rng.uniform(-pi, pi, size=3)``,
+        # ``uniform(0, MAX_TILT)``, ``uniform(*RADIUS_RANGE, size=2)``, ``uniform(*HEIGHT_RANGE, size=2)``,
+        # ``uniform(*SWEEP_RANGE)`` and ``choice([-1.0, 1.0])`` would draw them (each uniform is
+        # ``low + (high - low) * random()``, the choice is ``integers(2)``): the same numbers in two calls.
+        u = rng.random(9)
+        sign = _SIGNS[int(rng.integers(2))]
+        if _clearly_infeasible(u, sign, FLANGE_OFFSET + self.kinematics.tool_length):
+            return None  # about two draws in five end here, before any array is made
+        line = self._line(u, sign)
+        if line is None:
+            return None
+        rotation, start, end = line
+        # The speed, the free axes, their caps and the IK seeds, drawn as ``uniform(*SPEED_RANGE)``,
+        # ``uniform(size=6)``, one ``uniform(*range)`` per free axis and ``uniform(lower, upper, (IK_SEEDS, 7))``
+        # would draw them, in two calls; the objects of the task are made once it is accepted.
+        v = rng.random(7)
+        speed = float(_scaled(v[0], *SPEED_RANGE))
+        free = v[1:] < np.array(FREE_PROBABILITY)
+        axes = tuple(name for name, is_free in zip(AXIS_NAMES, free, strict=True) if is_free)
+        w = rng.random(len(axes) + IK_SEEDS * 7)
+        caps = np.array(
+            [
+                _scaled(w[j], *(POSITION_CAP_RANGE if a in ("x", "y", "z") else ROTATION_CAP_RANGE))
+                for j, a in enumerate(axes)
+            ]
+        )
+        seeds = _scaled(w[len(axes) :].reshape(IK_SEEDS, 7), self.lower_limits, self.upper_limits)
+        quat = quat_from_matrix(rotation)
+        starts = self._start_configurations(seeds, start, quat)
+        if not starts:
+            return None
+        q0 = starts[int(rng.integers(len(starts)))]
+        if not self._ik.reachable_from_any(end, quat, np.array([q0, *starts]), max_iterations=60):
+            return None
+        timing = PathTiming(LinePath(start, end, quat), speed)
+        return Task(timing, make_region(axes, caps, timing, shrink_to_goal=True, frame=rotation), q0)
+
+    def _line(self, u: FloatArray, sign: float) -> tuple[FloatArray, FloatArray, FloatArray] | None:
+        """The tool rotation, P1 and P2 drawn as ``u`` (9,) and ``sign`` say, or None where the line is rejected:
+        shorter than MIN_LENGTH, closer than MIN_AXIS_CLEARANCE to the base axis, or an end's wrist out of reach."""
+        (azimuth, tilt_direction, spin), tilt = _scaled(u[:3], -np.pi, np.pi), _scaled(u[3], 0.0, MAX_TILT)
         tilt_axis = np.array([np.cos(tilt_direction), np.sin(tilt_direction), 0.0])
         rotation = axis_angle_matrix(tilt_axis, tilt) @ rotation_about("y", np.pi) @ rotation_about("z", spin)
 
-        radii, heights = rng.uniform(*RADIUS_RANGE, size=2), rng.uniform(*HEIGHT_RANGE, size=2)
-        sweep = rng.uniform(*SWEEP_RANGE) * rng.choice([-1.0, 1.0])
+        radii, heights = _scaled(u[4:6], *RADIUS_RANGE), _scaled(u[6:8], *HEIGHT_RANGE)
+        sweep = _scaled(u[8], *SWEEP_RANGE) * sign
         angles = np.array([azimuth, azimuth + sweep])
         start, end = (
             np.array([r * np.cos(a), r * np.sin(a), z]) for r, a, z in zip(radii, angles, heights, strict=True)
@@ -132,22 +218,7 @@ class RandomLineEnv(BoundedRedundancyEnv):
             return None
         if not all(self._wrist_reachable(point, rotation) for point in (start, end)):
             return None
-        timing = PathTiming(LinePath(start, end, quat_from_matrix(rotation)), rng.uniform(*SPEED_RANGE))
-
-        free = rng.uniform(size=6) < np.array(FREE_PROBABILITY)
-        axes = tuple(name for name, is_free in zip(AXIS_NAMES, free, strict=True) if is_free)
-        caps = np.array(
-            [rng.uniform(*(POSITION_CAP_RANGE if a in ("x", "y", "z") else ROTATION_CAP_RANGE)) for a in axes]
-        )
-        starts = self._start_configurations(rng, start, rotation)
-        if not starts:
-            return None
-        q0 = starts[int(rng.integers(len(starts)))]
-        try:
-            solve_ik_from_any(self.kinematics, end, rotation, [q0, *starts])
-        except ConfigurationError:
-            return None
-        return Task(timing, make_region(axes, caps, timing, shrink_to_goal=True, frame=rotation), q0)
+        return rotation, start, end
 
     def _wrist_reachable(self, position: FloatArray, rotation: FloatArray) -> bool:
         """Cheap necessary test before any IK: the wrist centre must lie within the elbow's reach of the
@@ -156,14 +227,13 @@ class RandomLineEnv(BoundedRedundancyEnv):
         distance = float(np.linalg.norm(wrist - SHOULDER))
         return WRIST_REACH[0] <= distance <= WRIST_REACH[1]
 
-    def _start_configurations(
-        self, rng: np.random.Generator, position: FloatArray, rotation: FloatArray
-    ) -> list[FloatArray]:
-        """Distinct, collision-free IK solutions at the path start with margin to every limit."""
+    def _start_configurations(self, seeds: FloatArray, position: FloatArray, quat: FloatArray) -> list[FloatArray]:
+        """Distinct, collision-free IK solutions at the path start (``quat`` (w, x, y, z)) from ``seeds``
+        (IK_SEEDS, 7), with margin to every limit."""
         found: list[FloatArray] = []
-        seeds = rng.uniform(self.lower_limits, self.upper_limits, size=(IK_SEEDS, 7))
-        for q in solve_ik_batch(self.kinematics, position, rotation, seeds, max_iterations=60):
-            if q is None:
+        converged, solutions = self._ik.batch(position, quat, seeds, max_iterations=60)
+        for ok, q in zip(converged, solutions, strict=True):
+            if not ok:
                 continue
             if joint_margins(q, self.lower_limits, self.upper_limits).min() < MIN_START_MARGIN:
                 continue

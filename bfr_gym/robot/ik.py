@@ -156,6 +156,37 @@ def _chain(kinematics: Kinematics) -> FloatArray:
     return compiled_robot(kinematics).chain
 
 
+class CompiledIK:
+    """:func:`solve_ik_batch` and :func:`solve_ik_from_any`'s test for one robot, without their argument checks
+    and set-up per call: for samplers that try thousands of poses (RandomLine's reset), where those cost more
+    than the iterations. The same compiled iteration, so the same solutions.
+
+    Args:
+        kinematics: Robot kinematics (its frame's chain and joint limits are read once).
+    """
+
+    def __init__(self, kinematics: Kinematics) -> None:
+        self._chain = _chain(kinematics)
+        self._lower, self._upper = kinematics.position_limits()
+
+    def batch(
+        self, position: FloatArray, quat: FloatArray, seeds: FloatArray, max_iterations: int, tolerance: float = 1e-10
+    ) -> tuple[NDArray[np.bool_], FloatArray]:
+        """``(found (n,), q (n, 7))`` from each of ``seeds`` (n, 7) [rad] for the pose ``position`` (3,) [m],
+        ``quat`` (4,) (w, x, y, z): :func:`solve_ik_batch`'s results."""
+        return _solve_ik_batch_compiled(
+            self._chain, position, quat, seeds, self._lower, self._upper, tolerance, max_iterations
+        )
+
+    def reachable_from_any(
+        self, position: FloatArray, quat: FloatArray, seeds: FloatArray, max_iterations: int, tolerance: float = 1e-10
+    ) -> bool:
+        """Whether :func:`solve_ik_from_any` finds a solution from ``seeds`` (n, 7), tried in order."""
+        return bool(
+            _reachable_compiled(self._chain, position, quat, seeds, self._lower, self._upper, tolerance, max_iterations)
+        )
+
+
 def _no_solution(seed: FloatArray, error_norm: float) -> NoReturn:
     raise ConfigurationError(
         f"no inverse-kinematics solution within the joint limits from seed {np.round(seed, 3).tolist()} "
@@ -265,3 +296,22 @@ def _solve_ik_batch_compiled(
             chain, position, quat, seeds[row], lower, upper, tolerance, max_iterations, work, solutions[row]
         )[0]
     return found, solutions
+
+
+@jit
+def _reachable_compiled(
+    chain: FloatArray,
+    position: FloatArray,
+    quat: FloatArray,
+    seeds: FloatArray,
+    lower: FloatArray,
+    upper: FloatArray,
+    tolerance: float,
+    max_iterations: int,
+) -> bool:
+    """Whether :func:`_solve_ik_compiled` succeeds from any row of ``seeds`` (n, 7), tried in order."""
+    work, q = np.empty(_WORK_SIZE), np.empty(7)
+    for row in range(seeds.shape[0]):
+        if _solve_ik_into(chain, position, quat, seeds[row], lower, upper, tolerance, max_iterations, work, q)[0]:
+            return True
+    return False

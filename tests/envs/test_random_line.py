@@ -1,0 +1,33 @@
+"""bfr_gym/envs/random_line.py: every seed gives the task the reference code gave (tests/task_record.py), and
+the quick pre-check of a draw rejects only what the exact tests reject."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from bfr_gym.envs.random_line import _SIGNS, FLANGE_OFFSET, _clearly_infeasible
+from tests.task_record import PATH, record
+
+
+def test_seeds_give_the_recorded_tasks():
+    """Seeded resets and the unseeded ones after them: line, orientation, speed, free axes, caps and start
+    configuration as recorded before the sampler was made faster (to 1e-12; found bit for bit)."""
+    replayed = record()
+    with np.load(PATH) as recorded:
+        for key in ("seeded", "following"):
+            assert replayed[key].shape == recorded[key].shape
+            np.testing.assert_allclose(replayed[key], recorded[key], atol=1e-12, rtol=0, err_msg=key)
+
+
+@pytest.mark.parametrize("tool_length", [0.0, 0.126])
+def test_quick_check_rejects_only_lines_the_exact_tests_reject(tool_length):
+    env = gym.make("bfr_gym/RandomLine-v1", tool_length=tool_length).unwrapped
+    rng = np.random.default_rng(0)
+    offset = FLANGE_OFFSET + tool_length
+    quick = 0
+    for _ in range(4000):
+        u, sign = rng.random(9), _SIGNS[int(rng.integers(2))]
+        if _clearly_infeasible(u, sign, offset):
+            quick += 1
+            assert env._line(u, sign) is None, (u, sign)  # type: ignore[attr-defined]
+    assert quick > 1000  # it does reject (about two draws in five)
