@@ -61,13 +61,27 @@ def _scaled(u: Any, low: Any, high: Any) -> Any:
     return low + (high - low) * u
 
 
-def _clearly_infeasible(u: FloatArray, sign: float, wrist_offset: float) -> bool:
-    """Whether the line drawn from ``u`` (9,) and ``sign`` fails a test of :meth:`RandomLineEnv._draw` by more than
-    :data:`_QUICK_MARGIN`: too short, too close to the base axis, or an end's wrist out of reach, in plain float
-    arithmetic (a few microseconds; the exact tests build arrays for tens). Draws near a threshold pass on to the
-    exact tests, so the accepted tasks are the exact tests' own."""
+def _tool_to_world(tilt_direction: float, tilt: float, spin: float, w: list[float]) -> tuple[float, float, float]:
+    """``R w`` for the tool rotation ``R = R_tilt R_y(pi) R_z(spin)`` of :meth:`RandomLineEnv._line` (``R_tilt`` by
+    Rodrigues' formula about ``(cos d, sin d, 0)``), in floats."""
+    w0, w1, w2 = w
+    v0, v1, v2 = math.cos(spin) * w0 - math.sin(spin) * w1, math.sin(spin) * w0 + math.cos(spin) * w1, w2
+    v0, v2 = math.cos(math.pi) * v0 + math.sin(math.pi) * v2, -math.sin(math.pi) * v0 + math.cos(math.pi) * v2
+    kx, ky = math.cos(tilt_direction), math.sin(tilt_direction)
+    c, s, along = math.cos(tilt), math.sin(tilt), (kx * v0 + ky * v1) * (1.0 - math.cos(tilt))
+    return v0 * c + ky * v2 * s + kx * along, v1 * c - kx * v2 * s + ky * along, v2 * c + (kx * v1 - ky * v0) * s
+
+
+def _clearly_infeasible(
+    u: FloatArray, sign: float, wrist_in_tcp: FloatArray, shoulder: FloatArray, reach: tuple[float, float]
+) -> bool:
+    """Whether the line drawn from ``u`` (9,) and ``sign`` fails a test of :meth:`RandomLineEnv._line` by more than
+    :data:`_QUICK_MARGIN`: too short, too close to the base axis, or an end's wrist centre (``wrist_in_tcp`` (3,)
+    [m] in the tool frame) farther from ``shoulder`` (3,) [m] than ``reach`` allows; in plain float arithmetic (a
+    few microseconds; the exact tests build arrays for tens). Draws near a threshold pass on to the exact tests, so
+    the accepted tasks are the exact tests' own."""
     values = u.tolist()
-    azimuth, tilt_direction = _scaled(values[0], -math.pi, math.pi), _scaled(values[1], -math.pi, math.pi)
+    azimuth, tilt_direction, spin = (_scaled(v, -math.pi, math.pi) for v in values[:3])
     tilt = _scaled(values[3], 0.0, MAX_TILT)
     sweep = _scaled(values[8], *SWEEP_RANGE) * sign
     points = []
@@ -83,14 +97,12 @@ def _clearly_infeasible(u: FloatArray, sign: float, wrist_offset: float) -> bool
     t = min(max(-(x0 * dx + y0 * dy) / max(dx * dx + dy * dy, 1e-12), 0.0), 1.0)
     if math.hypot(x0 + t * dx, y0 + t * dy) < MIN_AXIS_CLEARANCE - _QUICK_MARGIN:
         return True
-    # The tool axis: R_tilt (Rodrigues about (cos d, sin d, 0)) of R_y(pi) R_z(spin) e_z = (0, 0, -1).
-    sin_tilt = math.sin(tilt)
-    axis = (-math.sin(tilt_direction) * sin_tilt, math.cos(tilt_direction) * sin_tilt, -math.cos(tilt))
-    sx, sy, sz = SHOULDER.tolist()
+    offset = _tool_to_world(tilt_direction, tilt, spin, wrist_in_tcp.tolist())
+    sx, sy, sz = shoulder.tolist()
     for x, y, z in points:
-        wx, wy, wz = x - axis[0] * wrist_offset - sx, y - axis[1] * wrist_offset - sy, z - axis[2] * wrist_offset - sz
+        wx, wy, wz = x + offset[0] - sx, y + offset[1] - sy, z + offset[2] - sz
         distance = math.sqrt(wx * wx + wy * wy + wz * wz)
-        if distance < WRIST_REACH[0] - _QUICK_MARGIN or distance > WRIST_REACH[1] + _QUICK_MARGIN:
+        if distance < reach[0] - _QUICK_MARGIN or distance > reach[1] + _QUICK_MARGIN:
             return True
     return False
 
@@ -154,6 +166,8 @@ class RandomLineEnv(BoundedRedundancyEnv):
         super().__init__(**kwargs)
         self._probe_data = mujoco.MjData(self.model)
         self._ik = CompiledIK(self.kinematics)
+        #: The wrist centre in the tool frame [m] (:meth:`_wrist_reachable`).
+        self._wrist_in_tcp = np.array([0.0, 0.0, -(FLANGE_OFFSET + self.kinematics.tool_length)])
 
     def _make_task(self) -> Task:
         rng = self.np_random
@@ -170,7 +184,7 @@ class RandomLineEnv(BoundedRedundancyEnv):
         # ``low + (high - low) * random()``, the choice is ``integers(2)``): the same numbers in two calls.
         u = rng.random(9)
         sign = _SIGNS[int(rng.integers(2))]
-        if _clearly_infeasible(u, sign, FLANGE_OFFSET + self.kinematics.tool_length):
+        if _clearly_infeasible(u, sign, self._wrist_in_tcp, SHOULDER, WRIST_REACH):
             return None  # about two draws in five end here, before any array is made
         line = self._line(u, sign)
         if line is None:

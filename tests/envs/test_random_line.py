@@ -5,7 +5,9 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from bfr_gym.envs.random_line import _SIGNS, FLANGE_OFFSET, _clearly_infeasible
+from bfr_gym.core.rotations import axis_angle_matrix, rotation_about
+from bfr_gym.envs.random_line import _SIGNS, WRIST_REACH, _clearly_infeasible, _tool_to_world
+from bfr_gym.envs.task import SHOULDER
 from tests.task_record import PATH, record
 
 
@@ -23,11 +25,20 @@ def test_seeds_give_the_recorded_tasks():
 def test_quick_check_rejects_only_lines_the_exact_tests_reject(tool_length):
     env = gym.make("bfr_gym/RandomLine-v1", tool_length=tool_length).unwrapped
     rng = np.random.default_rng(0)
-    offset = FLANGE_OFFSET + tool_length
+    wrist_in_tcp = env._wrist_in_tcp  # type: ignore[attr-defined]
     quick = 0
     for _ in range(4000):
         u, sign = rng.random(9), _SIGNS[int(rng.integers(2))]
-        if _clearly_infeasible(u, sign, offset):
+        if _clearly_infeasible(u, sign, wrist_in_tcp, SHOULDER, WRIST_REACH):
             quick += 1
             assert env._line(u, sign) is None, (u, sign)  # type: ignore[attr-defined]
     assert quick > 1000  # it does reject (about two draws in five)
+
+
+def test_the_quick_checks_tool_rotation_is_the_exact_ones():
+    rng = np.random.default_rng(1)
+    for direction, tilt, spin in rng.uniform(-np.pi, np.pi, size=(200, 3)):
+        w = rng.uniform(-0.3, 0.3, size=3)
+        axis = np.array([np.cos(direction), np.sin(direction), 0.0])
+        exact = axis_angle_matrix(axis, tilt) @ rotation_about("y", np.pi) @ rotation_about("z", spin) @ w
+        np.testing.assert_allclose(_tool_to_world(direction, tilt, spin, w.tolist()), exact, atol=1e-15)
