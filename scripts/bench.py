@@ -10,8 +10,8 @@ repeated batches after a warm-up.
 Writes ``summary.json`` with the keys controller_step_us, kinematics_floor_us, env_steps_per_s ({id: value}),
 pusher_v5_steps_per_s, vec_scaling_2, ppo_steps_per_s and ratio_vs_pusher ({id: value}); and for the native
 vector env (``gymnasium.make_vec(..., vectorization_mode="vector_entry_point")``) vector_steps_per_s ({id: total
-steps per second of N = 64 envs}, in the same rounds as the single envs and Pusher), vector_ratio_vs_pusher ({id:
-value}), best_vector_n ({id: [N, steps per second]}, from a scan of N), reset_ms ({id: median}) and
+steps per second of N = 64 envs (``--vector-n``)}, in the same rounds as the single envs and Pusher),
+vector_ratio_vs_pusher ({id: value}), best_vector_n ({id: [N, steps per second]}, from a scan of N, ``--scan``), reset_ms ({id: median}) and
 ppo_native_steps_per_s (SB3 PPO on agents/sb3_vec.py's NativeVecEnv, in turns with ppo_steps_per_s).
 """
 
@@ -288,9 +288,22 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--budget", type=float, default=8.0, help="seconds of measurement per figure (default 8; whole run ~10x)"
     )
+    parser.add_argument(
+        "--vector-n",
+        type=int,
+        default=VECTOR_N,
+        metavar="N",
+        help="sub-envs of the native vector env in the rounds with Pusher (default: %(default)s)",
+    )
+    parser.add_argument(
+        "--scan", type=lambda text: tuple(int(n) for n in text.split(",")), default=VECTOR_SCAN, metavar="N,N,...",
+        help=f"native vector env sizes scanned for the best (default: {','.join(map(str, VECTOR_SCAN))})",
+    )  # fmt: skip
     args = parser.parse_args(argv)
     if args.budget <= 0:
         parser.error("--budget must be positive")
+    if args.vector_n < 1 or not args.scan or min(args.scan) < 1:
+        parser.error("--vector-n and the sizes of --scan must be >= 1")
     args.out.mkdir(parents=True, exist_ok=True)
     for leftover in remove_stale_temporaries(args.out):
         print(leftover, flush=True)
@@ -305,16 +318,17 @@ def main(argv: list[str] | None = None) -> int:
     step_us, call_us = controller_step_us(budget / 4)
     progress("kinematics floor")
     floor_us = kinematics_floor_us(budget / 4)
-    progress(f"{', '.join(bfr_gym.ENV_IDS)}, {PUSHER_ID} and the native vector envs of {VECTOR_N}, in turns")
-    env_rates = env_steps_per_s([*bfr_gym.ENV_IDS, PUSHER_ID], 2 * (len(bfr_gym.ENV_IDS) + 1) * budget, 5, VECTOR_N)
+    vector_n = args.vector_n
+    progress(f"{', '.join(bfr_gym.ENV_IDS)}, {PUSHER_ID} and the native vector envs of {vector_n}, in turns")
+    env_rates = env_steps_per_s([*bfr_gym.ENV_IDS, PUSHER_ID], 2 * (len(bfr_gym.ENV_IDS) + 1) * budget, 5, vector_n)
     pusher = env_rates.pop(PUSHER_ID)
-    vector_rates = {env_id: env_rates.pop(f"{env_id} x{VECTOR_N}") for env_id in bfr_gym.ENV_IDS}
+    vector_rates = {env_id: env_rates.pop(f"{env_id} x{vector_n}") for env_id in bfr_gym.ENV_IDS}
     ratios = {env_id: rate / pusher for env_id, rate in env_rates.items()}
     vector_ratios = {env_id: rate / pusher for env_id, rate in vector_rates.items()}
     best_n = {}
     for env_id in bfr_gym.ENV_IDS:
-        progress(f"{env_id} native vector env sizes {VECTOR_SCAN}")
-        best_n[env_id] = best_vector_n(env_id, budget)
+        progress(f"{env_id} native vector env sizes {args.scan}")
+        best_n[env_id] = best_vector_n(env_id, budget, args.scan)
     resets = {}
     for env_id in bfr_gym.ENV_IDS:
         progress(f"{env_id} reset")
@@ -366,7 +380,7 @@ def main(argv: list[str] | None = None) -> int:
             (
                 f"vector_steps_per_s {i}",
                 f"{r:.0f}",
-                f"N = {VECTOR_N}: ratio vs Pusher {vector_ratios[i]:.2f}; best N {best_n[i][0]} "
+                f"N = {vector_n}: ratio vs Pusher {vector_ratios[i]:.2f}; best N {best_n[i][0]} "
                 f"({best_n[i][1]:.0f}, ratio {best_n[i][1] / pusher:.2f})",
             )
             for i, r in vector_rates.items()

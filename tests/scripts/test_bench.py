@@ -37,7 +37,7 @@ PER_ID = {
 def test_bench_writes_the_schema(tmp_path):
     leave_temporary(tmp_path, "summary.json", ended_pid(), b'{"half')  # from a killed run
     result = subprocess.run(
-        [sys.executable, str(SCRIPT), "--out", str(tmp_path), "--budget", "0.05"],
+        [sys.executable, str(SCRIPT), "--out", str(tmp_path), "--budget", "0.05", "--vector-n", "3", "--scan", "2,4"],
         capture_output=True,
         text=True,
         timeout=600,
@@ -52,7 +52,7 @@ def test_bench_writes_the_schema(tmp_path):
             ratio = summary[rates][env_id] / summary["pusher_v5_steps_per_s"]
             assert abs(summary[ratios][env_id] - ratio) < 1e-9
         n, rate = summary["best_vector_n"][env_id]
-        assert n in (8, 16, 32, 64, 128, 256) and rate > 0 and summary["reset_ms"][env_id] > 0
+        assert n in (2, 4) and rate > 0 and summary["reset_ms"][env_id] > 0
     for key in KEYS - PER_ID:
         assert summary[key] > 0, key
     assert "controller_step_us" in result.stdout and "vec_scaling_2" in result.stdout
