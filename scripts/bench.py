@@ -11,8 +11,9 @@ Writes ``summary.json`` with the keys controller_step_us, kinematics_floor_us, e
 pusher_v5_steps_per_s, vec_scaling_2, ppo_steps_per_s and ratio_vs_pusher ({id: value}); and for the native
 vector env (``gymnasium.make_vec(..., vectorization_mode="vector_entry_point")``) vector_steps_per_s ({id: total
 steps per second of N = 64 envs (``--vector-n``)}, in the same rounds as the single envs and Pusher),
-vector_ratio_vs_pusher ({id: value}), best_vector_n ({id: [N, steps per second]}, from a scan of N, ``--scan``), reset_ms ({id: median}) and
-ppo_native_steps_per_s (SB3 PPO on agents/sb3_vec.py's NativeVecEnv, in turns with ppo_steps_per_s).
+vector_ratio_vs_pusher ({id: value}), best_vector_n ({id: [N, steps per second]}, from a scan of N, ``--scan``),
+reset_ms ({id: median}) and ppo_native_steps_per_s (SB3 PPO on agents/sb3_vec.py's NativeVecEnv, in turns with
+ppo_steps_per_s).
 """
 
 from __future__ import annotations
