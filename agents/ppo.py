@@ -392,16 +392,9 @@ def make_training_env(
 
     if multiprocessing.parent_process() is not None:
         signal.signal(signal.SIGINT, signal.SIG_IGN)
-    kwargs = dict(env_kwargs)
-    overrides = {
-        name: value for name, value in (("margin", margin_reward), ("failure", failure_reward)) if value is not None
-    }
-    if overrides:
-        from bfr_gym.envs.reward import RewardWeights
+    from agents.sb3_vec import training_kwargs
 
-        weights = kwargs.get("reward_weights") or RewardWeights()
-        kwargs["reward_weights"] = dataclasses.replace(weights, **overrides)
-    env: gym.Env[Any, Any] = RetryReset(gym.make(env_id, **kwargs))
+    env: gym.Env[Any, Any] = RetryReset(gym.make(env_id, **training_kwargs(env_kwargs, margin_reward, failure_reward)))
     if config is not None and config.policy == "lookahead":
         from agents.residual import LookaheadResidualEnv
 

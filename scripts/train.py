@@ -57,6 +57,7 @@ from agents.ppo import (
     make_model,
     make_training_env,
 )
+from agents.sb3_vec import NativeVecEnv, training_kwargs
 from agents.training_log import TrainingCallback, TrainingRecorder
 from bfr_gym.errors import BfrGymError
 
@@ -67,6 +68,8 @@ HARD_SEEDS: Final = Path(__file__).resolve().parents[1] / "agents" / "policies" 
 INTERRUPTED_STATUS: Final = 130
 #: How long to wait for a worker's step result that may be in flight when closing after Ctrl-C [s].
 STEP_RESULT_WAIT: Final = 2.0
+#: ``--vec`` choices.
+VEC_KINDS: Final = ("auto", "native", "subproc")
 
 
 def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
@@ -109,6 +112,14 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         metavar="N",
         help="parallel environments: N > 1 runs each in its own process (SubprocVecEnv), 1 in this process "
         "(DummyVecEnv) (default: %(default)s)",
+    )
+    parser.add_argument(
+        "--vec",
+        choices=VEC_KINDS,
+        default="auto",
+        help="how the N envs run: 'native' steps all in one compiled call in this process (agents/sb3_vec.py; "
+        "kinematic plant only), 'subproc' one process each (SubprocVecEnv; DummyVecEnv for 1); 'auto' is native "
+        "where it applies, the faster (README, Speed) (default: %(default)s)",
     )
     parser.add_argument(
         "--seed",
@@ -209,13 +220,24 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
 
 
 def make_vec_env(
-    env_id: str, env_kwargs: dict[str, Any], n_envs: int, config: PPOConfig | None, hard_seeds: list[int] | None = None
+    env_id: str,
+    env_kwargs: dict[str, Any],
+    n_envs: int,
+    config: PPOConfig | None,
+    hard_seeds: list[int] | None = None,
+    vec: str = "auto",
 ) -> VecEnv:
     """``n_envs`` training envs with ``config``'s training-only reward terms and, for policy 'lookahead', its
-    residual wrapper (replaying ``hard_seeds``); seeded later by PPO (``seed + i``)."""
+    residual wrapper (replaying ``hard_seeds``); seeded later by PPO (``seed + i``). ``vec``: see ``--vec``
+    (the residual wrapper runs per env in Python, so it takes the process-based envs)."""
     margin = None if config is None else config.margin_reward
     penalty = 0.0 if config is None else config.cost_penalty
     failure = None if config is None else config.failure_reward
+    residual = config is not None and config.policy == "lookahead"
+    if vec == "native" and residual:
+        raise BfrGymError("--vec native cannot run the lookahead residual's wrapper; use --vec subproc or auto")
+    if not residual and (vec == "native" or (vec == "auto" and env_kwargs.get("plant", "kinematic") == "kinematic")):
+        return NativeVecEnv(env_id, n_envs, training_kwargs(env_kwargs, margin, failure), cost_penalty=penalty)
     factories: list[Callable[[], gym.Env[Any, Any]]] = [
         partial(make_training_env, env_id, env_kwargs, margin, penalty, failure, config, hard_seeds)
         for _ in range(n_envs)
@@ -255,6 +277,7 @@ def about_text(args: argparse.Namespace, config: PPOConfig | None) -> str:
         "env": args.env,
         "env_kwargs": args.env_kwargs,
         "n_envs": args.n_envs,
+        "vec": args.vec,
         "seed": args.seed,
         "timesteps": args.timesteps,
         "resume": None if args.resume is None else str(args.resume),
@@ -300,9 +323,7 @@ def main(argv: list[str] | None = None) -> int:
         for leftover in remove_stale_temporaries(folder):
             print(leftover, flush=True)
     # No more than torch was given (OMP_NUM_THREADS; scripts/sweep.py sets it to a trial's CPUs): runs side by side.
-    torch.set_num_threads(min(torch.get_num_threads(), max(1, (os.cpu_count() or 1) - args.n_envs)))
     start = time.perf_counter()
-
     hard_seeds: list[int] | None = None
     if config is not None and config.policy == "lookahead":
         from agents.residual import LookaheadResidualEnv
@@ -316,7 +337,16 @@ def main(argv: list[str] | None = None) -> int:
                 eval_env.close()
                 return 2
         eval_env = LookaheadResidualEnv(eval_env, config.residual_scale)  # validation without training terms
-    venv = make_vec_env(args.env, args.env_kwargs, args.n_envs, config, hard_seeds)
+    try:
+        venv = make_vec_env(args.env, args.env_kwargs, args.n_envs, config, hard_seeds, args.vec)
+    except BfrGymError as exc:
+        print(f"train.py: error: {exc}", file=sys.stderr)
+        eval_env.close()
+        return 2
+    # The native envs step in this process, taking turns with torch; worker processes run beside it.
+    processes = 0 if isinstance(venv, NativeVecEnv) else args.n_envs
+    torch.set_num_threads(min(torch.get_num_threads(), max(1, (os.cpu_count() or 1) - processes)))
+
     try:
         if args.resume is not None:
             model = PPO.load(args.resume, env=venv, device=args.device)

@@ -13,6 +13,7 @@ from bfr_gym.curves import ArcPath, OrientationProfile, SplinePath
 from bfr_gym.envs.random_line import (
     FREE_PROBABILITY,
     HEIGHT_RANGE,
+    IK_SEEDS,
     MAX_TILT,
     MIN_AXIS_CLEARANCE,
     MIN_LENGTH,
@@ -26,7 +27,6 @@ from bfr_gym.envs.random_line import (
 from bfr_gym.envs.task import Task, make_region
 from bfr_gym.errors import ConfigurationError
 from bfr_gym.paths import Path, SmoothTiming
-from bfr_gym.robot.ik import solve_ik_from_any
 
 FloatArray = NDArray[np.float64]
 
@@ -137,12 +137,11 @@ class RandomPathEnv(RandomLineEnv):
         caps = np.array(
             [rng.uniform(*(POSITION_CAP_RANGE if a in ("x", "y", "z") else ROTATION_CAP_RANGE)) for a in axes]
         )
-        starts = self._start_configurations(rng, points[0], first)
+        seeds = rng.uniform(self.lower_limits, self.upper_limits, size=(IK_SEEDS, 7))
+        starts = self._start_configurations(seeds, points[0], quat_from_matrix(first))
         if not starts:
             return None
         q0 = starts[int(rng.integers(len(starts)))]
-        try:
-            solve_ik_from_any(self.kinematics, points[-1], last, [q0, *starts])
-        except ConfigurationError:
+        if not self._ik.reachable_from_any(points[-1], quat_from_matrix(last), np.array([q0, *starts]), 60):
             return None
         return Task(timing, make_region(axes, caps, timing, shrink_to_goal=True, frame=ToolFrame(path)), q0)
