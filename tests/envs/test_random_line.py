@@ -6,8 +6,7 @@ import numpy as np
 import pytest
 
 from bfr_gym.core.rotations import axis_angle_matrix, rotation_about
-from bfr_gym.envs.random_line import _SIGNS, WRIST_REACH, _clearly_infeasible, _tool_to_world
-from bfr_gym.envs.task import SHOULDER
+from bfr_gym.envs.random_line import _SIGNS, _clearly_infeasible, _tool_to_world
 from tests.task_record import PATH, record
 
 
@@ -21,15 +20,17 @@ def test_seeds_give_the_recorded_tasks():
             np.testing.assert_allclose(replayed[key], recorded[key], atol=1e-12, rtol=0, err_msg=key)
 
 
-@pytest.mark.parametrize("tool_length", [0.0, 0.126])
-def test_quick_check_rejects_only_lines_the_exact_tests_reject(tool_length):
-    env = gym.make("bfr_gym/RandomLine-v1", tool_length=tool_length).unwrapped
+@pytest.mark.parametrize(
+    ("robot", "tool_length"), [("lwr4plus", 0.0), ("lwr4plus", 0.126), ("iiwa14", 0.12), ("panda", 0.12)]
+)
+def test_quick_check_rejects_only_lines_the_exact_tests_reject(robot, tool_length):
+    env = gym.make("bfr_gym/RandomLine-v1", robot=robot, tool_length=tool_length).unwrapped
     rng = np.random.default_rng(0)
-    wrist_in_tcp = env._wrist_in_tcp  # type: ignore[attr-defined]
+    reach = env.reach  # type: ignore[attr-defined]
     quick = 0
     for _ in range(4000):
         u, sign = rng.random(9), _SIGNS[int(rng.integers(2))]
-        if _clearly_infeasible(u, sign, wrist_in_tcp, SHOULDER, WRIST_REACH):
+        if _clearly_infeasible(u, sign, reach.wrist_in_tcp, reach.shoulder, reach.wrist_range):
             quick += 1
             assert env._line(u, sign) is None, (u, sign)  # type: ignore[attr-defined]
     assert quick > 1000  # it does reject (about two draws in five)
