@@ -224,8 +224,8 @@ def make_vec_env(
     env_kwargs: dict[str, Any],
     n_envs: int,
     config: PPOConfig | None,
-    hard_seeds: list[int] | None = None,
     vec: str = "auto",
+    hard_seeds: list[int] | None = None,
 ) -> VecEnv:
     """``n_envs`` training envs with ``config``'s training-only reward terms and, for policy 'lookahead', its
     residual wrapper (replaying ``hard_seeds``); seeded later by PPO (``seed + i``). ``vec``: see ``--vec``
@@ -338,7 +338,7 @@ def main(argv: list[str] | None = None) -> int:
                 return 2
         eval_env = LookaheadResidualEnv(eval_env, config.residual_scale)  # validation without training terms
     try:
-        venv = make_vec_env(args.env, args.env_kwargs, args.n_envs, config, hard_seeds, args.vec)
+        venv = make_vec_env(args.env, args.env_kwargs, args.n_envs, config, args.vec, hard_seeds)
     except BfrGymError as exc:
         print(f"train.py: error: {exc}", file=sys.stderr)
         eval_env.close()
