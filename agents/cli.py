@@ -1,14 +1,16 @@
-"""Command-line plumbing the scripts share: the environment options, written once.
+"""Command-line plumbing the scripts share, written once: the environment options and the rerun sinks.
 
 Every script that makes an env takes ``--env``, ``--env-kwargs`` (a JSON object of ``gymnasium.make`` keyword
 arguments) and ``--robot`` (a shortcut for the ``robot`` kwarg), checks them before any long work starts,
-and exits with status 2 and the env's own message when they are wrong.
+and exits with status 2 and the env's own message when they are wrong. Scripts that record write an ``.rrd``
+file and, with ``--spawn``, stream to a viewer as well (:func:`rerun_sinks`).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
@@ -63,3 +65,15 @@ def env_kwargs(parser: argparse.ArgumentParser, args: argparse.Namespace) -> dic
     except (BfrGymError, TypeError) as exc:  # TypeError: a kwarg the env does not take
         parser.error(f"{args.env} with {json.dumps(kwargs)}: {exc}")
     return kwargs
+
+
+def rerun_sinks(path: Path, spawn: bool) -> list[Any]:
+    """Where a script's recording goes: the file ``path`` and, with ``spawn``, a rerun viewer started here.
+    (rerun is imported here, not with this module, which scripts without recordings use too.)"""
+    import rerun as rr
+
+    sinks: list[Any] = [rr.FileSink(str(path))]
+    if spawn:
+        rr.spawn(connect=False)
+        sinks.append(rr.GrpcSink())
+    return sinks

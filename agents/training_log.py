@@ -33,6 +33,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 from stable_baselines3.common.callbacks import BaseCallback
 
+from agents.cli import rerun_sinks
 from agents.evaluation import Episode, run_episode
 from agents.files import temporary_path, unused_path
 from bfr_gym import recording
@@ -84,11 +85,7 @@ class TrainingRecorder:
         self.tmp = temporary_path(path)
         self.eval_steps: list[int] = []
         self.stream = rr.RecordingStream(app_id)
-        sinks: list[Any] = [rr.FileSink(str(self.tmp))]
-        if spawn:
-            rr.spawn(connect=False)
-            sinks.append(rr.GrpcSink())
-        self.stream.set_sinks(*sinks, default_blueprint=self.blueprint())
+        self.stream.set_sinks(*rerun_sinks(self.tmp, spawn), default_blueprint=self.blueprint())
         self.stream.log("about", rr.TextDocument(about, media_type=rr.MediaType.MARKDOWN), static=True)
         for name, label in _EPISODE_CURVES.items():
             self._style(f"training/episode/{name}", label, 0)

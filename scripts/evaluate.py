@@ -26,7 +26,6 @@ from __future__ import annotations
 
 # isort: split
 import argparse
-import json
 import os
 import sys
 import time
@@ -40,8 +39,7 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-import bfr_gym
-from agents import seeds
+from agents import cli, seeds
 from agents.evaluation import DEFAULT_POLICIES, POLICY_NAMES, Episode, EvaluationSetup, Job, run_jobs, summarise
 from agents.files import remove_stale_temporaries, write_atomically, write_json, write_text
 from agents.ppo import SHIPPED_POLICIES, load_policy
@@ -86,16 +84,7 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
             "Exit status: 0 on success, 2 for bad arguments or a policy that does not fit the environment."
         ),
     )
-    parser.add_argument(
-        "--env", default=DEFAULT_ENV, choices=bfr_gym.ENV_IDS, help="environment id (default: %(default)s)"
-    )
-    parser.add_argument(
-        "--env-kwargs",
-        type=json.loads,
-        default={},
-        metavar="JSON",
-        help="keyword arguments of gymnasium.make as a JSON object (default: none)",
-    )
+    cli.add_env_arguments(parser, DEFAULT_ENV)
     parser.add_argument(
         "--model",
         type=Path,
@@ -148,8 +137,7 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     )
     parser.add_argument("--spawn", action="store_true", help="also show eval.rrd in a rerun viewer started here")
     args = parser.parse_args(argv)
-    if not isinstance(args.env_kwargs, dict):
-        parser.error('--env-kwargs takes a JSON object, e.g. \'{"free_axes": "ry"}\'')
+    args.env_kwargs = cli.env_kwargs(parser, args)
     unknown = [name for name in args.policies if name not in POLICY_NAMES]
     if unknown or not args.policies or len(set(args.policies)) != len(args.policies):
         parser.error(f"--policies takes distinct names from {', '.join(POLICY_NAMES)}, got {','.join(args.policies)}")
@@ -233,11 +221,7 @@ def write_recording(path: Path, results: dict[str, list[Episode]], kinematics: A
 
     def write(tmp: Path) -> None:
         with rr.RecordingStream(APP_ID) as stream:
-            sinks: list[Any] = [rr.FileSink(str(tmp))]
-            if spawn:
-                rr.spawn(connect=False)
-                sinks.append(rr.GrpcSink())
-            stream.set_sinks(*sinks, default_blueprint=layout)
+            stream.set_sinks(*cli.rerun_sinks(tmp, spawn), default_blueprint=layout)
             stream.log("comparison", rr.TextDocument(markdown, media_type=rr.MediaType.MARKDOWN), static=True)
             for metric in ("joint_margin", "return", "success"):
                 for name in names:

@@ -33,7 +33,7 @@ from ray.rllib.utils.metrics import (
     NUM_ENV_STEPS_SAMPLED_LIFETIME,
 )
 
-from agents.cli import add_env_arguments, env_kwargs
+from agents import cli
 from agents.ray_workers import SETUP_HOOK
 
 INTERRUPTED_STATUS: Final = 130
@@ -54,7 +54,7 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         epilog="Exit status: 0 on completion, 1 when an iteration sampled no env step, 130 after Ctrl-C/SIGTERM, "
         "2 for bad arguments.",
     )
-    add_env_arguments(parser)
+    cli.add_env_arguments(parser)
     parser.add_argument(
         "--iterations", type=int, default=5, metavar="N", help="Algorithm.train() calls (default: %(default)s)"
     )
@@ -89,7 +89,7 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         "--out", type=Path, default=None, metavar="DIR", help="save the algorithm there at the end (default: not saved)"
     )
     args = parser.parse_args(argv)
-    args.env_kwargs = env_kwargs(parser, args)
+    args.env_kwargs = cli.env_kwargs(parser, args)
     if (
         min(args.iterations, args.train_batch, args.minibatch, args.epochs, args.num_cpus) < 1
         or args.num_env_runners < 0

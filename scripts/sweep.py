@@ -35,8 +35,8 @@ import gymnasium as gym
 import ray
 from ray import tune
 
+from agents import cli
 from agents import seeds as seed_ranges
-from agents.cli import add_env_arguments, env_kwargs
 from agents.files import write_json, write_text
 from agents.ppo import PPOConfig, describe_config
 from agents.ray_workers import SETUP_HOOK
@@ -103,7 +103,7 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     )  # fmt: skip
     parser.add_argument("--space", type=Path, default=None, metavar="FILE", help="a JSON/YAML file with 'grid' and/or "
                         "'seeds' instead of --grid/--seeds")  # fmt: skip
-    add_env_arguments(parser)
+    cli.add_env_arguments(parser)
     parser.add_argument(
         "--timesteps", type=int, default=100_000, metavar="N", help="training steps per trial (default: %(default)s)"
     )
@@ -157,7 +157,7 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         help="continue the sweep in --out (Tune's restore): finished trials are not run again",
     )
     args = parser.parse_args(argv)
-    args.env_kwargs = env_kwargs(parser, args)
+    args.env_kwargs = cli.env_kwargs(parser, args)
     if args.space is not None and (args.grid is not None or args.seeds is not None):
         parser.error("--space replaces --grid and --seeds: give one or the other")
     if min(args.timesteps, args.n_envs, args.eval_episodes, args.num_cpus) < 1:

@@ -44,8 +44,7 @@ import gymnasium as gym
 from stable_baselines3 import PPO
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv
 
-import bfr_gym
-from agents import seeds
+from agents import cli, seeds
 from agents.best_model import BestModelFile, Score, Validation, previous_score
 from agents.files import remove_stale_temporaries, unused_path, write_atomically, write_json
 from agents.ppo import (
@@ -94,17 +93,7 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
             "Exit status: 0 on completion, 130 after Ctrl-C, 2 for bad arguments."
         ),
     )
-    parser.add_argument(
-        "--env", default="bfr_gym/RandomLine-v1", choices=bfr_gym.ENV_IDS, help="environment id (default: %(default)s)"
-    )
-    parser.add_argument(
-        "--env-kwargs",
-        type=json.loads,
-        default={},
-        metavar="JSON",
-        help='keyword arguments of gymnasium.make as a JSON object, e.g. \'{"free_axes": "ry"}\' for '
-        "LineTracking-v1 (default: none)",
-    )
+    cli.add_env_arguments(parser)
     parser.add_argument(
         "--n-envs",
         type=int,
@@ -203,8 +192,9 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     )
     parser.add_argument("--no-progress-bar", action="store_true", help="hide the progress bar")
     args = parser.parse_args(argv)
-    if not isinstance(args.env_kwargs, dict) or not isinstance(args.hyperparams, dict):
-        parser.error("--env-kwargs and --hyperparams take JSON objects, e.g. '{}'")
+    if not isinstance(args.hyperparams, dict):
+        parser.error("--hyperparams takes a JSON object, e.g. '{}'")
+    args.env_kwargs = cli.env_kwargs(parser, args)
     fixed = sorted(set(args.hyperparams) - set(TRAINING_REWARD_FIELDS))
     if args.resume is not None and fixed:
         parser.error(

@@ -4,7 +4,7 @@ import argparse
 
 import pytest
 
-from agents.cli import add_env_arguments, env_kwargs
+from agents.cli import add_env_arguments, env_kwargs, rerun_sinks
 
 
 def parse(*argv):
@@ -35,3 +35,10 @@ def test_bad_env_options_exit_with_status_2_and_say_why(capsys, argv, message):
         parse(*argv)
     assert exit_info.value.code == 2
     assert message in capsys.readouterr().err
+
+
+def test_a_recording_goes_to_its_file_without_a_viewer(tmp_path):
+    import rerun as rr
+
+    sinks = rerun_sinks(tmp_path / "run.rrd", spawn=False)
+    assert len(sinks) == 1 and isinstance(sinks[0], rr.FileSink)

@@ -158,7 +158,8 @@ def test_help_explains_every_option(capsys):
     module = load_module()
     text = help_text(module, capsys)
     for option in (
-        "--env", "--env-kwargs", "--model", "--episodes", "--policies", "--seed", "--workers", "--record", "--out",
+        "--env", "--env-kwargs", "--robot", "--model", "--episodes", "--policies", "--seed", "--workers", "--record",
+        "--out",
         "--spawn",
         "random_line_ppo.zip", "mean_joint_margin", "MEAN over its steps", "violations", "10,000,000",
     ):  # fmt: skip

@@ -285,7 +285,7 @@ def test_help_explains_every_option(capsys):
     assert exit_info.value.code == 0
     text = " ".join(capsys.readouterr().out.split())  # argparse re-wraps lines
     for option in (
-        "--env", "--env-kwargs", "--n-envs", "--seed", "--timesteps", "--out", "--resume", "--hyperparams",
+        "--env", "--env-kwargs", "--robot", "--n-envs", "--seed", "--timesteps", "--out", "--resume", "--hyperparams",
         "--eval-every", "--eval-episodes", "--checkpoint-every", "--hard-seeds", "--device", "--spawn", "SubprocVecEnv",
         "--vec", "native",
         "learning_rate", "log_std_init", "model.zip", "summary.json", "train.rrd", "joint margin",
