@@ -8,6 +8,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from bfr_gym.errors import ConfigurationError
 from bfr_gym.robot.arm_model import ArmModel, JointChain
+from bfr_gym.robot.catalog import load_robot
 from bfr_gym.validation import finite_array
 
 #: Frames of the model that :class:`Kinematics` can be attached to.
@@ -36,8 +37,6 @@ class Kinematics:
         if frame not in FRAME_NAMES:
             raise ConfigurationError(f"unknown frame {frame!r}; accepted frames are {FRAME_NAMES}")
         if arm is None:
-            from bfr_gym.robot.catalog import load_robot  # the catalog builds on this module's siblings
-
             arm = load_robot()
         if not isinstance(arm, ArmModel):
             raise ConfigurationError(
