@@ -106,19 +106,24 @@ class TaskSampler:
             frame_t[:] = np.swapaxes(region.sample_frames(s), 1, 2)
         return TaskSamples(
             first=first,
-            progress=s,
-            position=position,
-            quat=quat,
-            velocity=velocity,
+            progress=_c_order(s),
+            position=_c_order(position),
+            quat=_c_order(quat),
+            velocity=_c_order(velocity),
             frame_t=frame_t,
-            error_lower=-upper,
-            error_upper=-lower,
-            later_error_lower=-later_upper,
-            later_error_upper=-later_lower,
-            remaining=self._end - position,
+            error_lower=_c_order(-upper),
+            error_upper=_c_order(-lower),
+            later_error_lower=_c_order(-later_upper),
+            later_error_upper=_c_order(-later_lower),
+            remaining=_c_order(self._end - position),
             free=self._free,
             constrained=self._constrained,
         )
+
+
+def _c_order(array: FloatArray) -> FloatArray:
+    """``array`` in C order (a path may sample in another): each other layout compiles the loop again (~40 s)."""
+    return np.ascontiguousarray(array)
 
 
 def sample_task(

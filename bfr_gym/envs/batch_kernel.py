@@ -106,7 +106,7 @@ def empty_result(n: int) -> BatchResult:
 
 @jit
 def _advance_one(
-    i: int,
+    i: int | np.int64,
     control_step: int,
     qdot_n: FloatArray,
     steps: int,
@@ -175,7 +175,7 @@ def advance_batch(
     arrays are a :class:`TaskStack`'s."""
     for i in numba.prange(active.shape[0]):
         if active[i]:
-            _advance_one(
-                i, control_step[i], qdot_n[i], steps, tolerance, robot, gains, first, progress, position, quat,
-                velocity, frame_t, bounds, remaining, free_count, axes, work, out,
+            _advance_one(  # the parallel loop's index is unsigned: int64 keeps one overload (one compilation)
+                np.int64(i), control_step[i], qdot_n[i], steps, tolerance, robot, gains, first, progress, position,
+                quat, velocity, frame_t, bounds, remaining, free_count, axes, work, out,
             )  # fmt: skip
