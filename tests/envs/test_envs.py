@@ -1,5 +1,7 @@
 """Every registered environment: API conformance, determinism, vectorisation, the safety guarantee."""
 
+import subprocess
+import sys
 import warnings
 
 import gymnasium as gym
@@ -245,3 +247,22 @@ def test_two_free_rotations_deviate_by_tenths_while_the_third_is_held():
         assert info["cost"] == 0.0 and not terminated
     assert smallest_free > 0.45  # both free rotations far out at once
     assert worst_held <= 1e-3 + BOUND_TOLERANCE
+
+
+def test_every_id_and_the_vector_env_step_through_one_compiled_overload():
+    """Each other numba type of the loop's inputs (an F-ordered path sample, prange's unsigned index) compiled
+    the control loop once more, 25 to 40 s on first use; in a fresh process, so other tests' calls don't count."""
+    code = """
+import gymnasium as gym, numpy as np, bfr_gym
+from bfr_gym.control import loop, step
+from bfr_gym.envs import batch_kernel
+for env_id in bfr_gym.ENV_IDS:
+    env = gym.make(env_id); env.reset(seed=0); env.step(np.zeros(7, np.float32))
+    envs = gym.make_vec(env_id, num_envs=3, vectorization_mode="vector_entry_point"); envs.reset(seed=0)
+    envs.step(np.zeros((3, 7), np.float32))
+print(len(loop.advance_kinematic.signatures), len(step.step.signatures), len(batch_kernel._advance_one.signatures))
+"""
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600)
+    assert result.returncode == 0, result.stderr
+    kinematic, step_, per_env = (int(n) for n in result.stdout.split())
+    assert kinematic == 1 and step_ <= 1 and per_env <= 1, result.stdout
