@@ -9,10 +9,19 @@ predicts the configurations the rest of the path will take the arm to if it adds
     q̇_n = eq13(q) + K_a · (dm/dσ) · n(q),    m = soft-min over predictions and joints of the margin,
 
 where ``n`` is the unit null vector of the 6 x 7 Jacobian and ``dm/dσ`` the central difference of ``m``
-when ``q`` is moved by ``±probe`` along ``n``. It reads the task (the path and its timing, which a
-controller is given) and the robot model from the env, and the configuration from the observation; it
-does not see the simulator's future, unlike :mod:`agents.planner`. Not learned: a hand-designed reference
-between eq. 13 and the planner. Its constants were chosen on validation seeds (agents/policies/README.md).
+when ``q`` is moved by ``±probe`` along ``n``.
+
+With ``LookaheadConfig.free_axes`` and a task with free axes, the self-motion also steers the free
+deviations: ``n`` ranges over an orthonormal basis of the null space of the *constrained* rows ``J_A`` of
+the task-frame Jacobian (``7 - m`` directions for ``m`` constrained axes), the added term is
+``K_a · Σ_i (dm/dσ_i) n_i`` (the margin's gradient in that space), and the predictions hold each probe's
+current free deviation (in the task frame, clipped into ``bound_fraction`` of the future bounds), as the
+controller's dead zone does; the controller's saturation (eqs. 9-11) keeps it inside the bounds.
+
+It reads the task (the path and its timing, which a controller is given) and the robot model from the env, and
+the configuration from the observation; it does not see the simulator's future, unlike :mod:`agents.planner`.
+Not learned: a hand-designed reference between eq. 13 and the planner. Its constants were chosen on validation
+seeds (agents/policies/README.md).
 """
 
 from __future__ import annotations
@@ -26,10 +35,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from agents.baselines import JointLimitAvoidancePolicy
+from bfr_gym.core.rotations import matrix_from_quat, quat_multiply
 from bfr_gym.envs.base import BoundedRedundancyEnv
 from bfr_gym.envs.observation import SLICES, joint_positions
 from bfr_gym.robot.chain import compiled_robot, forward_kinematics, tcp_jacobian
-from bfr_gym.robot.ik import follow_poses
+from bfr_gym.robot.ik import follow_poses, rotation_error
 
 FloatArray = NDArray[np.float64]
 Observation = NDArray[np.float32]
@@ -47,6 +57,17 @@ class LookaheadConfig:
         iterations: Newton steps per predicted pose.
         critical_fraction: Eq. 13's ``a``.
         eq13_gain: Eq. 13's ``K_n`` [1/s].
+        free_axes: Also steer the free deviations (module docstring); False is the 1-D rule above.
+        bound_fraction: With ``free_axes``: the held deviation is clipped into this fraction of each future
+            bound, so that the margin gradient stops pulling further towards a bound beyond it.
+        bound_weight: With ``free_axes``: weight of each free axis's bound margin ``1 - |deviation| / bound``
+            (current deviation) in the soft minimum; 0 leaves it out.
+        keep_fraction: With ``free_axes``: the fraction ``c`` of the bounds ``keep_horizon`` ahead that the
+            deviation is pulled back into, ``-keep_gain · (δ - clip(δ, c · lower, c · upper))`` [m/s, rad/s]
+            on the free axes (realised in the null space of the constrained rows), before the bounds shrink
+            onto it (the env ends an episode at a bound stop).
+        keep_horizon: How far ahead the bounds of that pull-back are taken [s].
+        keep_gain: Its gain [1/s]; 0 leaves it out.
     """
 
     horizons: tuple[float, ...] = (0.5, 1.0, 2.0, 4.0, math.inf)
@@ -56,6 +77,12 @@ class LookaheadConfig:
     iterations: int = 8
     critical_fraction: float = 0.9
     eq13_gain: float = 10.0
+    free_axes: bool = False
+    bound_fraction: float = 1.0
+    bound_weight: float = 0.0
+    keep_fraction: float = 1.0
+    keep_horizon: float = 0.0
+    keep_gain: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -66,7 +93,9 @@ class Anticipation:
         action: The policy's action (7,) in [-1, 1].
         margins: (k, 7) predicted joint margins at the k distinct horizons (the mean of the two probes).
         slope: ``dm/dσ``, the soft-minimum margin's derivative along ``direction`` [1/rad].
-        direction: The unit null vector of the Jacobian (7,).
+        direction: The unit null vector of the Jacobian (7,); with ``free_axes`` on a task with free axes,
+            the unit margin gradient in the null space of the constrained rows (the added term is still
+            ``K_a · slope · direction``).
     """
 
     action: Observation
@@ -110,6 +139,12 @@ class LookaheadPolicy:
         action, _ = self.eq13.predict(observation)
         q = joint_positions(obs, self.lower, self.upper)
         now = float(obs[SLICES["progress"]][0]) * self.env.task.timing.duration
+        if self.config.free_axes and self.env.task.region.k > 0:
+            basis, free_rows = self.free_directions(q, now)
+            margins, slope, direction = self.free_gradient(q, now, basis)
+            qdot = self.config.gain * slope * direction + self.keep_in(q, now, basis, free_rows)
+            result_: Observation = np.clip(action + qdot / self.env.null_space_speed, -1.0, 1.0).astype(np.float32)
+            return Anticipation(action=result_, margins=margins, slope=slope, direction=direction)
         direction, probe = self.null_vector(q), self.config.probe
         plus = self.joint_margins(self.predicted_configurations(q + probe * direction, now))
         minus = self.joint_margins(self.predicted_configurations(q - probe * direction, now))
@@ -155,3 +190,105 @@ class LookaheadPolicy:
         """Soft minimum (the configured temperature) over all entries of ``margins``."""
         temperature = self.config.temperature
         return float(-temperature * np.log(np.sum(np.exp(-margins / temperature))))
+
+    # -- free axes: the null space of the constrained rows, and predictions that hold the free deviation --
+
+    def free_directions(self, q: FloatArray, now: float) -> tuple[FloatArray, FloatArray]:
+        """Orthonormal basis (7 - m, 7) of the null space of the ``m`` constrained rows of the task-frame TCP
+        Jacobian at ``q`` [rad] and time ``now`` [s] (the joint motions that leave the constrained axes be),
+        and the free rows (6 - m, 7)."""
+        assert self.env.task is not None, "reset the env first"
+        region = self.env.task.region
+        p, _, joint_positions, joint_axes = forward_kinematics(q, self.chain)
+        world = tcp_jacobian(p, joint_positions, joint_axes)
+        frame_t = region.frame(self.env.task.timing.target(now)[0]).T  # task from world
+        task_rows = np.vstack([frame_t @ world[:3], frame_t @ world[3:]])
+        constrained = task_rows[~region.mask]
+        m = constrained.shape[0]
+        basis: FloatArray = np.linalg.svd(constrained)[2][m:] if m else np.eye(7)
+        return basis, task_rows[region.mask]
+
+    def keep_in(self, q: FloatArray, now: float, basis: FloatArray, free_rows: FloatArray) -> FloatArray:
+        """Joint velocity (7,) [rad/s] in the span of ``basis`` (d, 7) whose free-axis motion (``free_rows``
+        (k, 7)) is the pull-back of ``LookaheadConfig.keep_fraction`` (zero inside that region)."""
+        config = self.config
+        if config.keep_gain <= 0.0:
+            return np.zeros(7)
+        assert self.env.task is not None, "reset the env first"
+        timing, region = self.env.task.timing, self.env.task.region
+        deviation = self.deviation(q, now)[region.indices]
+        later = min(now + config.keep_horizon, timing.duration)
+        lower, upper = region.bounds(timing.target(later)[0], later)
+        c = config.keep_fraction
+        velocity = -config.keep_gain * (deviation - np.clip(deviation, c * lower, c * upper))
+        if not np.any(velocity):
+            return np.zeros(7)
+        joint: FloatArray = basis.T @ np.linalg.lstsq(free_rows @ basis.T, velocity, rcond=1e-6)[0]
+        return joint
+
+    def free_gradient(self, q: FloatArray, now: float, basis: FloatArray) -> tuple[FloatArray, float, FloatArray]:
+        """``(margins (k, 7), slope [1/rad], unit direction (7,))`` of the soft-minimum margin's gradient in the
+        span of ``basis`` (d, 7), by central differences (``±probe``) along each basis vector."""
+        probe, gradient, total = self.config.probe, np.zeros(7), None
+        for basis_vector in basis:
+            plus = self.held_margins(q + probe * basis_vector, now)
+            minus = self.held_margins(q - probe * basis_vector, now)
+            gradient += (self.soft_minimum(plus) - self.soft_minimum(minus)) / (2.0 * probe) * basis_vector
+            pair = 0.5 * (plus[:-1] + minus[:-1]) if self.config.bound_weight > 0.0 else 0.5 * (plus + minus)
+            total = pair if total is None else total
+        assert total is not None
+        slope = float(np.linalg.norm(gradient))
+        direction: FloatArray = gradient / slope if slope > 0.0 else np.zeros(7)
+        return total, slope, direction
+
+    def held_margins(self, q: FloatArray, now: float) -> FloatArray:
+        """Joint margins (k, 7) of :meth:`held_configurations`, and with ``bound_weight`` > 0 one more row:
+        ``bound_weight · (1 - |deviation| / bound)`` per free axis (current deviation, padded with 1)."""
+        configurations, usage = self.held_configurations(q, now)
+        margins = self.joint_margins(configurations)
+        if self.config.bound_weight <= 0.0:
+            return margins
+        row = np.ones(7)
+        row[: usage.shape[0]] = self.config.bound_weight * (1.0 - usage)
+        return np.vstack([margins, row])
+
+    def deviation(self, q: FloatArray, now: float) -> FloatArray:
+        """Deviation of the TCP at ``q`` [rad] from the target at ``now`` [s], (6,) [m, rad], task frame: minus
+        eq. 7's error, as ``info["deviation"]`` reports it."""
+        assert self.env.task is not None, "reset the env first"
+        s, position, quat, _ = self.env.task.timing.target(now)
+        p, rotation, _, _ = forward_kinematics(q, self.chain)
+        frame = self.env.task.region.frame(s)
+        error = np.concatenate([position - p, rotation_error(matrix_from_quat(quat), rotation)])
+        result: FloatArray = -np.concatenate([frame.T @ error[:3], frame.T @ error[3:]])
+        return result
+
+    def held_configurations(self, q: FloatArray, now: float) -> tuple[FloatArray, FloatArray]:
+        """Configurations (k, 7) [rad] as :meth:`predicted_configurations`, towards targets that keep ``q``'s
+        current free deviation (clipped into ``bound_fraction`` of each future bound; the constrained ones 0),
+        and the current usage ``|deviation| / bound`` of each free axis (k_free,)."""
+        assert self.env.task is not None, "reset the env first"
+        timing, region = self.env.task.timing, self.env.task.region
+        free = region.indices
+        deviation = self.deviation(q, now)[free]
+        s_now = timing.target(now)[0]
+        lower_now, upper_now = region.bounds(s_now, now)
+        side = np.where(deviation >= 0.0, upper_now, -lower_now)
+        usage = np.abs(deviation) / np.maximum(side, 1e-9)
+        times = np.array(sorted({min(now + h, timing.duration) for h in self.config.horizons}))
+        s, positions, quats, _ = timing.sample(times)
+        lower, upper = region.sample_bounds(s, times)
+        fraction = self.config.bound_fraction
+        held = np.zeros((times.shape[0], 6))
+        held[:, free] = np.clip(deviation, fraction * lower, fraction * upper)
+        frames = region.sample_frames(s)
+        positions = positions + np.einsum("kij,kj->ki", frames, held[:, :3])
+        rotations = np.einsum("kij,kj->ki", frames, held[:, 3:])
+        angles = np.linalg.norm(rotations, axis=1)
+        half = 0.5 * angles
+        scale = np.where(angles > 1e-12, np.sin(half) / np.maximum(angles, 1e-12), 0.5)
+        turn = np.concatenate([np.cos(half)[:, None], scale[:, None] * rotations], axis=1)
+        configurations: FloatArray = follow_poses(
+            self.env.kinematics, positions, quat_multiply(turn, quats), q, self.config.iterations
+        )
+        return configurations, usage

@@ -8,7 +8,7 @@ import pytest
 import bfr_gym  # noqa: F401
 from agents.baselines import JointLimitAvoidancePolicy
 from agents.evaluation import run_episode
-from agents.lookahead import LookaheadPolicy
+from agents.lookahead import LookaheadConfig, LookaheadPolicy
 from bfr_gym.envs.observation import SLICES
 
 #: A training-range task (agents.seeds) that eq. 13 fails at a joint limit and the lookahead policy finishes.
@@ -64,3 +64,55 @@ def test_a_batch_or_an_env_not_reset_is_refused():
     obs, _ = fresh.reset(seed=0)
     with pytest.raises(ValueError, match="one observation"):
         policy.predict(np.stack([obs, obs]))
+
+
+# -- free axes (LookaheadConfig.free_axes): the null space of the constrained rows -------------------------
+
+#: Training-range tasks: free axes ('y', 'z', 'rx', 'rz'), and none.
+FREE_SEED, NO_FREE_SEED = 7, 149
+FREE = LookaheadConfig(free_axes=True, keep_gain=5.0, keep_fraction=0.5, keep_horizon=1.0, bound_fraction=0.5)
+
+
+def _stepped(env, policy, seed, steps):
+    obs, _ = env.reset(seed=seed)
+    for _ in range(steps):
+        obs, *_ = env.step(policy.predict(obs)[0])
+    q = obs[SLICES["joint_position"]].astype(float) * policy.upper
+    return obs, q, float(obs[SLICES["progress"]][0]) * env.unwrapped.task.timing.duration
+
+
+def test_free_axes_steer_in_the_null_space_of_the_constrained_rows_only(env):
+    policy = LookaheadPolicy(env, FREE)
+    obs, q, now = _stepped(env, policy, FREE_SEED, 20)
+    basis, free_rows = policy.free_directions(q, now)
+    assert basis.shape == (5, 7) and free_rows.shape == (4, 7)  # 2 constrained rows (x, ry), 4 free
+    np.testing.assert_allclose(basis @ basis.T, np.eye(5), atol=1e-12)
+    region = env.unwrapped.task.region
+    analysis = policy.analyse(obs)
+    added = policy.config.gain * analysis.slope * analysis.direction + policy.keep_in(q, now, basis, free_rows)
+    assert np.linalg.norm(added) > 1e-3  # it acts here
+    from bfr_gym.robot.chain import forward_kinematics, tcp_jacobian
+
+    p, _, joint_positions, joint_axes = forward_kinematics(q, policy.chain)
+    world, frame = tcp_jacobian(p, joint_positions, joint_axes), region.frame(0.0)
+    rows = np.vstack([frame.T @ world[:3], frame.T @ world[3:]])
+    np.testing.assert_allclose(rows[~region.mask] @ added, 0.0, atol=1e-9 * np.linalg.norm(added))
+    assert np.linalg.norm(rows[region.mask] @ analysis.direction) > 1e-2  # it moves the tool in free axes
+    step = 0.01 * analysis.direction  # and uphill on the margin predicted with the deviation held
+    assert policy.soft_minimum(policy.held_margins(q + step, now)) > policy.soft_minimum(policy.held_margins(q, now))
+
+
+def test_the_held_deviation_is_the_one_the_env_reports(env):
+    policy = LookaheadPolicy(env, FREE)
+    obs, _ = env.reset(seed=FREE_SEED)
+    for _ in range(20):
+        obs, _, _, _, info = env.step(policy.predict(obs)[0])
+    q = np.array(env.unwrapped.data.qpos)
+    np.testing.assert_allclose(policy.deviation(q, info["time"]), info["deviation"], atol=1e-9)
+
+
+def test_without_free_axes_the_free_axes_rule_is_the_one_dimensional_one(env):
+    first = run_episode(env, LookaheadPolicy(env), NO_FREE_SEED, record=True)
+    second = run_episode(env, LookaheadPolicy(env, FREE), NO_FREE_SEED, record=True)
+    assert first.free_axes == () and first.trajectory is not None and second.trajectory is not None
+    np.testing.assert_array_equal(first.trajectory.q, second.trajectory.q)
