@@ -68,6 +68,8 @@ class LookaheadConfig:
             onto it (the env ends an episode at a bound stop).
         keep_horizon: How far ahead the bounds of that pull-back are taken [s].
         keep_gain: Its gain [1/s]; 0 leaves it out.
+        steer_positions: With ``free_axes``: steer free position axes too; False steers only the free
+            rotation axes (the position rows then count as constrained for the steering).
     """
 
     horizons: tuple[float, ...] = (0.5, 1.0, 2.0, 4.0, math.inf)
@@ -83,6 +85,14 @@ class LookaheadConfig:
     keep_fraction: float = 1.0
     keep_horizon: float = 0.0
     keep_gain: float = 0.0
+    steer_positions: bool = True
+
+
+#: The free-axes rule with the settings chosen on validation seeds (agents/policies/README.md): steer the free
+#: rotation axes, hold half the bounds 1 s ahead.
+FREE_AXES = LookaheadConfig(
+    free_axes=True, steer_positions=False, keep_gain=5.0, keep_fraction=0.5, keep_horizon=1.0, bound_fraction=0.5
+)
 
 
 @dataclass(frozen=True)
@@ -139,7 +149,7 @@ class LookaheadPolicy:
         action, _ = self.eq13.predict(observation)
         q = joint_positions(obs, self.lower, self.upper)
         now = float(obs[SLICES["progress"]][0]) * self.env.task.timing.duration
-        if self.config.free_axes and self.env.task.region.k > 0:
+        if self.config.free_axes and self.steered().any():
             basis, free_rows = self.free_directions(q, now)
             margins, slope, direction = self.free_gradient(q, now, basis)
             qdot = self.config.gain * slope * direction + self.keep_in(q, now, basis, free_rows)
@@ -193,20 +203,30 @@ class LookaheadPolicy:
 
     # -- free axes: the null space of the constrained rows, and predictions that hold the free deviation --
 
+    def steered(self) -> NDArray[np.bool_]:
+        """Which task axes (6,) the free-axes rule steers: the task's free axes, less the position ones unless
+        ``steer_positions``."""
+        assert self.env.task is not None, "reset the env first"
+        mask = self.env.task.region.mask.copy()
+        if not self.config.steer_positions:
+            mask[:3] = False
+        return mask
+
     def free_directions(self, q: FloatArray, now: float) -> tuple[FloatArray, FloatArray]:
-        """Orthonormal basis (7 - m, 7) of the null space of the ``m`` constrained rows of the task-frame TCP
-        Jacobian at ``q`` [rad] and time ``now`` [s] (the joint motions that leave the constrained axes be),
-        and the free rows (6 - m, 7)."""
+        """Orthonormal basis (7 - m, 7) of the null space of the ``m`` constrained (not :meth:`steered`) rows of
+        the task-frame TCP Jacobian at ``q`` [rad] and time ``now`` [s] (the joint motions that leave the
+        constrained axes be), and the steered rows (6 - m, 7)."""
         assert self.env.task is not None, "reset the env first"
         region = self.env.task.region
         p, _, joint_positions, joint_axes = forward_kinematics(q, self.chain)
         world = tcp_jacobian(p, joint_positions, joint_axes)
         frame_t = region.frame(self.env.task.timing.target(now)[0]).T  # task from world
         task_rows = np.vstack([frame_t @ world[:3], frame_t @ world[3:]])
-        constrained = task_rows[~region.mask]
+        steered = self.steered()
+        constrained = task_rows[~steered]
         m = constrained.shape[0]
         basis: FloatArray = np.linalg.svd(constrained)[2][m:] if m else np.eye(7)
-        return basis, task_rows[region.mask]
+        return basis, task_rows[steered]
 
     def keep_in(self, q: FloatArray, now: float, basis: FloatArray, free_rows: FloatArray) -> FloatArray:
         """Joint velocity (7,) [rad/s] in the span of ``basis`` (d, 7) whose free-axis motion (``free_rows``
@@ -216,9 +236,10 @@ class LookaheadPolicy:
             return np.zeros(7)
         assert self.env.task is not None, "reset the env first"
         timing, region = self.env.task.timing, self.env.task.region
-        deviation = self.deviation(q, now)[region.indices]
+        steered = self.steered()[region.indices]  # of the free axes
+        deviation = self.deviation(q, now)[region.indices][steered]
         later = min(now + config.keep_horizon, timing.duration)
-        lower, upper = region.bounds(timing.target(later)[0], later)
+        lower, upper = (bound[steered] for bound in region.bounds(timing.target(later)[0], later))
         c = config.keep_fraction
         velocity = -config.keep_gain * (deviation - np.clip(deviation, c * lower, c * upper))
         if not np.any(velocity):

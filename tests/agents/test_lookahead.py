@@ -8,7 +8,7 @@ import pytest
 import bfr_gym  # noqa: F401
 from agents.baselines import JointLimitAvoidancePolicy
 from agents.evaluation import run_episode
-from agents.lookahead import LookaheadConfig, LookaheadPolicy
+from agents.lookahead import FREE_AXES, LookaheadConfig, LookaheadPolicy
 from bfr_gym.envs.observation import SLICES
 
 #: A training-range task (agents.seeds) that eq. 13 fails at a joint limit and the lookahead policy finishes.
@@ -96,7 +96,7 @@ def test_free_axes_steer_in_the_null_space_of_the_constrained_rows_only(env):
     p, _, joint_positions, joint_axes = forward_kinematics(q, policy.chain)
     world, frame = tcp_jacobian(p, joint_positions, joint_axes), region.frame(0.0)
     rows = np.vstack([frame.T @ world[:3], frame.T @ world[3:]])
-    np.testing.assert_allclose(rows[~region.mask] @ added, 0.0, atol=1e-9 * np.linalg.norm(added))
+    np.testing.assert_allclose(rows[~region.mask] @ added, 0.0, atol=1e-9 * float(np.linalg.norm(added)))
     assert np.linalg.norm(rows[region.mask] @ analysis.direction) > 1e-2  # it moves the tool in free axes
     step = 0.01 * analysis.direction  # and uphill on the margin predicted with the deviation held
     assert policy.soft_minimum(policy.held_margins(q + step, now)) > policy.soft_minimum(policy.held_margins(q, now))
@@ -116,3 +116,15 @@ def test_without_free_axes_the_free_axes_rule_is_the_one_dimensional_one(env):
     second = run_episode(env, LookaheadPolicy(env, FREE), NO_FREE_SEED, record=True)
     assert first.free_axes == () and first.trajectory is not None and second.trajectory is not None
     np.testing.assert_array_equal(first.trajectory.q, second.trajectory.q)
+
+
+#: A training-range task (free ry, rz; in agents/policies/lookahead_failures.json) that the 1-D lookahead fails at
+#: a joint limit and the free-axes rule finishes.
+FREE_RESCUED_SEED = 267
+
+
+def test_steering_the_free_rotations_solves_a_task_the_one_dimensional_rule_fails(env):
+    one_dimensional = run_episode(env, LookaheadPolicy(env), FREE_RESCUED_SEED)
+    assert not one_dimensional.success and "limit" in one_dimensional.end_reason
+    free = run_episode(env, LookaheadPolicy(env, FREE_AXES), FREE_RESCUED_SEED)
+    assert free.success and free.violations == 0
