@@ -35,7 +35,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from agents.baselines import JointLimitAvoidancePolicy
-from bfr_gym.core.rotations import matrix_from_quat, quat_multiply
+from bfr_gym.core.rotations import matrix_from_quat, quat_exp, quat_multiply
 from bfr_gym.envs.base import BoundedRedundancyEnv
 from bfr_gym.envs.observation import SLICES, joint_positions
 from bfr_gym.robot.chain import compiled_robot, forward_kinematics, tcp_jacobian
@@ -60,8 +60,6 @@ class LookaheadConfig:
         free_axes: Also steer the free deviations (module docstring); False is the 1-D rule above.
         bound_fraction: With ``free_axes``: the held deviation is clipped into this fraction of each future
             bound, so that the margin gradient stops pulling further towards a bound beyond it.
-        bound_weight: With ``free_axes``: weight of each free axis's bound margin ``1 - |deviation| / bound``
-            (current deviation) in the soft minimum; 0 leaves it out.
         keep_fraction: With ``free_axes``: the fraction ``c`` of the bounds ``keep_horizon`` ahead that the
             deviation is pulled back into, ``-keep_gain · (δ - clip(δ, c · lower, c · upper))`` [m/s, rad/s]
             on the free axes (realised in the null space of the constrained rows), before the bounds shrink
@@ -81,7 +79,6 @@ class LookaheadConfig:
     eq13_gain: float = 10.0
     free_axes: bool = False
     bound_fraction: float = 1.0
-    bound_weight: float = 0.0
     keep_fraction: float = 1.0
     keep_horizon: float = 0.0
     keep_gain: float = 0.0
@@ -255,23 +252,15 @@ class LookaheadPolicy:
             plus = self.held_margins(q + probe * basis_vector, now)
             minus = self.held_margins(q - probe * basis_vector, now)
             gradient += (self.soft_minimum(plus) - self.soft_minimum(minus)) / (2.0 * probe) * basis_vector
-            pair = 0.5 * (plus[:-1] + minus[:-1]) if self.config.bound_weight > 0.0 else 0.5 * (plus + minus)
-            total = pair if total is None else total
+            total = 0.5 * (plus + minus) if total is None else total
         assert total is not None
         slope = float(np.linalg.norm(gradient))
         direction: FloatArray = gradient / slope if slope > 0.0 else np.zeros(7)
         return total, slope, direction
 
     def held_margins(self, q: FloatArray, now: float) -> FloatArray:
-        """Joint margins (k, 7) of :meth:`held_configurations`, and with ``bound_weight`` > 0 one more row:
-        ``bound_weight · (1 - |deviation| / bound)`` per free axis (current deviation, padded with 1)."""
-        configurations, usage = self.held_configurations(q, now)
-        margins = self.joint_margins(configurations)
-        if self.config.bound_weight <= 0.0:
-            return margins
-        row = np.ones(7)
-        row[: usage.shape[0]] = self.config.bound_weight * (1.0 - usage)
-        return np.vstack([margins, row])
+        """Joint margins (k, 7) of :meth:`held_configurations`."""
+        return self.joint_margins(self.held_configurations(q, now))
 
     def deviation(self, q: FloatArray, now: float) -> FloatArray:
         """Deviation of the TCP at ``q`` [rad] from the target at ``now`` [s], (6,) [m, rad], task frame: minus
@@ -284,32 +273,23 @@ class LookaheadPolicy:
         result: FloatArray = -np.concatenate([frame.T @ error[:3], frame.T @ error[3:]])
         return result
 
-    def held_configurations(self, q: FloatArray, now: float) -> tuple[FloatArray, FloatArray]:
+    def held_configurations(self, q: FloatArray, now: float) -> FloatArray:
         """Configurations (k, 7) [rad] as :meth:`predicted_configurations`, towards targets that keep ``q``'s
-        current free deviation (clipped into ``bound_fraction`` of each future bound; the constrained ones 0),
-        and the current usage ``|deviation| / bound`` of each free axis (k_free,)."""
+        current free deviation (clipped into ``bound_fraction`` of each future bound; the constrained ones 0)."""
         assert self.env.task is not None, "reset the env first"
         timing, region = self.env.task.timing, self.env.task.region
-        free = region.indices
-        deviation = self.deviation(q, now)[free]
-        s_now = timing.target(now)[0]
-        lower_now, upper_now = region.bounds(s_now, now)
-        side = np.where(deviation >= 0.0, upper_now, -lower_now)
-        usage = np.abs(deviation) / np.maximum(side, 1e-9)
+        deviation = self.deviation(q, now)[region.indices]
         times = np.array(sorted({min(now + h, timing.duration) for h in self.config.horizons}))
         s, positions, quats, _ = timing.sample(times)
         lower, upper = region.sample_bounds(s, times)
-        fraction = self.config.bound_fraction
         held = np.zeros((times.shape[0], 6))
-        held[:, free] = np.clip(deviation, fraction * lower, fraction * upper)
+        held[:, region.indices] = np.clip(
+            deviation, self.config.bound_fraction * lower, self.config.bound_fraction * upper
+        )
         frames = region.sample_frames(s)
         positions = positions + np.einsum("kij,kj->ki", frames, held[:, :3])
-        rotations = np.einsum("kij,kj->ki", frames, held[:, 3:])
-        angles = np.linalg.norm(rotations, axis=1)
-        half = 0.5 * angles
-        scale = np.where(angles > 1e-12, np.sin(half) / np.maximum(angles, 1e-12), 0.5)
-        turn = np.concatenate([np.cos(half)[:, None], scale[:, None] * rotations], axis=1)
+        turn = quat_exp(np.einsum("kij,kj->ki", frames, held[:, 3:]))
         configurations: FloatArray = follow_poses(
             self.env.kinematics, positions, quat_multiply(turn, quats), q, self.config.iterations
         )
-        return configurations, usage
+        return configurations

@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from bfr_gym.core.rotations import matrix_from_quat, quat_conjugate, quat_log, quat_multiply
+from bfr_gym.core.rotations import matrix_from_quat, quat_conjugate, quat_exp, quat_log, quat_multiply
 from bfr_gym.errors import ConfigurationError
 from bfr_gym.validation import finite_array
 
@@ -77,7 +77,7 @@ class OrientationProfile:
         u = np.clip((s - self.knots[segment]) / width, 0.0, 1.0)
         h, dh = _smoothstep(u) if self.smooth else (u, np.ones_like(u))
         steps, starts = self._steps[segment], self.keys[segment]
-        quats = _normalised(quat_multiply(starts, _exp(h[:, None] * steps)))
+        quats = _normalised(quat_multiply(starts, quat_exp(h[:, None] * steps)))
         # omega = R(s) step h' / width in world axes; R(s) step = R_start step (step is the rotation's axis).
         rates = (matrix_from_quat(starts) @ steps[:, :, None])[:, :, 0] * (dh / width)[:, None]
         quats[quats[:, 0] < 0.0] *= -1.0
@@ -225,15 +225,6 @@ def _natural_second_derivatives(knots: FloatArray, points: FloatArray) -> FloatA
     slopes = np.diff(points, axis=0) / h[:, None]
     second[1:-1] = np.linalg.solve(system, 6.0 * np.diff(slopes, axis=0))
     return second
-
-
-def _exp(rotation_vectors: FloatArray) -> FloatArray:
-    """Unit quaternions (n, 4) of rotation vectors [rad] (n, 3)."""
-    angle = np.linalg.norm(rotation_vectors, axis=-1, keepdims=True)
-    small = angle < 1e-12
-    safe = np.where(small, 1.0, angle)
-    vector = np.where(small, 0.5 * rotation_vectors, np.sin(0.5 * safe) * rotation_vectors / safe)
-    return _normalised(np.concatenate([np.cos(0.5 * angle), vector], axis=-1))
 
 
 def _normalised(q: FloatArray) -> FloatArray:

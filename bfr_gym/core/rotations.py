@@ -46,6 +46,17 @@ def quat_log(q: FloatArray) -> FloatArray:
     return np.asarray(vector * (half_angle / sin_half), dtype=np.float64)
 
 
+def quat_exp(rotation_vectors: FloatArray) -> FloatArray:
+    """Unit quaternions (n, 4) of rotation vectors (n, 3) [rad] (axis times angle)."""
+    angle = np.linalg.norm(rotation_vectors, axis=-1, keepdims=True)
+    small = angle < 1e-12
+    safe = np.where(small, 1.0, angle)
+    vector = np.where(small, 0.5 * rotation_vectors, np.sin(0.5 * safe) * rotation_vectors / safe)
+    quats = np.concatenate([np.cos(0.5 * angle), vector], axis=-1)
+    result: FloatArray = quats / np.linalg.norm(quats, axis=-1, keepdims=True)
+    return result
+
+
 def quat_from_matrix(rotation: FloatArray) -> FloatArray:
     """Unit quaternion (w, x, y, z) with ``w >= 0`` of a rotation matrix, shape (3, 3) -> (4,)."""
     m = rotation
