@@ -7,6 +7,7 @@ import pytest
 from bfr_gym.core.rotations import (
     matrix_from_quat,
     quat_conjugate,
+    quat_exp,
     quat_from_matrix,
     quat_log,
     quat_multiply,
@@ -97,3 +98,14 @@ def test_rotation_about_is_the_exponential_of_the_axis(axis):
 def test_rotation_about_an_unknown_axis_lists_the_accepted_ones():
     with pytest.raises(ValueError, match=r"'w'.*'x', 'y', 'z'"):
         rotation_about("w", 1.0)
+
+
+def test_exp_is_pinocchios_exponential_and_the_inverse_of_log():
+    rng = np.random.default_rng(3)
+    vectors = np.vstack([rng.normal(size=(20, 3)), np.zeros((1, 3)), [[1e-14, 0.0, 0.0]]])
+    quats = quat_exp(vectors)
+    for vector, quat in zip(vectors, quats, strict=True):
+        np.testing.assert_allclose(matrix_from_quat(quat), pin.exp3(vector), atol=1e-12)
+        if np.linalg.norm(vector) < np.pi:
+            np.testing.assert_allclose(2.0 * quat_log(quat), vector, atol=1e-12)
+    np.testing.assert_allclose(np.linalg.norm(quats, axis=1), 1.0, atol=1e-15)
