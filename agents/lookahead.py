@@ -35,11 +35,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from agents.baselines import JointLimitAvoidancePolicy
-from bfr_gym.core.rotations import matrix_from_quat, quat_exp, quat_multiply
+from bfr_gym.core.rotations import quat_exp, quat_multiply
 from bfr_gym.envs.base import BoundedRedundancyEnv
 from bfr_gym.envs.observation import SLICES, joint_positions
 from bfr_gym.robot.chain import compiled_robot, forward_kinematics, tcp_jacobian
-from bfr_gym.robot.ik import follow_poses, rotation_error
+from bfr_gym.robot.ik import follow_poses
 
 FloatArray = NDArray[np.float64]
 Observation = NDArray[np.float32]
@@ -263,15 +263,11 @@ class LookaheadPolicy:
         return self.joint_margins(self.held_configurations(q, now))
 
     def deviation(self, q: FloatArray, now: float) -> FloatArray:
-        """Deviation of the TCP at ``q`` [rad] from the target at ``now`` [s], (6,) [m, rad], task frame: minus
-        eq. 7's error, as ``info["deviation"]`` reports it."""
-        assert self.env.task is not None, "reset the env first"
-        s, position, quat, _ = self.env.task.timing.target(now)
-        p, rotation, _, _ = forward_kinematics(q, self.chain)
-        frame = self.env.task.region.frame(s)
-        error = np.concatenate([position - p, rotation_error(matrix_from_quat(quat), rotation)])
-        result: FloatArray = -np.concatenate([frame.T @ error[:3], frame.T @ error[3:]])
-        return result
+        """Deviation of the TCP at ``q`` [rad] from the target at ``now`` [s], (6,) [m, rad], task frame: the
+        env's controller's (``info["deviation"]``)."""
+        if self.env.controller is None:
+            raise gym.error.ResetNeeded("reset the env before asking LookaheadPolicy for an action")
+        return self.env.controller.deviation(q, now)[0]
 
     def held_configurations(self, q: FloatArray, now: float) -> FloatArray:
         """Configurations (k, 7) [rad] as :meth:`predicted_configurations`, towards targets that keep ``q``'s

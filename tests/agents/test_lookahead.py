@@ -9,7 +9,8 @@ import bfr_gym  # noqa: F401
 from agents.baselines import JointLimitAvoidancePolicy
 from agents.evaluation import run_episode
 from agents.lookahead import FREE_AXES, LookaheadConfig, LookaheadPolicy
-from bfr_gym.envs.observation import SLICES
+from bfr_gym.envs.observation import SLICES, joint_positions
+from bfr_gym.robot.chain import forward_kinematics, tcp_jacobian
 
 #: A training-range task (agents.seeds) that eq. 13 fails at a joint limit and the lookahead policy finishes.
 RESCUED_SEED = 244
@@ -35,7 +36,7 @@ def test_the_added_self_motion_raises_the_predicted_margin(env):
     eq13 = JointLimitAvoidancePolicy.for_env(env)
     for _ in range(20):
         obs, *_ = env.step(eq13.predict(obs)[0])
-    q = obs[SLICES["joint_position"]].astype(float) * policy.upper
+    q = joint_positions(obs, policy.lower, policy.upper)
     now = float(obs[SLICES["progress"]][0]) * env.unwrapped.task.timing.duration
     added = policy.predict(obs)[0] - eq13.predict(obs)[0]
     direction = policy.null_vector(q)
@@ -77,7 +78,7 @@ def _stepped(env, policy, seed, steps):
     obs, _ = env.reset(seed=seed)
     for _ in range(steps):
         obs, *_ = env.step(policy.predict(obs)[0])
-    q = obs[SLICES["joint_position"]].astype(float) * policy.upper
+    q = joint_positions(obs, policy.lower, policy.upper)
     return obs, q, float(obs[SLICES["progress"]][0]) * env.unwrapped.task.timing.duration
 
 
@@ -91,8 +92,6 @@ def test_free_axes_steer_in_the_null_space_of_the_constrained_rows_only(env):
     analysis = policy.analyse(obs)
     added = policy.config.gain * analysis.slope * analysis.direction + policy.keep_in(q, now, basis, free_rows)
     assert np.linalg.norm(added) > 1e-3  # it acts here
-    from bfr_gym.robot.chain import forward_kinematics, tcp_jacobian
-
     p, _, joint_positions, joint_axes = forward_kinematics(q, policy.chain)
     world, frame = tcp_jacobian(p, joint_positions, joint_axes), region.frame(0.0)
     rows = np.vstack([frame.T @ world[:3], frame.T @ world[3:]])
