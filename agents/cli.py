@@ -32,7 +32,7 @@ def json_object(text: str) -> dict[str, Any]:
     return value
 
 
-def add_env_arguments(parser: argparse.ArgumentParser, default: str = "bfr_gym/RandomLine-v1") -> None:
+def add_env_arguments(parser: argparse.ArgumentParser, default: str = "bfr_gym/RandomLine-v2") -> None:
     """Add ``--env``, ``--env-kwargs`` and ``--robot`` to ``parser``; read them back with :func:`env_kwargs`."""
     parser.add_argument("--env", default=default, choices=bfr_gym.ENV_IDS, help="environment id (default: %(default)s)")
     parser.add_argument(

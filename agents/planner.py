@@ -252,7 +252,7 @@ class SearchPlanner:
 
     def __init__(
         self,
-        env_id: str = "bfr_gym/RandomLine-v1",
+        env_id: str = "bfr_gym/RandomLine-v2",
         env_kwargs: dict[str, Any] | None = None,
         config: PlannerConfig | None = None,
     ) -> None:

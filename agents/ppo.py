@@ -2,7 +2,7 @@
 (:class:`PPOConfig`), model construction, the residual policy, the training envs, and loading a saved
 policy with a check that it fits the environment.
 
-Why these defaults (RandomLine-v1: episodes of 100-300 agent steps at 25 Hz, reward about +10 on success
+Why these defaults (RandomLine-v2: episodes of 100-300 agent steps at 25 Hz, reward about +10 on success
 and -10 on failure plus small per-step shaping, observations of 62 entries in [-1, 1], actions of 7
 entries in [-1, 1] scaled to the joint velocity limits). Measured on this 2-core machine, see
 ``agents/policies/README.md`` for the runs:
@@ -52,7 +52,7 @@ from bfr_gym.robot.catalog import load_robot
 
 #: Policies shipped with the package, by env id (trained by scripts/train.py; see agents/policies/README.md).
 SHIPPED_POLICIES: Final = {
-    "bfr_gym/RandomLine-v1": Path(__file__).resolve().parent / "policies" / "random_line_ppo.zip"
+    "bfr_gym/RandomLine-v2": Path(__file__).resolve().parent / "policies" / "random_line_ppo.zip"
 }
 
 

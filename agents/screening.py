@@ -1,6 +1,6 @@
 """Which training tasks a hand-coded policy fails: the pool that residual training oversamples.
 
-Under the lookahead policy about 94 % of RandomLine-v1 tasks succeed, so uniformly drawn training episodes
+Under the lookahead policy about 96 % of RandomLine-v2 tasks succeed, so uniformly drawn training episodes
 carry almost no signal about the tasks that matter (an episode's outcome is its main reward). Screening a
 range of *training* seeds once (agents/seeds.py: never validation or held-out ones) and replaying the
 failures more often lets PPO see them a few times per rollout.
@@ -53,7 +53,7 @@ def load_seed_pool(path: Path) -> list[int]:
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m agents.screening", description=__doc__.splitlines()[0])
-    parser.add_argument("--env", default="bfr_gym/RandomLine-v1")
+    parser.add_argument("--env", default="bfr_gym/RandomLine-v2")
     parser.add_argument("--start", type=int, default=0, help="first training seed (default: %(default)s)")
     parser.add_argument("--count", type=int, default=3000, help="seeds to screen (default: %(default)s)")
     parser.add_argument("--out", type=Path, required=True, help="JSON file to write")

@@ -19,7 +19,7 @@ __version__ = "0.1.0"
 
 _REGISTRATIONS = (  # id, module:class in bfr_gym.envs, max_episode_steps (at the default 25 Hz)
     ("bfr_gym/LineTracking-v1", "line_tracking:LineTrackingEnv", 250),
-    ("bfr_gym/RandomLine-v1", "random_line:RandomLineEnv", 300),
+    ("bfr_gym/RandomLine-v2", "random_line:RandomLineEnv", 300),
     ("bfr_gym/RandomPath-v0", "random_path:RandomPathEnv", 450),
 )
 for _id, _entry_point, _max_steps in _REGISTRATIONS:

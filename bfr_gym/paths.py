@@ -130,10 +130,15 @@ class PathTiming:
         s, position, quat, velocity = self.sample(np.array([float(t)]))
         return float(s[0]), position[0], quat[0], velocity[0]
 
+    def sample_progress(self, times: FloatArray) -> FloatArray:
+        """``s`` at each of ``times`` (n,) [s], as :meth:`sample` gives it, without the poses."""
+        result: FloatArray = np.minimum(1.0, np.maximum(0.0, times / self.duration))
+        return result
+
     def sample(self, times: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
         """:meth:`target` at each of ``times`` (n,) [s]: ``s`` (n,), ``p_d`` (n, 3), ``Q_d`` (n, 4), ``v_d`` (n, 6)."""
         duration = self.duration
-        s = np.minimum(1.0, np.maximum(0.0, times / duration))
+        s = self.sample_progress(times)
         position, quat, derivative = self.path.sample(s)
         moving = (times >= 0.0) & (times < duration)
         velocity = np.where(moving[:, None], derivative / duration, 0.0)
@@ -161,6 +166,10 @@ class Timing(Protocol):
 
     def sample(self, times: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
         """:meth:`target` at each of ``times`` (n,) [s]: ``s`` (n,), ``p_d`` (n, 3), ``Q_d`` (n, 4), ``v_d`` (n, 6)."""
+        ...
+
+    def sample_progress(self, times: FloatArray) -> FloatArray:
+        """``s`` at each of ``times`` (n,) [s], as :meth:`sample` gives it."""
         ...
 
 
@@ -203,15 +212,24 @@ class SmoothTiming:
         s, position, quat, velocity = self.sample(np.array([float(t)]))
         return float(s[0]), position[0], quat[0], velocity[0]
 
-    def sample(self, times: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    def _progress(self, times: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """``s`` and the time clipped to ``[0, duration]`` at each of ``times`` (n,) [s]."""
         peak, ramp, duration = self._profile()
         length, accel = self.path.length, self.acceleration
         t = np.clip(times, 0.0, duration)
         accelerating, braking = np.minimum(t, ramp), np.maximum(0.0, t - (duration - ramp))
         travelled = 0.5 * accel * accelerating**2 + peak * (t - accelerating) - 0.5 * accel * braking**2
+        return np.where(times >= duration, 1.0, np.clip(travelled / length, 0.0, 1.0)), t
+
+    def sample_progress(self, times: FloatArray) -> FloatArray:
+        return self._progress(times)[0]
+
+    def sample(self, times: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        peak, ramp, duration = self._profile()
+        length, accel = self.path.length, self.acceleration
+        s, t = self._progress(times)
         speed = np.where(t < ramp, accel * t, np.where(t > duration - ramp, accel * (duration - t), peak))
         moving = (times >= 0.0) & (times < duration)
-        s = np.where(times >= duration, 1.0, np.clip(travelled / length, 0.0, 1.0))
         position, quat, derivative = self.path.sample(s)
         velocity = np.where(moving[:, None], derivative * (speed / length)[:, None], 0.0)
         return s, position, quat, velocity

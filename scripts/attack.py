@@ -15,7 +15,7 @@ Writes ``--out``/summary.json and ``--out``/attack.md; exit status 1 if any viol
 printed with the command that replays its episode), 0 otherwise, 2 for bad arguments.
 
     .venv/bin/python scripts/attack.py --out runs/attack
-    .venv/bin/python scripts/attack.py --ids bfr_gym/RandomLine-v1 --attackers greedy --episodes 100
+    .venv/bin/python scripts/attack.py --ids bfr_gym/RandomLine-v2 --attackers greedy --episodes 100
 """
 
 from __future__ import annotations

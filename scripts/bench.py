@@ -196,7 +196,7 @@ def best_vector_n(env_id: str, budget_s: float, sizes: tuple[int, ...] = VECTOR_
 def _make_random_line() -> gym.Env[Any, Any]:
     import bfr_gym  # noqa: F401  (worker processes register the ids on import)
 
-    return gym.make("bfr_gym/RandomLine-v1")
+    return gym.make("bfr_gym/RandomLine-v2")
 
 
 def _busy_work(seconds: float) -> int:
@@ -221,7 +221,7 @@ def parallel_ceiling_2(budget_s: float) -> float:
 
 
 def vec_steps_per_s(budget_s: float, rounds: int = 5) -> tuple[float, float]:
-    """Total steps per second of 1 and of 2 SubprocVecEnv worker processes on RandomLine-v1 (random actions,
+    """Total steps per second of 1 and of 2 SubprocVecEnv worker processes on RandomLine-v2 (random actions,
     resets included): medians over ``rounds`` rounds in which the two take turns."""
     from stable_baselines3.common.vec_env import SubprocVecEnv
 
@@ -250,7 +250,7 @@ def vec_steps_per_s(budget_s: float, rounds: int = 5) -> tuple[float, float]:
 
 def ppo_steps_per_s(budget_s: float, rounds: int = 2) -> tuple[float, float]:
     """stable-baselines3 PPO (the training script's defaults, rollouts of 256 steps, minibatches of 64) learning
-    steps per second on RandomLine-v1: ``(one env in DummyVecEnv, PPO_NATIVE_ENVS envs in the native vector env)``,
+    steps per second on RandomLine-v2: ``(one env in DummyVecEnv, PPO_NATIVE_ENVS envs in the native vector env)``,
     medians over ``rounds`` rounds in which the two take turns."""
     from stable_baselines3.common.vec_env import DummyVecEnv
 
@@ -260,7 +260,7 @@ def ppo_steps_per_s(budget_s: float, rounds: int = 2) -> tuple[float, float]:
     models = [
         make_model(DummyVecEnv([_make_random_line]), PPOConfig(n_steps=256, batch_size=64), seed=0, device="cpu"),
         make_model(
-            NativeVecEnv("bfr_gym/RandomLine-v1", PPO_NATIVE_ENVS),
+            NativeVecEnv("bfr_gym/RandomLine-v2", PPO_NATIVE_ENVS),
             PPOConfig(n_steps=256 // PPO_NATIVE_ENVS, batch_size=64),
             seed=0,
             device="cpu",
@@ -386,7 +386,7 @@ def main(argv: list[str] | None = None) -> int:
             )
             for i, r in vector_rates.items()
         ],
-        ("ppo_steps_per_s", f"{ppo:.0f}", "SB3 PPO on RandomLine-v1, 1 env"),
+        ("ppo_steps_per_s", f"{ppo:.0f}", "SB3 PPO on RandomLine-v2, 1 env"),
         (
             "ppo_native_steps_per_s",
             f"{ppo_native:.0f}",

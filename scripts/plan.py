@@ -56,7 +56,7 @@ def plan_all(env_id: str, config: PlannerConfig, seeds: Sequence[int], workers: 
 
 def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--env-id", default="bfr_gym/RandomLine-v1", help="environment id (default: %(default)s)")
+    parser.add_argument("--env-id", default="bfr_gym/RandomLine-v2", help="environment id (default: %(default)s)")
     parser.add_argument(
         "--split",
         choices=tuple(SPLITS),

@@ -125,7 +125,7 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser.add_argument("--height", type=int, default=480, help="frame height [pixels] (default: 480)")
     parser.add_argument("--width", type=int, default=640, help="frame width [pixels] (default: 640)")
     parser.add_argument("--progress", type=float, default=0.5, help="share of the path done (default: 0.5)")
-    parser.add_argument("--seed", type=int, default=5, help="seed of the RandomLine task (default: 5)")
+    parser.add_argument("--seed", type=int, default=1, help="seed of the RandomLine task (default: 1)")
     args = parser.parse_args(argv)
 
     args.out.mkdir(parents=True, exist_ok=True)

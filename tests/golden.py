@@ -30,11 +30,11 @@ RUNS: Final[tuple[tuple[str, str, dict[str, Any], int, str, int], ...]] = (
     ("line_full_random", "bfr_gym/LineTracking-v1", {"free_axes": "full"}, 0, "random", 60),
     ("line_none_eq13", "bfr_gym/LineTracking-v1", {"free_axes": "none"}, 0, "eq13", 100),
     ("line_ry_dynamic", "bfr_gym/LineTracking-v1", {"plant": "dynamic"}, 0, "random", 25),
-    ("random0_random", "bfr_gym/RandomLine-v1", {}, 0, "random", 40),
-    ("random1_eq13", "bfr_gym/RandomLine-v1", {}, 1, "eq13", 60),
-    ("random2_random", "bfr_gym/RandomLine-v1", {}, 2, "random", 40),
-    ("random5_random", "bfr_gym/RandomLine-v1", {}, 5, "random", 40),
-    ("random3_dynamic", "bfr_gym/RandomLine-v1", {"plant": "dynamic"}, 3, "eq13", 20),
+    ("random0_random", "bfr_gym/RandomLine-v2", {}, 0, "random", 40),
+    ("random1_eq13", "bfr_gym/RandomLine-v2", {}, 1, "eq13", 60),
+    ("random2_random", "bfr_gym/RandomLine-v2", {}, 2, "random", 40),
+    ("random5_random", "bfr_gym/RandomLine-v2", {}, 5, "random", 40),
+    ("random3_dynamic", "bfr_gym/RandomLine-v2", {"plant": "dynamic"}, 3, "eq13", 20),
 )
 #: Numeric info entries recorded per step.
 INFO_KEYS: Final = (

@@ -106,18 +106,36 @@ class BoundedRedundancyController:
     ) -> None:
         if not (isinstance(dt, (int, float)) and np.isfinite(dt) and dt > 0.0):
             raise ConfigurationError(f"dt must be a positive number of seconds, got {dt!r}")
+        gains = Gains(*controller_gains(kp, self_motion_limit, tracking_tolerance, float(dt)), float(dt))
+        self._set_up(kinematics, timing, region, gains, lookahead)
+
+    @classmethod
+    def with_gains(
+        cls, kinematics: Kinematics, timing: Timing, region: FreeRegion, gains: Gains, lookahead: float = 0.0
+    ) -> BoundedRedundancyController:
+        """The controller for ``gains`` that :func:`controller_gains` has validated already: what an env's reset
+        builds (validating them again took a tenth of a reset)."""
+        controller = cls.__new__(cls)
+        controller._set_up(kinematics, timing, region, gains, lookahead)
+        return controller
+
+    def _set_up(
+        self, kinematics: Kinematics, timing: Timing, region: FreeRegion, gains: Gains, lookahead: float
+    ) -> None:
         self.kinematics = kinematics
         self.timing = timing
         self.region = region
-        self.dt = float(dt)
-        self.kp, self.self_motion_limit, self.tracking_tolerance = controller_gains(
-            kp, self_motion_limit, tracking_tolerance, self.dt
+        self.dt = gains.dt
+        self.kp, self.self_motion_limit, self.tracking_tolerance = (
+            gains.kp,
+            gains.self_motion_limit,
+            gains.tracking_tolerance,
         )
         self.lower_limits, self.upper_limits = kinematics.position_limits()
         self.velocity_limits = kinematics.velocity_limits()
         self.lookahead = float(lookahead)
         self._robot, self._work = compiled_robot(kinematics), workspace()
-        self._gains = Gains(self.kp, self.self_motion_limit, self.tracking_tolerance, self.dt)
+        self._gains = gains
         self._task, self._later_task = TaskSampler(timing, region), TaskSampler(timing, region, lookahead)
         self._window = max(2, round(WINDOW / self.dt))
         #: The compiled step's named inputs (robot, gains, task, scratch) for the loop: see :meth:`inputs_for`.

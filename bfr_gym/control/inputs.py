@@ -98,7 +98,7 @@ class TaskSampler:
         later_lower, later_upper = lower, upper
         if self.lookahead != 0.0:
             later_times = times + self.lookahead
-            later_lower, later_upper = region.sample_bounds(timing.sample(later_times)[0], later_times)
+            later_lower, later_upper = region.sample_bounds(timing.sample_progress(later_times), later_times)
         frame_t = np.empty((times.shape[0], 3, 3))
         if self._frame_t is not None:
             frame_t[:] = self._frame_t

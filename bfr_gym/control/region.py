@@ -103,9 +103,16 @@ class GoalShrinkingBounds:
         return np.maximum(self.lower_cap, -room), np.minimum(self.upper_cap, room)
 
 
+_IDENTITY = np.eye(3)
+_ORTHONORMAL_TOLERANCE = 1e-9 + 1e-5 * _IDENTITY
+#: Where a new region's bounds (at t = 0) and frame are checked.
+_CHECKED_S, _CHECKED_T = np.linspace(0.0, 1.0, 11), np.zeros(11)
+
+
 def _rotation(value: ArrayLike) -> FloatArray:
     rotation = finite_array("frame", value, (3, 3))
-    if not np.allclose(rotation @ rotation.T, np.eye(3), atol=1e-9) or np.linalg.det(rotation) < 0:
+    # np.allclose(R R^T, I, atol=1e-9) (its rtol 1e-5 on the diagonal) and det R > 0, at a tenth of their cost
+    if not (np.abs(rotation @ rotation.T - _IDENTITY) <= _ORTHONORMAL_TOLERANCE).all() or np.linalg.det(rotation) < 0:
         raise ConfigurationError("frame must be a rotation matrix (orthonormal, det +1), shape (3, 3)")
     return rotation
 
@@ -166,9 +173,18 @@ class FreeRegion:
         else:
             self.constant_frame = np.eye(3) if frame is None else _rotation(frame)
             self._frame = _ConstantFrame(self.constant_frame)
-        for s in np.linspace(0.0, 1.0, 11):
-            self.bounds(float(s), 0.0)
-            self.frame(float(s))
+        if hasattr(bounds, "sample"):  # the shipped schedules: all points in one call (a reset makes a region)
+            lower, upper = self.sample_bounds(_CHECKED_S, _CHECKED_T)
+            if lower.shape != (_CHECKED_S.size, self.k) or upper.shape != lower.shape:
+                raise ConfigurationError(f"bounds for axes {self.axes} must have {self.k} entries each")
+            if not (np.isfinite(lower).all() and np.isfinite(upper).all()):
+                raise ConfigurationError(f"bounds for axes {self.axes} must be finite")
+        else:
+            for s in _CHECKED_S:
+                self.bounds(float(s), 0.0)
+        if self.constant_frame is None:
+            for s in _CHECKED_S:
+                self.frame(float(s))
 
     @property
     def k(self) -> int:

@@ -17,6 +17,7 @@ from gymnasium import spaces
 from numpy.typing import ArrayLike, NDArray
 
 from bfr_gym.control.controller import DEFAULT_TRACKING_TOLERANCE, BoundedRedundancyController, controller_gains
+from bfr_gym.control.inputs import Gains
 from bfr_gym.core.jit import Specialised
 from bfr_gym.envs import actions, measurement, observation, outcome, overlay, rendering
 from bfr_gym.envs.plant import PLANT_NAMES, make_plant
@@ -98,6 +99,7 @@ class BoundedRedundancyEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self.kp, self.self_motion_limit, self.tracking_tolerance = controller_gains(
             kp, self_motion_limit, tracking_tolerance, self.control_dt
         )
+        self._gains = Gains(self.kp, self.self_motion_limit, self.tracking_tolerance, self.control_dt)
         self.controller_implementation = controller_implementation
         self.reward_weights = RewardWeights.of(reward_weights)
         self.render_mode = render_mode
@@ -151,15 +153,8 @@ class BoundedRedundancyEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             )
         super().reset(seed=seed)
         self.task = self._make_task()
-        self.controller = BoundedRedundancyController(
-            self.kinematics,
-            self.task.timing,
-            self.task.region,
-            kp=self.kp,
-            self_motion_limit=self.self_motion_limit,
-            dt=self.control_dt,
-            tracking_tolerance=self.tracking_tolerance,
-            lookahead=measurement.RATE_HORIZON,
+        self.controller = BoundedRedundancyController.with_gains(
+            self.kinematics, self.task.timing, self.task.region, self._gains, lookahead=measurement.RATE_HORIZON
         )
         self.plant.reset(self.task.q0)
         self._duration = self.task.timing.duration

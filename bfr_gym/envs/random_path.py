@@ -10,13 +10,14 @@ from numpy.typing import NDArray
 from bfr_gym.control.region import AXIS_NAMES
 from bfr_gym.core.rotations import axis_angle_matrix, matrix_from_quat, quat_from_matrix, rotation_about
 from bfr_gym.curves import ArcPath, OrientationProfile, SplinePath
+from bfr_gym.envs.observation import joint_margins
 from bfr_gym.envs.random_line import (
     FREE_PROBABILITY,
     HEIGHT_RANGE,
-    IK_SEEDS,
     MAX_TILT,
     MIN_AXIS_CLEARANCE,
     MIN_LENGTH,
+    MIN_START_MARGIN,
     POSITION_CAP_RANGE,
     RADIUS_RANGE,
     ROTATION_CAP_RANGE,
@@ -40,6 +41,10 @@ MAX_LENGTH: Final = 1.2  # [m]: at the slowest speed the longest path lasts 16 s
 ACCELERATION_RANGE: Final = (0.2, 0.6)  # [m/s^2]
 #: Points along the path whose wrist centre must be within reach (a necessary test before any IK).
 REACH_SAMPLES: Final = 17
+IK_SEEDS: Final = 12
+MAX_DRAWS: Final = 2000
+#: Start configurations closer than this (max abs joint difference) count as the same branch [rad].
+DISTINCT_BRANCH: Final = 0.2
 
 
 class ToolFrame:
@@ -64,10 +69,11 @@ class RandomPathEnv(RandomLineEnv):
     the env's ``np_random``:
 
     * The kind: line, arc or spline, equally likely.
-    * P1 and P2 as RandomLine's (radius 0.3-0.7 m, height 0.2-0.7 m, 40-150 deg apart about the base); an
+    * P1 and P2 with radius 0.3-0.7 m and height 0.2-0.7 m, uniform, 40-150 deg apart about the base; an
       arc passes through a third point, and a spline through two more, at even azimuths between them with
       radius and height drawn the same way.
-    * Tool orientation: at P1 as RandomLine's (down, tilted up to 45 deg, spun about its axis); at P2 that
+    * Tool orientation: at P1 pointing down, tilted by up to 45 deg towards a uniform azimuth and spun
+      uniformly about its axis; at P2 that
       turned by up to 40 deg about a uniform axis, smoothly interpolated between (zero angular velocity at
       the ends).
     * Timing: cruise speed 0.08-0.16 m/s, trapezoidal with acceleration 0.2-0.6 m/s^2, so the path starts
@@ -75,20 +81,30 @@ class RandomPathEnv(RandomLineEnv):
     * Free axes and bounds as RandomLine's, in the tool frame, which turns with the tool.
     * Rejected: paths shorter than 0.3 m or longer than 1.2 m, passing closer than 0.2 m to the base axis
       or below 0.1 m, or with a wrist centre out of the arm's reach at any of 17 points along the path; then
-      the start configuration as RandomLine's, and the goal pose must be reachable.
+      the start configuration: inverse kinematics at P1 from 12 uniform seeds, one of the distinct solutions
+      (null-space branches) within the limits, collision-free and with every normalised joint margin above
+      0.05, chosen uniformly; and the goal pose must be reachable from it or from the other solutions.
 
     ## Action Space, Observation Space, Rewards
-    As ``RandomLine-v1``.
+    As ``RandomLine-v2``.
 
     ## Episode End
-    As ``RandomLine-v1``; ``max_episode_steps`` is 450 at 25 Hz (the longest path lasts about 16 s).
+    As ``RandomLine-v2``; ``max_episode_steps`` is 450 at 25 Hz (the longest path lasts about 16 s).
 
     ## Arguments
-    As ``RandomLine-v1``, including ``robot``.
+    As ``RandomLine-v2``, including ``robot``.
 
     ## Version History
     * v0: initial release.
     """
+
+    def _make_task(self) -> Task:
+        rng = self.np_random
+        for _ in range(MAX_DRAWS):
+            task = self._draw(rng)
+            if task is not None:
+                return task
+        raise ConfigurationError(f"no feasible random task found in {MAX_DRAWS} draws")
 
     def _draw(self, rng: np.random.Generator) -> Task | None:
         kind = PATH_KINDS[int(rng.integers(len(PATH_KINDS)))]
@@ -145,3 +161,19 @@ class RandomPathEnv(RandomLineEnv):
         if not self._ik.reachable_from_any(points[-1], quat_from_matrix(last), np.array([q0, *starts]), 60):
             return None
         return Task(timing, make_region(axes, caps, timing, shrink_to_goal=True, frame=ToolFrame(path)), q0)
+
+    def _start_configurations(self, seeds: FloatArray, position: FloatArray, quat: FloatArray) -> list[FloatArray]:
+        """Distinct, collision-free IK solutions at the path start (``quat`` (w, x, y, z)) from ``seeds``
+        (IK_SEEDS, 7), with margin to every limit."""
+        found: list[FloatArray] = []
+        converged, solutions = self._ik.batch(position, quat, seeds, max_iterations=60)
+        for ok, q in zip(converged, solutions, strict=True):
+            if not ok:
+                continue
+            if joint_margins(q, self.lower_limits, self.upper_limits).min() < MIN_START_MARGIN:
+                continue
+            if any(np.abs(q - other).max() < DISTINCT_BRANCH for other in found):
+                continue
+            if self._collision_free(q):
+                found.append(q)
+        return found

@@ -299,7 +299,7 @@ def line_tracking(num_envs: int, **kwargs: Any) -> NativeVectorEnv:
 
 
 def random_line(num_envs: int, **kwargs: Any) -> NativeVectorEnv:
-    """``bfr_gym/RandomLine-v1``'s vector entry point."""
+    """``bfr_gym/RandomLine-v2``'s vector entry point."""
     return NativeVectorEnv("bfr_gym.envs.random_line:RandomLineEnv", num_envs, **kwargs)
 
 

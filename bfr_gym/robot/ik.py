@@ -32,7 +32,7 @@ _PINV = (_JAC[1], _JAC[1] + 42)
 _ERROR = (_PINV[1], _PINV[1] + 6)
 _QUAT = (_ERROR[1], _ERROR[1] + 4)
 _STEP = (_QUAT[1], _QUAT[1] + 7)
-_WORK_SIZE = _STEP[1]
+IK_WORK_SIZE = _STEP[1]
 
 
 def rotation_error(desired: FloatArray, actual: FloatArray) -> FloatArray:
@@ -142,11 +142,11 @@ def follow_poses(
 def _follow_poses_compiled(
     chain: FloatArray, positions: FloatArray, quats: FloatArray, start: FloatArray, max_iterations: int
 ) -> FloatArray:
-    work, out = np.empty(_WORK_SIZE), np.empty((positions.shape[0], 7))
+    work, out = np.empty(IK_WORK_SIZE), np.empty((positions.shape[0], 7))
     unlimited = np.full(7, np.inf)
     seed = start.copy()
     for k in range(positions.shape[0]):
-        _solve_ik_into(chain, positions[k], quats[k], seed, -unlimited, unlimited, 1e-9, max_iterations, work, out[k])
+        solve_ik_into(chain, positions[k], quats[k], seed, -unlimited, unlimited, 1e-9, max_iterations, work, out[k])
         seed[:] = out[k]
     return out
 
@@ -215,7 +215,7 @@ def solve_ik_from_any(
 
 
 @jit
-def _solve_ik_into(
+def solve_ik_into(
     chain: FloatArray,
     position: FloatArray,
     quat: FloatArray,
@@ -271,8 +271,8 @@ def _solve_ik_compiled(
 ) -> tuple[bool, FloatArray, float]:
     """Same Newton iteration as :func:`solve_ik`: ``(found, q, last error norm)``."""
     q = np.empty(7)
-    found, norm = _solve_ik_into(
-        chain, position, quat, seed, lower, upper, tolerance, max_iterations, np.empty(_WORK_SIZE), q
+    found, norm = solve_ik_into(
+        chain, position, quat, seed, lower, upper, tolerance, max_iterations, np.empty(IK_WORK_SIZE), q
     )
     return found, q, norm
 
@@ -289,10 +289,10 @@ def _solve_ik_batch_compiled(
     max_iterations: int,
 ) -> tuple[NDArray[np.bool_], FloatArray]:
     """:func:`_solve_ik_compiled` from each row of ``seeds`` (n, 7): ``(found (n,), q (n, 7))``."""
-    work = np.empty(_WORK_SIZE)
+    work = np.empty(IK_WORK_SIZE)
     found, solutions = np.zeros(seeds.shape[0], dtype=np.bool_), np.empty_like(seeds)
     for row in range(seeds.shape[0]):
-        found[row] = _solve_ik_into(
+        found[row] = solve_ik_into(
             chain, position, quat, seeds[row], lower, upper, tolerance, max_iterations, work, solutions[row]
         )[0]
     return found, solutions
@@ -310,8 +310,8 @@ def _reachable_compiled(
     max_iterations: int,
 ) -> bool:
     """Whether :func:`_solve_ik_compiled` succeeds from any row of ``seeds`` (n, 7), tried in order."""
-    work, q = np.empty(_WORK_SIZE), np.empty(7)
+    work, q = np.empty(IK_WORK_SIZE), np.empty(7)
     for row in range(seeds.shape[0]):
-        if _solve_ik_into(chain, position, quat, seeds[row], lower, upper, tolerance, max_iterations, work, q)[0]:
+        if solve_ik_into(chain, position, quat, seeds[row], lower, upper, tolerance, max_iterations, work, q)[0]:
             return True
     return False

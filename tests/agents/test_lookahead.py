@@ -13,12 +13,12 @@ from bfr_gym.envs.observation import SLICES, joint_positions
 from bfr_gym.robot.chain import forward_kinematics, tcp_jacobian
 
 #: A training-range task (agents.seeds) that eq. 13 fails at a joint limit and the lookahead policy finishes.
-RESCUED_SEED = 244
+RESCUED_SEED = 0
 
 
 @pytest.fixture(scope="module")
 def env():
-    environment = gym.make("bfr_gym/RandomLine-v1")
+    environment = gym.make("bfr_gym/RandomLine-v2")
     yield environment
     environment.close()
 
@@ -58,7 +58,7 @@ def test_an_env_that_is_not_bfr_gyms_is_refused():
 
 
 def test_a_batch_or_an_env_not_reset_is_refused():
-    fresh = gym.make("bfr_gym/RandomLine-v1")
+    fresh = gym.make("bfr_gym/RandomLine-v2")
     policy = LookaheadPolicy(fresh)
     with pytest.raises(gym.error.ResetNeeded):
         policy.predict(np.zeros(62, dtype=np.float32))
@@ -70,7 +70,7 @@ def test_a_batch_or_an_env_not_reset_is_refused():
 # -- free axes (LookaheadConfig.free_axes): the null space of the constrained rows -------------------------
 
 #: Training-range tasks: free axes ('y', 'z', 'rx', 'rz'), and none.
-FREE_SEED, NO_FREE_SEED = 7, 149
+FREE_SEED, NO_FREE_SEED = 1, 15
 FREE = LookaheadConfig(free_axes=True, keep_gain=5.0, keep_fraction=0.5, keep_horizon=1.0, bound_fraction=0.5)
 
 
@@ -117,9 +117,9 @@ def test_without_free_axes_the_free_axes_rule_is_the_one_dimensional_one(env):
     np.testing.assert_array_equal(first.trajectory.q, second.trajectory.q)
 
 
-#: A training-range task (free ry, rz; in agents/policies/lookahead_failures.json) that the 1-D lookahead fails at
-#: a joint limit and the free-axes rule finishes.
-FREE_RESCUED_SEED = 267
+#: A training-range task (free x, rx, rz; in agents/policies/lookahead_failures.json) that the 1-D lookahead
+#: fails at a joint limit and the free-axes rule finishes.
+FREE_RESCUED_SEED = 7
 
 
 def test_steering_the_free_rotations_solves_a_task_the_one_dimensional_rule_fails(env):

@@ -16,13 +16,15 @@ from agents.planner import (
 from bfr_gym.control.rotations import matrix_from_quat
 from bfr_gym.envs.base import BoundedRedundancyEnv
 
-ENV_ID = "bfr_gym/RandomLine-v1"
-#: The first training seed on which eq. 13 (a = 0.9, K_n = 10) fails, found by running the baseline on seeds
-#: 0, 1, 2, ...: q4 reaches its limit at step 82, and none of stage 1's eq. 13 variants succeeds either;
-#: stage 2 (the free deviations y, rx steered to a corner of their bounds) solves it.
-HARD_SEED = 28
-#: Training seeds that wrist_reach_check proves infeasible (found the same way; q4 fails on both).
-INFEASIBLE_SEEDS = (33, 114)
+ENV_ID = "bfr_gym/RandomLine-v2"
+#: A training seed on which eq. 13 (a = 0.9, K_n = 10) fails (q7 reaches its limit), found by running the baseline
+#: on seeds 0, 1, 2, ...: none of stage 1's eq. 13 variants succeeds; stage 2 (the free deviation rz steered to
+#: a corner of its bounds) solves it.
+HARD_SEED = 2
+#: The first training seed that eq. 13 finishes.
+BASELINE_SEED = 1
+#: A training seed the planner does not solve within its default budget (q1 ends every attempt).
+UNSOLVED_SEED = 87
 
 
 @pytest.fixture(scope="module")
@@ -72,13 +74,14 @@ def test_plans_are_deterministic(planner, hard_plan):
 
 
 def test_a_baseline_task_takes_one_rollout(planner):
-    plan = planner.plan(0)
+    plan = planner.plan(BASELINE_SEED)
     assert plan.success and plan.rollouts == 1 and plan.reason == "eq. 13 a=0.9 K_n=10"
 
 
-@pytest.mark.parametrize("seed", INFEASIBLE_SEEDS)
-def test_infeasible_training_seeds_are_flagged_without_search(planner, seed):
-    plan = planner.plan(seed)
+def test_an_infeasible_task_is_flagged_without_search():
+    # RandomLine-v2 rejects lines whose wrist would leave the arm's reach, so no drawn task is infeasible that
+    # way; the paper's line with no free axis is (Fig. 1: q4 aborts).
+    plan = SearchPlanner("bfr_gym/LineTracking-v1", {"free_axes": "none"}).plan(0)
     assert not plan.success and plan.feasible is False and plan.rollouts == 1
     assert plan.reason.startswith("infeasible") and "q4" in plan.reason
 
@@ -119,7 +122,7 @@ def test_replay_policy_steps_through_the_actions():
 
 
 def test_budget_is_respected():
-    plan = SearchPlanner(ENV_ID, config=PlannerConfig(step_budget=400)).plan(40)  # a task it cannot solve
+    plan = SearchPlanner(ENV_ID, config=PlannerConfig(step_budget=400)).plan(UNSOLVED_SEED)
     assert not plan.success and plan.feasible is None
     assert plan.steps < 400 + 300 and "budget" in plan.reason
 
@@ -134,7 +137,7 @@ def _rotation(vector):
     return np.eye(3) + np.sin(angle) * skew + (1.0 - np.cos(angle)) * skew @ skew
 
 
-@pytest.mark.parametrize("seed", [HARD_SEED, 86, 245])  # free axes (y, rx), (x, y, rx, ry, rz), the same
+@pytest.mark.parametrize("seed", [HARD_SEED, 86, 34])  # free axes rz; z, rx, ry; x, y, rx, ry, rz
 def test_distance_bounds_contain_every_sampled_pose(seed):
     env = gym.make(ENV_ID)
     env.reset(seed=seed)

@@ -48,7 +48,7 @@ def test_config_is_frozen_and_overrides_are_checked():
 
 
 def test_model_follows_the_config():
-    venv = DummyVecEnv([lambda: make_training_env("bfr_gym/RandomLine-v1", {})])
+    venv = DummyVecEnv([lambda: make_training_env("bfr_gym/RandomLine-v2", {})])
     config = PPOConfig(n_steps=16, batch_size=16, net_arch=(8, 8), log_std_init=-2.0, policy="mlp")
     model = make_model(venv, config, seed=0, device="cpu")
     assert type(model.policy).__name__ == "ActorCriticPolicy"
@@ -59,22 +59,22 @@ def test_model_follows_the_config():
 
 
 def test_mismatched_spaces_are_refused(tmp_path):
-    env = gym.make("bfr_gym/RandomLine-v1")
+    env = gym.make("bfr_gym/RandomLine-v2")
     foreign = PPO("MlpPolicy", gym.make("Pendulum-v1"), n_steps=16, batch_size=16, device="cpu")
     with pytest.raises(PolicyMismatchError, match=r"observations Box.*\(3,\).*\(62,\)"):
-        check_spaces(foreign, env, "pendulum.zip", "bfr_gym/RandomLine-v1")
+        check_spaces(foreign, env, "pendulum.zip", "bfr_gym/RandomLine-v2")
     with pytest.raises(ConfigurationError, match="no policy file"):
-        load_policy(tmp_path / "missing.zip", env, "bfr_gym/RandomLine-v1")
+        load_policy(tmp_path / "missing.zip", env, "bfr_gym/RandomLine-v2")
     (tmp_path / "junk.zip").write_text("not a zip")
     with pytest.raises(ConfigurationError, match="not a stable-baselines3 PPO archive"):
-        load_policy(tmp_path / "junk.zip", env, "bfr_gym/RandomLine-v1")
+        load_policy(tmp_path / "junk.zip", env, "bfr_gym/RandomLine-v2")
     env.close()
 
 
 def test_shipped_policy_fits_both_envs():
     for env_id in bfr_gym.ENV_IDS:
         env = gym.make(env_id)
-        model = load_policy(SHIPPED_POLICIES["bfr_gym/RandomLine-v1"], env, env_id)
+        model = load_policy(SHIPPED_POLICIES["bfr_gym/RandomLine-v2"], env, env_id)
         assert model.observation_space == env.observation_space
         env.close()
 
@@ -89,7 +89,7 @@ def test_seed_ranges_are_disjoint():
 
 
 def test_episode_metrics_follow_their_definitions():
-    env = gym.make("bfr_gym/RandomLine-v1")
+    env = gym.make("bfr_gym/RandomLine-v2")
     episode = run_episode(env, ZeroPolicy(), seeds.TEST_SEED_START, record=True)
     assert episode.steps == episode.margins.size
     assert episode.joint_margin == pytest.approx(float(episode.margins.mean()))  # mean over steps
@@ -112,7 +112,7 @@ def test_residual_policy_starts_from_its_eq13_prior_and_survives_saving(tmp_path
     import torch
 
     venv = DummyVecEnv(
-        [lambda: make_training_env("bfr_gym/RandomLine-v1", {}, margin_reward=3.0, failure_reward=-30.0)]
+        [lambda: make_training_env("bfr_gym/RandomLine-v2", {}, margin_reward=3.0, failure_reward=-30.0)]
     )
     weights = venv.envs[0].unwrapped.reward_weights
     assert (weights.margin, weights.failure, weights.success) == (3.0, -30.0, 10.0)
@@ -121,7 +121,7 @@ def test_residual_policy_starts_from_its_eq13_prior_and_survives_saving(tmp_path
     with torch.no_grad():
         for parameter in model.policy.action_net.parameters():
             parameter.zero_()
-    env = gym.make("bfr_gym/RandomLine-v1")
+    env = gym.make("bfr_gym/RandomLine-v2")
     baseline = JointLimitAvoidancePolicy.for_env(env, critical_fraction=fraction)
     rng = np.random.default_rng(0)
     observations = rng.uniform(-1.0, 1.0, size=(256, 62)).astype(np.float32)  # many joints beyond a

@@ -20,7 +20,7 @@ from agents.residual import (
 from agents.screening import load_seed_pool, screen
 from bfr_gym.errors import ConfigurationError
 
-ENV = "bfr_gym/RandomLine-v1"
+ENV = "bfr_gym/RandomLine-v2"
 
 
 class Constant:
@@ -128,7 +128,7 @@ def test_a_plain_model_is_used_as_it_is(env):
 def test_screening_keeps_to_training_seeds(tmp_path):
     with pytest.raises(ConfigurationError, match="training seeds"):
         screen(ENV, [5_000_000])
-    assert screen(ENV, [5]) == {}  # the lookahead solves task 5
+    assert screen(ENV, [3]) == {}  # the lookahead solves task 3
     path = tmp_path / "pool.json"
     path.write_text(json.dumps({"failures": [3, 10_000_001]}))
     with pytest.raises(ConfigurationError, match="training seeds"):

@@ -13,7 +13,7 @@ from bfr_gym.envs.reward import RewardWeights
 KWARGS = {"max_episode_steps": 5}
 
 
-@pytest.mark.parametrize("env_id", ["bfr_gym/LineTracking-v1", "bfr_gym/RandomLine-v1"])
+@pytest.mark.parametrize("env_id", ["bfr_gym/LineTracking-v1", "bfr_gym/RandomLine-v2"])
 def test_native_vec_env_equals_dummy_vec_env_of_training_envs(env_id):
     """Observations (the terminal ones too), rewards with the cost penalty and the reward overrides, dones,
     the Monitor's episode entries and the info entries passed on."""
@@ -65,7 +65,7 @@ def test_vec_env_contract_and_attribute_access():
 
 
 def test_ppo_learns_on_it():
-    venv = NativeVecEnv("bfr_gym/RandomLine-v1", 2)
+    venv = NativeVecEnv("bfr_gym/RandomLine-v2", 2)
     model = make_model(venv, PPOConfig(n_steps=16, batch_size=16, n_epochs=1), seed=0, device="cpu")
     model.learn(32)
     assert model.num_timesteps == 32

@@ -31,7 +31,7 @@ INFO_KEYS = {
 
 
 def test_env_ids_are_read_from_the_registry():
-    assert bfr_gym.ENV_IDS == ("bfr_gym/LineTracking-v1", "bfr_gym/RandomLine-v1", "bfr_gym/RandomPath-v0")
+    assert bfr_gym.ENV_IDS == ("bfr_gym/LineTracking-v1", "bfr_gym/RandomLine-v2", "bfr_gym/RandomPath-v0")
     assert set(bfr_gym.ENV_IDS) == {env_id for env_id in gym.registry if env_id.startswith("bfr_gym/")}
 
 
@@ -85,7 +85,7 @@ def test_same_seed_same_rollout(env_id):
 
 
 def test_different_seeds_give_different_random_tasks():
-    env = gym.make("bfr_gym/RandomLine-v1").unwrapped
+    env = gym.make("bfr_gym/RandomLine-v2").unwrapped
     starts = []
     for seed in range(5):
         env.reset(seed=seed)
@@ -157,7 +157,7 @@ def test_info_keys_types_and_shapes_are_the_same_in_every_step(env_id):
 def make_random_line():
     import bfr_gym  # noqa: F401  (workers start fresh: registering happens on import)
 
-    return gym.make("bfr_gym/RandomLine-v1")
+    return gym.make("bfr_gym/RandomLine-v2")
 
 
 def test_sb3_subproc_vec_env_runs():
@@ -208,7 +208,7 @@ ACTION_PATTERNS = st.sampled_from(["random", "bang-bang", "max", "min", "alterna
 @settings(max_examples=15, deadline=None, derandomize=True, database=None)  # the same examples in every CI run
 @given(seed=st.integers(0, 10_000), pattern=ACTION_PATTERNS)
 def test_no_action_sequence_leaves_the_bounds(seed, pattern):
-    env = gym.make("bfr_gym/RandomLine-v1")
+    env = gym.make("bfr_gym/RandomLine-v2")
     rng = np.random.default_rng(seed)
     env.reset(seed=seed)
     for step in range(100):

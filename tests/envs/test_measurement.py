@@ -12,7 +12,7 @@ from tests.envs import oracle_measurement as oracle
 @pytest.mark.parametrize(
     ("env_id", "kwargs"),
     [
-        ("bfr_gym/RandomLine-v1", {}),
+        ("bfr_gym/RandomLine-v2", {}),
         ("bfr_gym/LineTracking-v1", {"free_axes": "none"}),
         ("bfr_gym/LineTracking-v1", {"free_axes": "full", "shrink_to_goal": False}),
         ("bfr_gym/LineTracking-v1", {"free_axes": "ry", "plant": "dynamic"}),

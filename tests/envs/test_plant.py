@@ -53,7 +53,7 @@ def test_dynamic_plant_stops_a_joint_at_its_end_stop():
 
 @pytest.mark.parametrize("plant", ["kinematic", "dynamic"])
 def test_snapshot_and_restore_give_the_same_future(plant):
-    env = gym.make("bfr_gym/RandomLine-v1", plant=plant).unwrapped
+    env = gym.make("bfr_gym/RandomLine-v2", plant=plant).unwrapped
     env.reset(seed=4)
     actions = np.random.default_rng(1).uniform(-1, 1, size=(4, 7)).astype(np.float32)
     env.step(actions[0])
@@ -67,7 +67,7 @@ def test_snapshot_and_restore_give_the_same_future(plant):
 
 
 def test_restore_refuses_a_snapshot_of_another_episode():
-    env = gym.make("bfr_gym/RandomLine-v1").unwrapped
+    env = gym.make("bfr_gym/RandomLine-v2").unwrapped
     env.reset(seed=4)
     snapshot = env.snapshot()
     env.reset(seed=5)
@@ -75,7 +75,7 @@ def test_restore_refuses_a_snapshot_of_another_episode():
         env.restore(snapshot)
 
 
-@pytest.mark.parametrize("env_id", ["bfr_gym/LineTracking-v1", "bfr_gym/RandomLine-v1"])
+@pytest.mark.parametrize("env_id", ["bfr_gym/LineTracking-v1", "bfr_gym/RandomLine-v2"])
 def test_the_stepwise_kinematic_loop_equals_the_compiled_one(env_id):
     envs = [gym.make(env_id, controller_implementation=name) for name in ("auto", "reference")]
     assert envs[0].unwrapped.controller is None

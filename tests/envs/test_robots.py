@@ -28,7 +28,7 @@ def test_both_baselines_run_on_every_robot_within_its_limits(env_id, robot):
 
 @pytest.mark.parametrize("robot", ROBOT_NAMES)
 def test_the_robot_is_the_one_asked_for(robot):
-    base = gym.make("bfr_gym/RandomLine-v1", robot=robot).unwrapped
+    base = gym.make("bfr_gym/RandomLine-v2", robot=robot).unwrapped
     assert base.arm.mjcf == robot_mjcf(robot)
     assert base.model.nq == 7 and base.kinematics.model.nq == 7
     np.testing.assert_array_equal(base.lower_limits, base.arm.lower)
@@ -36,7 +36,7 @@ def test_the_robot_is_the_one_asked_for(robot):
 
 
 def test_observations_of_asymmetric_limits_stay_in_the_box():
-    env = gym.make("bfr_gym/RandomLine-v1", robot="panda")  # elbow -176 .. -4 deg
+    env = gym.make("bfr_gym/RandomLine-v2", robot="panda")  # elbow -176 .. -4 deg
     obs, _ = env.reset(seed=0)
     for _ in range(30):
         assert env.observation_space.contains(obs)
@@ -62,7 +62,7 @@ def test_a_robot_file_is_accepted(tmp_path: Path):
 )
 def test_bad_robots_are_refused_at_make(kwargs, message):
     with pytest.raises(ConfigurationError, match=message):
-        gym.make("bfr_gym/RandomLine-v1", **kwargs)
+        gym.make("bfr_gym/RandomLine-v2", **kwargs)
 
 
 def test_a_six_joint_robot_is_refused(tmp_path: Path):
@@ -80,4 +80,4 @@ def test_a_six_joint_robot_is_refused(tmp_path: Path):
     path = tmp_path / "six.xml"
     path.write_text(text)
     with pytest.raises(ConfigurationError, match="6 joints"):
-        gym.make("bfr_gym/RandomLine-v1", robot=str(path))
+        gym.make("bfr_gym/RandomLine-v2", robot=str(path))

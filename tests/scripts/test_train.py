@@ -86,7 +86,7 @@ def test_outputs_and_summary(run):
     assert sorted(p.name for p in (out / "checkpoints").iterdir()) == ["ppo_000000064.zip", "ppo_000000128.zip"]
     summary = json.loads((out / "summary.json").read_text())
     assert set(summary) >= SUMMARY_KEYS
-    assert summary["env_id"] == "bfr_gym/RandomLine-v1"
+    assert summary["env_id"] == "bfr_gym/RandomLine-v2"
     assert summary["timesteps"] == 128 and summary["seed"] == 3 and summary["interrupted"] is False
     assert isinstance(summary["wall_time_s"], float) and summary["wall_time_s"] > 0
     assert 0.0 <= summary["final_eval_success_rate"] <= 1.0
@@ -356,7 +356,7 @@ def test_the_lookahead_residual_trains_on_replayed_tasks_and_acts_on_the_plain_e
     summary = json.loads((out / "summary.json").read_text())
     assert [e["timesteps"] for e in summary["evaluations"]] == [32, 64]
     assert summary["hyperparameters"]["policy"] == "lookahead"
-    env = gym.make("bfr_gym/RandomLine-v1")
+    env = gym.make("bfr_gym/RandomLine-v2")
     policy = learned_policy(env, PPO.load(out / "model.zip", device="cpu"))
     assert isinstance(policy, LookaheadResidualPolicy)
     obs, _ = env.reset(seed=5)
