@@ -15,10 +15,10 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Final
 
-#: Success of the references on the first 300 validation tasks (seeds 5,000,000-5,000,299), measured
-#: before this figure existed (agents/policies/README.md): eq. 13 278/300, the lookahead policy 284/300, and
-#: the search planner's reachable 291/300 (eq. 13's successes plus the 13 of its failures the planner solved).
-REFERENCES_300: Final = {"eq. 13": 278 / 300, "lookahead (not learned)": 284 / 300, "search planner": 291 / 300}
+#: Success of the references on the first 300 validation tasks of RandomLine-v2 (seeds 5,000,000-5,000,299),
+#: measured with agents.evaluation.run_episode: eq. 13 286/300, the lookahead policy 289/300, and the search
+#: planner's reachable 298/300 (eq. 13's successes plus the 12 of its 14 failures the planner solved).
+REFERENCES_300: Final = {"eq. 13": 286 / 300, "lookahead (not learned)": 289 / 300, "search planner": 298 / 300}
 
 
 def read_curve(run: Path) -> tuple[int, list[int], list[float]]:
@@ -47,7 +47,7 @@ def draw(runs: Sequence[Path], out: Path, start: float | None = None) -> None:
         if start is not None:
             steps, rates = [0, *steps], [start, *rates]
         colour = ("tab:orange", "tab:red", "tab:brown", "tab:pink")[k % 4]
-        ax.plot(steps, rates, marker="o", color=colour, label=f"learned residual, training seed {seed}")
+        ax.plot(steps, rates, marker="o", color=colour, label=f"PPO, training seed {seed}")
     styles = {"eq. 13": "tab:blue", "lookahead (not learned)": "tab:purple", "search planner": "tab:green"}
     for name, value in REFERENCES_300.items():
         ax.axhline(value, linestyle="--", color=styles[name], label=f"{name}: {value:.3f}")

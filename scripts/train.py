@@ -99,8 +99,7 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         type=int,
         default=2,
         metavar="N",
-        help="parallel environments: N > 1 runs each in its own process (SubprocVecEnv), 1 in this process "
-        "(DummyVecEnv) (default: %(default)s)",
+        help="parallel environments, run as --vec says (default: %(default)s)",
     )
     parser.add_argument(
         "--vec",

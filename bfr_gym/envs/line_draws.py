@@ -73,11 +73,18 @@ def first_start(u: FloatArray, begin: int, chain: FloatArray, limits: LineLimits
 
 
 @jit
-def _axis_clearance(start: FloatArray, end: FloatArray) -> float:
-    """Closest horizontal distance of the segment ``start``-``end`` (3,) to the vertical base axis [m]."""
-    dx, dy = end[0] - start[0], end[1] - start[1]
-    t = min(max(-(start[0] * dx + start[1] * dy) / max(dx * dx + dy * dy, 1e-12), 0.0), 1.0)
-    return math.hypot(start[0] + t * dx, start[1] + t * dy)
+def _nearest_distance(a: FloatArray, d: FloatArray, dims: int) -> float:
+    """Distance from the origin to the nearest point of the segment ``a + t d``, ``t`` in [0, 1], in the first
+    ``dims`` coordinates of ``a`` and ``d`` (3,) [m]."""
+    along, length_sq = 0.0, 0.0
+    for i in range(dims):
+        along -= a[i] * d[i]
+        length_sq += d[i] * d[i]
+    t = min(max(along / max(length_sq, 1e-12), 0.0), 1.0)
+    nearest = 0.0
+    for i in range(dims):
+        nearest += (a[i] + t * d[i]) ** 2
+    return math.sqrt(nearest)
 
 
 @jit
@@ -93,14 +100,10 @@ def _wrist_in_reach(start: FloatArray, goal: FloatArray, rotation: FloatArray, l
             offset += rotation[i, j] * limits.wrist_in_tcp[j]
         a[i] = start[i] + offset - limits.shoulder[i]
         d[i] = goal[i] - start[i]
-    t = min(
-        max(-(a[0] * d[0] + a[1] * d[1] + a[2] * d[2]) / max(d[0] * d[0] + d[1] * d[1] + d[2] * d[2], 1e-12), 0.0), 1.0
-    )
-    nearest = math.sqrt((a[0] + t * d[0]) ** 2 + (a[1] + t * d[1]) ** 2 + (a[2] + t * d[2]) ** 2)
     farthest = math.sqrt(
         max(a[0] ** 2 + a[1] ** 2 + a[2] ** 2, (a[0] + d[0]) ** 2 + (a[1] + d[1]) ** 2 + (a[2] + d[2]) ** 2)
     )
-    return bool(limits.wrist_range[0] <= nearest and farthest <= limits.wrist_range[1])
+    return bool(limits.wrist_range[0] <= _nearest_distance(a, d, 3) and farthest <= limits.wrist_range[1])
 
 
 @jit
@@ -123,7 +126,7 @@ def first_goal(
     reached if the Newton IK converges within the joint limits from ``q0`` (7,) [rad] turned by the sweep about
     the base (when that keeps joint 1 within its limits) or from ``q0`` itself.
     """
-    work, seed, q = np.empty(IK_WORK_SIZE), np.empty(7), np.empty(7)
+    work, seed, q, delta = np.empty(IK_WORK_SIZE), np.empty(7), np.empty(7), np.empty(3)
     azimuth = math.atan2(start[1], start[0])
     for k in range(u.shape[0]):
         radius = limits.radius_range[0] + (limits.radius_range[1] - limits.radius_range[0]) * u[k, 0]
@@ -135,7 +138,9 @@ def first_goal(
         length = math.sqrt((goal[0] - start[0]) ** 2 + (goal[1] - start[1]) ** 2 + (goal[2] - start[2]) ** 2)
         if not limits.min_length <= length <= limits.max_length:
             continue
-        if _axis_clearance(start, goal) < limits.min_axis_clearance:
+        for i in range(3):
+            delta[i] = goal[i] - start[i]
+        if _nearest_distance(start, delta, 2) < limits.min_axis_clearance:  # horizontally, from the base axis
             continue
         if not _wrist_in_reach(start, goal, rotation, limits):
             continue

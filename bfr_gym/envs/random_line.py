@@ -16,7 +16,6 @@ from bfr_gym.envs.task import Task, make_region
 from bfr_gym.errors import ConfigurationError
 from bfr_gym.paths import LinePath, PathTiming
 from bfr_gym.robot.chain import compiled_robot, forward_kinematics
-from bfr_gym.robot.ik import CompiledIK
 
 FloatArray = NDArray[np.float64]
 
@@ -40,7 +39,7 @@ START_CANDIDATES: Final = 64
 #: Goals tried per start configuration.
 GOAL_CANDIDATES: Final = 8
 IK_ITERATIONS: Final = 60
-MAX_ATTEMPTS: Final = 2000  # a start and its goals in each; about half are accepted
+MAX_ATTEMPTS: Final = 2000  # a start and its goals in each; about two in three give a task (LWR4+)
 
 
 def _scaled(u: Any, low: Any, high: Any) -> Any:
@@ -113,7 +112,6 @@ class RandomLineEnv(BoundedRedundancyEnv):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(**kwargs)
         self._probe_data = mujoco.MjData(self.model)
-        self._ik = CompiledIK(self.kinematics)
         self._chain = compiled_robot(self.kinematics).chain
         margin = MIN_START_MARGIN * 0.5 * (self.upper_limits - self.lower_limits)
         self._limits = LineLimits(

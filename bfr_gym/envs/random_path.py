@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Final
+from typing import Any, Final
 
 import numpy as np
 from numpy.typing import NDArray
@@ -28,6 +28,7 @@ from bfr_gym.envs.random_line import (
 from bfr_gym.envs.task import Task, make_region
 from bfr_gym.errors import ConfigurationError
 from bfr_gym.paths import Path, SmoothTiming
+from bfr_gym.robot.ik import CompiledIK
 
 FloatArray = NDArray[np.float64]
 
@@ -97,6 +98,10 @@ class RandomPathEnv(RandomLineEnv):
     ## Version History
     * v0: initial release.
     """
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(**kwargs)
+        self._ik = CompiledIK(self.kinematics)
 
     def _make_task(self) -> Task:
         rng = self.np_random
