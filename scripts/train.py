@@ -429,6 +429,8 @@ def train(
     interrupted = False
     final_rate: float | None = None
     signal.signal(signal.SIGTERM, _interrupt)  # `kill PID` (a scheduler's stop) saves like Ctrl-C
+    # Explicitly: a process started in the background of a script inherits SIGINT ignored, and would not stop.
+    signal.signal(signal.SIGINT, _interrupt)
     keep = out / f"train_until_{steps_at_start:09d}.rrd" if args.resume is not None else None
     try:
         remaining = args.timesteps - steps_at_start

@@ -38,9 +38,12 @@ def test_the_robot_is_the_one_asked_for(robot):
 def test_observations_of_asymmetric_limits_stay_in_the_box():
     env = gym.make("bfr_gym/RandomLine-v2", robot="panda")  # elbow -176 .. -4 deg
     obs, _ = env.reset(seed=0)
-    for _ in range(30):
+    env.action_space.seed(0)
+    for _ in range(60):
         assert env.observation_space.contains(obs)
-        obs, *_ = env.step(env.action_space.sample())
+        obs, _, terminated, truncated, _ = env.step(env.action_space.sample())
+        if terminated or truncated:
+            obs, _ = env.reset()
 
 
 def test_a_robot_file_is_accepted(tmp_path: Path):

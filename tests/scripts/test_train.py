@@ -254,6 +254,8 @@ def test_ctrl_c_leaves_a_checkpoint_and_a_readable_recording(tmp_path):
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,
         text=True,
+        # As a background job of a script starts: SIGINT ignored, which train.py must override to save on Ctrl-C.
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN),
     )
     assert process.stdout is not None
     lines = []
