@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from bfr_gym.errors import BfrGymError, ConfigurationError, InputError
-from bfr_gym.paths import LinePath, Path, PathTiming
+from bfr_gym.paths import LinePath, Path, PathTiming, SmoothTiming
 
 DOWN = np.array([0.0, 0.0, 1.0, 0.0])  # (w, x, y, z): half a turn about y
 
@@ -112,3 +112,11 @@ def test_a_line_does_not_change_when_the_callers_array_does():
     start[0] = 5.0
     np.testing.assert_array_equal(path.start, [0.0, 0.0, 0.0])
     np.testing.assert_array_equal(path.position(1.0), path.end)
+
+
+@pytest.mark.parametrize("timing_of", [lambda p: PathTiming(p, 0.125), lambda p: SmoothTiming(p, 0.125, 0.3)])
+def test_sample_progress_is_the_s_that_sample_gives(timing_of):
+    timing = timing_of(LinePath([0.25, -0.5, 0.4], [0.25, 0.5, 0.4], [0.0, 1.0, 0.0, 0.0]))
+    times = np.linspace(-1.0, timing.duration + 1.0, 997)
+    np.testing.assert_array_equal(timing.sample_progress(times), timing.sample(times)[0])  # bit for bit
+

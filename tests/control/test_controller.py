@@ -374,3 +374,16 @@ def test_path_from_starts_exactly_at_the_tcp():
     path = path_from(kin, Q_WORK, np.array([1.0, 2.0, 0.0]), 0.1)
     controller = BoundedRedundancyController(kin, PathTiming(path, 0.1), FreeRegion("none"))
     np.testing.assert_allclose(controller.deviation(Q_WORK, 0.0)[0], np.zeros(6), atol=1e-12)
+
+
+def test_with_gains_builds_the_controller_the_constructor_builds():
+    built = make_controller(("ry",), (-0.2,), (0.2,), kp=50.0, self_motion_limit=0.5, lookahead=0.02)
+    gains = built.inputs.gains
+    again = BoundedRedundancyController.with_gains(built.kinematics, built.timing, built.region, gains, 0.02)
+    qdot_n = np.full(7, 0.3)
+    for t in (0.0, 0.5, 1.9):
+        first, second = built.compute(Q_WORK, t, qdot_n), again.compute(Q_WORK, t, qdot_n)
+        np.testing.assert_array_equal(first.joint_velocity, second.joint_velocity)
+    np.testing.assert_array_equal(again.kp, np.full(6, 50.0))
+    for field in built.inputs.task._fields:
+        np.testing.assert_array_equal(getattr(built.inputs.task, field), getattr(again.inputs.task, field))

@@ -175,3 +175,12 @@ def test_constant_and_path_dependent_frames():
     moving = FreeRegion("x", bounds([-0.1], [0.1]), frame=lambda s: rotation_about("z", s))
     np.testing.assert_allclose(moving.frame(0.25), rotation_about("z", 0.25))
     np.testing.assert_array_equal(FreeRegion("none").frame(0.5), np.eye(3))
+
+
+@pytest.mark.parametrize(
+    ("lower", "upper", "match"),
+    [([-np.inf], [0.1], "finite"), ([-0.1, -0.1], [0.1, 0.1], "entries"), ([0.05], [0.1], "lower <= 0 <= upper")],
+)
+def test_a_schedule_that_samples_is_checked_at_once(lower, upper, match):
+    with pytest.raises(ConfigurationError, match=match):
+        FreeRegion(("x",), ConstantBounds(np.array(lower), np.array(upper)))
