@@ -99,8 +99,8 @@ class RandomLineEnv(BoundedRedundancyEnv):
     * v2: the start configuration is drawn first and the path starts at its TCP pose (v1 drew the line and
       searched for a start by inverse kinematics from 12 random seeds): other tasks per seed, a reset in
       about 1 ms instead of 10-20 ms; the tool's tilt and spin now follow from the start configuration; lines
-      along which the wrist would leave the arm's reach, and lines longer than 0.9 m (which v1 could draw,
-      lasting up to 18 s in an episode of 12), are rejected.
+      along which the wrist would leave the arm's reach, and lines longer than 0.9 m (0.75 % of v1's tasks
+      were, up to 1.06 m, and 0.1 % lasted more than 11.5 s of an episode's 12), are rejected.
     * v1: non-free axes held within ``tracking_tolerance`` (1 mm / 1 mrad by default) by the exact check of
       the next pose, reported as ``info["tracking_error"]`` and counted in ``cost``; the dynamic plant's
       joints never exceed their velocity or position limits; every info key has one type in every step
