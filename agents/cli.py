@@ -16,6 +16,7 @@ from typing import Any
 import gymnasium as gym
 
 import bfr_gym
+from agents.seeds import DEFAULT_ENV_ID
 from bfr_gym.errors import BfrGymError
 from bfr_gym.robot import ROBOT_NAMES
 
@@ -32,7 +33,7 @@ def json_object(text: str) -> dict[str, Any]:
     return value
 
 
-def add_env_arguments(parser: argparse.ArgumentParser, default: str = "bfr_gym/RandomLine-v2") -> None:
+def add_env_arguments(parser: argparse.ArgumentParser, default: str = DEFAULT_ENV_ID) -> None:
     """Add ``--env``, ``--env-kwargs`` and ``--robot`` to ``parser``; read them back with :func:`env_kwargs`."""
     parser.add_argument("--env", default=default, choices=bfr_gym.ENV_IDS, help="environment id (default: %(default)s)")
     parser.add_argument(

@@ -35,6 +35,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from agents.evaluation import end_reason
+from agents.seeds import DEFAULT_ENV_ID
 from bfr_gym.control.equations import joint_limit_avoidance
 from bfr_gym.control.linalg import damped_pseudo_inverse
 from bfr_gym.control.rotations import matrix_from_quat
@@ -252,7 +253,7 @@ class SearchPlanner:
 
     def __init__(
         self,
-        env_id: str = "bfr_gym/RandomLine-v2",
+        env_id: str = DEFAULT_ENV_ID,
         env_kwargs: dict[str, Any] | None = None,
         config: PlannerConfig | None = None,
     ) -> None:

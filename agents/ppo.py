@@ -45,15 +45,14 @@ from stable_baselines3.common.policies import ActorCriticPolicy
 from stable_baselines3.common.type_aliases import PyTorchObs
 from stable_baselines3.common.vec_env import VecEnv
 
+from agents.seeds import DEFAULT_ENV_ID
 from agents.wrappers import CostPenalty, RetryReset
 from bfr_gym.envs.observation import SLICES
 from bfr_gym.errors import ConfigurationError
 from bfr_gym.robot.catalog import load_robot
 
 #: Policies shipped with the package, by env id (trained by scripts/train.py; see agents/policies/README.md).
-SHIPPED_POLICIES: Final = {
-    "bfr_gym/RandomLine-v2": Path(__file__).resolve().parent / "policies" / "random_line_ppo.zip"
-}
+SHIPPED_POLICIES: Final = {DEFAULT_ENV_ID: Path(__file__).resolve().parent / "policies" / "random_line_ppo.zip"}
 
 
 class PolicyMismatchError(ConfigurationError):

@@ -53,7 +53,7 @@ def load_seed_pool(path: Path) -> list[int]:
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m agents.screening", description=__doc__.splitlines()[0])
-    parser.add_argument("--env", default="bfr_gym/RandomLine-v2")
+    parser.add_argument("--env", default=seeds.DEFAULT_ENV_ID)
     parser.add_argument("--start", type=int, default=0, help="first training seed (default: %(default)s)")
     parser.add_argument("--count", type=int, default=3000, help="seeds to screen (default: %(default)s)")
     parser.add_argument("--out", type=Path, required=True, help="JSON file to write")

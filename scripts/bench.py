@@ -34,6 +34,7 @@ import pinocchio as pin
 
 import bfr_gym
 from agents.files import remove_stale_temporaries, write_json
+from agents.seeds import DEFAULT_ENV_ID
 from bfr_gym import case_study
 
 #: Gymnasium's 7-DoF MuJoCo arm, the yardstick.
@@ -196,7 +197,7 @@ def best_vector_n(env_id: str, budget_s: float, sizes: tuple[int, ...] = VECTOR_
 def _make_random_line() -> gym.Env[Any, Any]:
     import bfr_gym  # noqa: F401  (worker processes register the ids on import)
 
-    return gym.make("bfr_gym/RandomLine-v2")
+    return gym.make(DEFAULT_ENV_ID)
 
 
 def _busy_work(seconds: float) -> int:
@@ -260,7 +261,7 @@ def ppo_steps_per_s(budget_s: float, rounds: int = 2) -> tuple[float, float]:
     models = [
         make_model(DummyVecEnv([_make_random_line]), PPOConfig(n_steps=256, batch_size=64), seed=0, device="cpu"),
         make_model(
-            NativeVecEnv("bfr_gym/RandomLine-v2", PPO_NATIVE_ENVS),
+            NativeVecEnv(DEFAULT_ENV_ID, PPO_NATIVE_ENVS),
             PPOConfig(n_steps=256 // PPO_NATIVE_ENVS, batch_size=64),
             seed=0,
             device="cpu",

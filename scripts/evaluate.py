@@ -49,7 +49,7 @@ from bfr_gym.errors import BfrGymError
 
 APP_ID: Final = "bfr_gym_evaluate"
 #: The environment of the default --env, whose shipped policy is the default --model.
-DEFAULT_ENV: Final = "bfr_gym/RandomLine-v2"
+DEFAULT_ENV: Final = seeds.DEFAULT_ENV_ID
 #: The checkout this script lies in, if it runs from one (paths inside it are shown relative to it).
 CHECKOUT: Final = Path(__file__).resolve().parents[1]
 #: Timeline of the per-task series in ``eval.rrd``: the task's index.

@@ -21,7 +21,7 @@ from typing import Any
 
 from agents.files import remove_stale_temporaries, write_json
 from agents.planner import Plan, PlannerConfig, SearchPlanner
-from agents.seeds import TEST_SEED_START, TRAIN_SEED_END, VALIDATION_SEED_START
+from agents.seeds import DEFAULT_ENV_ID, TEST_SEED_START, TRAIN_SEED_END, VALIDATION_SEED_START
 
 SPLITS = {"train": 0, "validation": VALIDATION_SEED_START, "test": TEST_SEED_START}
 _PLANNER: SearchPlanner | None = None
@@ -56,7 +56,7 @@ def plan_all(env_id: str, config: PlannerConfig, seeds: Sequence[int], workers: 
 
 def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--env-id", default="bfr_gym/RandomLine-v2", help="environment id (default: %(default)s)")
+    parser.add_argument("--env-id", default=DEFAULT_ENV_ID, help="environment id (default: %(default)s)")
     parser.add_argument(
         "--split",
         choices=tuple(SPLITS),
