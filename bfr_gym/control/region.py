@@ -109,10 +109,16 @@ _ORTHONORMAL_TOLERANCE = 1e-9 + 1e-5 * _IDENTITY
 _CHECKED_S, _CHECKED_T = np.linspace(0.0, 1.0, 11), np.zeros(11)
 
 
+def _are_rotations(frames: FloatArray) -> bool:
+    """Whether every one of ``frames`` (..., 3, 3) is a rotation: ``np.allclose(R R^T, I, atol=1e-9)`` (its rtol
+    1e-5 on the diagonal) and ``det R > 0``, at a tenth of np.allclose's cost."""
+    product = frames @ np.swapaxes(frames, -1, -2)
+    return bool((np.abs(product - _IDENTITY) <= _ORTHONORMAL_TOLERANCE).all() and (np.linalg.det(frames) > 0.0).all())
+
+
 def _rotation(value: ArrayLike) -> FloatArray:
     rotation = finite_array("frame", value, (3, 3))
-    # np.allclose(R R^T, I, atol=1e-9) (its rtol 1e-5 on the diagonal) and det R > 0, at a tenth of their cost
-    if not (np.abs(rotation @ rotation.T - _IDENTITY) <= _ORTHONORMAL_TOLERANCE).all() or np.linalg.det(rotation) < 0:
+    if not _are_rotations(rotation):
         raise ConfigurationError("frame must be a rotation matrix (orthonormal, det +1), shape (3, 3)")
     return rotation
 
@@ -208,8 +214,7 @@ class FreeRegion:
         if sampled is None:
             return np.array([self.frame(float(s_i)) for s_i in s]).reshape(-1, 3, 3)
         frames = np.asarray(sampled(s), dtype=float).reshape(-1, 3, 3)
-        product = frames @ np.swapaxes(frames, 1, 2)
-        if not (np.allclose(product, np.eye(3), atol=1e-9) and np.all(np.linalg.det(frames) > 0.0)):
+        if not _are_rotations(frames):
             raise ConfigurationError("frame must be a rotation matrix (orthonormal, det +1) at every s")
         return frames
 
