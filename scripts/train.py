@@ -20,7 +20,7 @@ true) and a closed ``train.rrd``, then exits with status 130; ``--resume`` conti
 Every file is written under a temporary name and renamed into place; temporary files left by a run killed
 outright are cleared by the next run in the folder (a recording is kept as ``train_unfinished_<pid>.rrd``).
 
-    .venv/bin/python scripts/train.py --out runs/ppo    # the defaults: 400k steps, 2 envs, about 8 min on 2 cores
+    .venv/bin/python scripts/train.py --out runs/ppo    # the defaults: 400k steps, 2 envs, 6-12 min on 2 cores
 """
 
 from __future__ import annotations
@@ -35,28 +35,19 @@ import os
 import signal
 import sys
 import time
-from collections.abc import Callable, Sequence
-from functools import partial
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, Final
 
 import gymnasium as gym
 from stable_baselines3 import PPO
-from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv
 
 from agents import cli, seeds
 from agents.best_model import BestModelFile, Score, Validation, previous_score
 from agents.files import remove_stale_temporaries, unused_path, write_atomically, write_json
-from agents.ppo import (
-    TRAINING_REWARD_FIELDS,
-    PPOConfig,
-    config_of,
-    describe_config,
-    load_policy,
-    make_model,
-    make_training_env,
-)
-from agents.sb3_vec import NativeVecEnv, training_kwargs
+from agents.ppo import TRAINING_REWARD_FIELDS, PPOConfig, config_of, describe_config, load_policy, make_model
+from agents.sb3_vec import NativeVecEnv
+from agents.training_envs import close_vec_env, make_vec_env
 from agents.training_log import TrainingCallback, TrainingRecorder
 from bfr_gym.errors import BfrGymError
 
@@ -65,8 +56,6 @@ APP_ID: Final = "bfr_gym_train"
 HARD_SEEDS: Final = Path(__file__).resolve().parents[1] / "agents" / "policies" / "lookahead_failures.json"
 #: Exit status after Ctrl-C (128 + SIGINT), as shells report it.
 INTERRUPTED_STATUS: Final = 130
-#: How long to wait for a worker's step result that may be in flight when closing after Ctrl-C [s].
-STEP_RESULT_WAIT: Final = 2.0
 #: ``--vec`` choices.
 VEC_KINDS: Final = ("auto", "native", "subproc")
 
@@ -206,59 +195,6 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     if args.timesteps < 1 or args.eval_every < 0 or args.checkpoint_every < 0:
         parser.error("--timesteps must be >= 1, --eval-every and --checkpoint-every >= 0")
     return args
-
-
-def make_vec_env(
-    env_id: str,
-    env_kwargs: dict[str, Any],
-    n_envs: int,
-    config: PPOConfig | None,
-    vec: str = "auto",
-    hard_seeds: list[int] | None = None,
-) -> VecEnv:
-    """``n_envs`` training envs with ``config``'s training-only reward terms and, for policy 'lookahead', its
-    residual wrapper (replaying ``hard_seeds``); seeded later by PPO (``seed + i``). ``vec``: see ``--vec``
-    (the residual wrapper runs per env in Python, so it takes the process-based envs)."""
-    margin = None if config is None else config.margin_reward
-    penalty = 0.0 if config is None else config.cost_penalty
-    failure = None if config is None else config.failure_reward
-    residual = config is not None and config.policy == "lookahead"
-    if vec == "native" and residual:
-        raise BfrGymError("--vec native cannot run the lookahead residual's wrapper; use --vec subproc or auto")
-    if not residual and (vec == "native" or (vec == "auto" and env_kwargs.get("plant", "kinematic") == "kinematic")):
-        return NativeVecEnv(env_id, n_envs, training_kwargs(env_kwargs, margin, failure), cost_penalty=penalty)
-    factories: list[Callable[[], gym.Env[Any, Any]]] = [
-        partial(make_training_env, env_id, env_kwargs, margin, penalty, failure, config, hard_seeds)
-        for _ in range(n_envs)
-    ]
-    return SubprocVecEnv(factories) if n_envs > 1 else DummyVecEnv(factories)
-
-
-def close_vec_env(venv: VecEnv) -> None:
-    """Close ``venv``, also after a Ctrl-C that came while a step was in flight, or after a worker died.
-
-    ``SubprocVecEnv.close`` would wait for a step result from every worker, but an interrupted
-    ``step_wait`` may already have received some of them: that wait never ends. Collect only what is there,
-    and stop workers that can no longer answer.
-    """
-    if isinstance(venv, SubprocVecEnv) and not venv.closed:
-        if venv.waiting:
-            for remote in venv.remotes:
-                try:
-                    if remote.poll(STEP_RESULT_WAIT):
-                        remote.recv()
-                except (EOFError, OSError):
-                    pass
-            venv.waiting = False
-        if not all(process.is_alive() for process in venv.processes):
-            for process in venv.processes:
-                process.terminate()
-                process.join()
-            for remote in venv.remotes:
-                remote.close()
-            venv.closed = True
-            return
-    venv.close()
 
 
 def about_text(args: argparse.Namespace, config: PPOConfig | None) -> str:

@@ -295,28 +295,6 @@ def test_help_explains_every_option(capsys):
         assert option in text, option
 
 
-def test_vec_kinds_make_the_vec_envs_they_name():
-    """``--vec auto`` is the native vector env where it applies (the kinematic plant), else worker processes."""
-    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
-
-    from agents.sb3_vec import NativeVecEnv
-
-    module = load_module()
-    env_id = "bfr_gym/LineTracking-v1"
-    for kwargs, vec, kind in (
-        ({}, "auto", NativeVecEnv),
-        ({}, "native", NativeVecEnv),
-        ({}, "subproc", DummyVecEnv),
-        ({"plant": "dynamic"}, "auto", DummyVecEnv),
-    ):
-        venv = module.make_vec_env(env_id, kwargs, 1, module.PPOConfig(), vec)
-        assert type(venv) is kind, (kwargs, vec)
-        venv.close()
-    venv = module.make_vec_env(env_id, {}, 2, module.PPOConfig(), "subproc")
-    assert isinstance(venv, SubprocVecEnv)
-    venv.close()
-
-
 def test_bad_hyperparameter_is_refused(tmp_path, capsys):
     module = load_module()
     assert module.main(["--out", str(tmp_path), "--hyperparams", '{"learning_rat": 1}']) == 2

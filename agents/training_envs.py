@@ -1,0 +1,71 @@
+"""The training envs of ``scripts/train.py``: all stepped in one compiled call (the native vector env) or one
+process each, and closed cleanly also after a Ctrl-C that came while a step was in flight."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from functools import partial
+from typing import Any, Final
+
+import gymnasium as gym
+from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv
+
+from agents.ppo import PPOConfig, make_training_env
+from agents.sb3_vec import NativeVecEnv, training_kwargs
+from bfr_gym.errors import BfrGymError
+
+#: How long to wait for a worker's step result that may be in flight when closing after Ctrl-C [s].
+STEP_RESULT_WAIT: Final = 2.0
+
+
+def make_vec_env(
+    env_id: str,
+    env_kwargs: dict[str, Any],
+    n_envs: int,
+    config: PPOConfig | None,
+    vec: str = "auto",
+    hard_seeds: list[int] | None = None,
+) -> VecEnv:
+    """``n_envs`` training envs with ``config``'s training-only reward terms and, for policy 'lookahead', its
+    residual wrapper (replaying ``hard_seeds``); seeded later by PPO (``seed + i``). ``vec``: see ``--vec``
+    (the residual wrapper runs per env in Python, so it takes the process-based envs)."""
+    margin = None if config is None else config.margin_reward
+    penalty = 0.0 if config is None else config.cost_penalty
+    failure = None if config is None else config.failure_reward
+    residual = config is not None and config.policy == "lookahead"
+    if vec == "native" and residual:
+        raise BfrGymError("--vec native cannot run the lookahead residual's wrapper; use --vec subproc or auto")
+    if not residual and (vec == "native" or (vec == "auto" and env_kwargs.get("plant", "kinematic") == "kinematic")):
+        return NativeVecEnv(env_id, n_envs, training_kwargs(env_kwargs, margin, failure), cost_penalty=penalty)
+    factories: list[Callable[[], gym.Env[Any, Any]]] = [
+        partial(make_training_env, env_id, env_kwargs, margin, penalty, failure, config, hard_seeds)
+        for _ in range(n_envs)
+    ]
+    return SubprocVecEnv(factories) if n_envs > 1 else DummyVecEnv(factories)
+
+
+def close_vec_env(venv: VecEnv) -> None:
+    """Close ``venv``, also after a Ctrl-C that came while a step was in flight, or after a worker died.
+
+    ``SubprocVecEnv.close`` would wait for a step result from every worker, but an interrupted
+    ``step_wait`` may already have received some of them: that wait never ends. Collect only what is there,
+    and stop workers that can no longer answer.
+    """
+    if isinstance(venv, SubprocVecEnv) and not venv.closed:
+        if venv.waiting:
+            for remote in venv.remotes:
+                try:
+                    if remote.poll(STEP_RESULT_WAIT):
+                        remote.recv()
+                except (EOFError, OSError):
+                    pass
+            venv.waiting = False
+        if not all(process.is_alive() for process in venv.processes):
+            for process in venv.processes:
+                process.terminate()
+                process.join()
+            for remote in venv.remotes:
+                remote.close()
+            venv.closed = True
+            return
+    venv.close()
