@@ -112,7 +112,10 @@ class NativeVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
         self._out = batch_kernel.empty_result(num_envs)
         self._advance = Specialised(batch_kernel.advance_batch, key=18)  # numba's dispatch costs more than a step
         self._stack: batch_kernel.TaskStack | None = None
-        self._loaded: list[TaskSamples | None] = [None] * num_envs
+        self._stale = np.ones(num_envs, dtype=np.bool_)  # the stack's row is not the controller's window
+        # MuJoCo's array properties build a new numpy view at each access; the contact check reuses these.
+        self._qpos = [env.data.qpos for env in self.envs]
+        self._qvel = [env.data.qvel for env in self.envs]
         self._control_step = np.zeros(num_envs, dtype=np.int64)
         self._duration = np.zeros(num_envs)
         self._elapsed = np.zeros(num_envs, dtype=np.int64)
@@ -211,7 +214,7 @@ class NativeVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
         self._obs[k] = obs
         self._out.q[k], self._out.qvel[k] = env.data.qpos, env.data.qvel
         self._control_step[k], self._elapsed[k], self._duration[k] = 0, 0, env.task.timing.duration  # type: ignore[union-attr]
-        self._started[k], self._autoreset[k] = True, False
+        self._started[k], self._autoreset[k], self._stale[k] = True, False, True
         for key, value in info.items():
             if key not in infos:
                 dtype = value.dtype if isinstance(value, np.ndarray) else type(value)
@@ -221,15 +224,19 @@ class NativeVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
 
     def _prepare(self, active: BoolArray) -> batch_kernel.TaskStack:
         """Each active sub-env's task window for this step (the controller's, re-sampled as the single env's is),
-        copied into the stack where it changed."""
+        copied into the stack where it changed. Only the sub-envs whose row is stale or does not cover this
+        step's control steps ask their controller (which would re-sample exactly those)."""
+        stack, steps, count = self._stack, self._control_step, self._steps + 1
+        if stack is None:
+            need = active
+        else:
+            ends = stack.first + stack.rows
+            need = active & (self._stale | (steps < stack.first) | (steps + count > ends))
         tasks: dict[int, TaskSamples] = {}
-        for k in map(int, np.flatnonzero(active)):
+        for k in np.flatnonzero(need).tolist():
             controller = self.envs[k].controller
             assert controller is not None
-            task = controller.inputs_for(int(self._control_step[k]), self._steps + 1).task
-            if task is not self._loaded[k]:
-                tasks[k] = task
-        stack = self._stack
+            tasks[k] = controller.inputs_for(int(steps[k]), count).task
         rows = {task.progress.shape[0] for task in tasks.values()}
         if stack is None or rows - {stack.rows}:  # the first step (all envs sample windows of one length)
             if len(rows) != 1 or len(tasks) != int(active.sum()):
@@ -237,23 +244,23 @@ class NativeVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
             stack = self._stack = batch_kernel.TaskStack(self.num_envs, rows.pop())
         for k, task in tasks.items():
             stack.load(k, task)
-            self._loaded[k] = task
+            self._stale[k] = False
         return stack
 
     def _collide(self, active: BoolArray) -> BoolArray:
         """Write the new joint states into the sub-envs' MuJoCo data and run its contact check, as the kinematic
         plant does after each agent period: whether each sub-env touches itself or the floor."""
         collision = np.zeros(self.num_envs, dtype=np.bool_)
-        q, qvel, done = self._out.q, self._out.qvel, self._out.done
-        for k in np.flatnonzero(active):
+        q, qvel, done, dt = self._out.q, self._out.qvel, self._out.done.tolist(), self._dt
+        for k in np.flatnonzero(active).tolist():
             env = self.envs[k]
-            data = env.data
-            data.qpos[:], data.qvel[:] = q[k], qvel[k]
-            data.time += done[k] * self._dt
-            mujoco.mj_kinematics(env.model, data)
-            mujoco.mj_collision(env.model, data)
+            model, data = env.model, env.data
+            self._qpos[k][:], self._qvel[k][:] = q[k], qvel[k]
+            data.time += done[k] * dt
+            mujoco.mj_kinematics(model, data)
+            mujoco.mj_collision(model, data)
             collision[k] = data.ncon > 0
-            env._control_step += int(done[k])
+            env._control_step += done[k]
         return collision
 
     def _step_info(self, out: batch_kernel.BatchResult, collision: BoolArray) -> dict[str, Any]:

@@ -58,6 +58,22 @@ def test_native_vector_env_equals_single_envs(env_id):
     envs.close()
 
 
+@pytest.mark.parametrize("env_id", ["bfr_gym/LineTracking-v1", "bfr_gym/RandomLine-v2"])
+def test_native_vector_env_equals_single_envs_across_task_windows(env_id):
+    """Episodes long enough for the controllers to re-sample their task windows (one a second, 25 agent steps),
+    which the vector env asks only of the sub-envs whose window ran out."""
+    n, steps = 2, 70
+    reference = gym.make_vec(env_id, num_envs=n, vectorization_mode="sync", max_episode_steps=60)
+    envs = native(env_id, n, max_episode_steps=60)
+    rng = np.random.default_rng(5)
+    reference.reset(seed=11), envs.reset(seed=11)
+    for t in range(steps):
+        actions = rng.uniform(-0.3, 0.3, size=(n, 7)).astype(np.float32)
+        assert_same_step(reference.step(actions), envs.step(actions), f"step {t}")
+    reference.close()
+    envs.close()
+
+
 def test_sub_env_is_the_single_env_after_the_vector_steps():
     """A sub-env's own state follows the vector env's steps: the single env's step from there is the same."""
     envs = native("bfr_gym/LineTracking-v1", 2)
