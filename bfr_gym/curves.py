@@ -6,6 +6,7 @@ that the controller's task (:func:`bfr_gym.control.inputs.sample_task`) costs li
 
 from __future__ import annotations
 
+import functools
 import itertools
 from dataclasses import dataclass, field
 
@@ -102,8 +103,16 @@ class _Sampled:
         result: FloatArray = self.sample(np.array([s]))[2][0]
         return result
 
+    def positions(self, s: FloatArray) -> FloatArray:
+        """:meth:`sample`'s positions (n, 3) [m] alone (the bounds' schedule asks for distances at every window)."""
+        raise NotImplementedError
+
+    @functools.cached_property
+    def _end(self) -> FloatArray:
+        return self.positions(np.ones(1))
+
     def distance_to_end(self, s: FloatArray) -> FloatArray:
-        result: FloatArray = np.linalg.norm(self.sample(s)[0] - self.sample(np.ones(1))[0], axis=1)
+        result: FloatArray = np.linalg.norm(self.positions(s) - self._end, axis=1)
         return result
 
 
@@ -146,11 +155,18 @@ class ArcPath(_Sampled):
     def length(self) -> float:
         return float(self._frame[9] * self._frame[10])
 
-    def sample(self, s: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+    def positions(self, s: FloatArray) -> FloatArray:
         frame = self._frame
         centre, u, v, radius, sweep = frame[:3], frame[3:6], frame[6:9], frame[9], frame[10]
         angle = (s * sweep)[:, None]
-        position = centre + radius * (np.cos(angle) * u + np.sin(angle) * v)
+        position: FloatArray = centre + radius * (np.cos(angle) * u + np.sin(angle) * v)
+        return position
+
+    def sample(self, s: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+        frame = self._frame
+        u, v, radius, sweep = frame[3:6], frame[6:9], frame[9], frame[10]
+        angle = (s * sweep)[:, None]
+        position = self.positions(s)
         tangent = radius * sweep * (-np.sin(angle) * u + np.cos(angle) * v)
         quats, rates = self.orientation.sample(s)
         return position, quats, np.hstack([tangent, rates])
@@ -201,6 +217,9 @@ class SplinePath(_Sampled):
     @property
     def length(self) -> float:
         return self._length
+
+    def positions(self, s: FloatArray) -> FloatArray:
+        return self._curve(s)[0]
 
     def sample(self, s: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
         position, slope = self._curve(s)

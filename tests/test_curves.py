@@ -45,6 +45,15 @@ def test_derivative_is_the_rate_of_the_pose_along_s(path: Path):
     np.testing.assert_allclose(path.distance_to_end(s), np.linalg.norm(position - path.position(1.0), axis=1))
 
 
+@pytest.mark.parametrize("path", paths()[1:], ids=["arc", "spline"])
+def test_a_curves_positions_and_distances_are_its_samples_bit_for_bit(path):
+    """The position-only sampling that the bound schedule uses changes no rollout."""
+    s = np.linspace(0.0, 1.0, 37)
+    position = path.sample(s)[0]
+    assert np.array_equal(path.positions(s), position)
+    assert np.array_equal(path.distance_to_end(s), np.linalg.norm(position - path.sample(np.ones(1))[0], axis=1))
+
+
 def test_the_arc_and_the_spline_pass_through_their_points():
     _, arc, spline = paths()
     np.testing.assert_allclose(arc.position(0.0), arc.start, atol=1e-12)
