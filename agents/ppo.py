@@ -1,5 +1,5 @@
 """PPO (stable-baselines3, torch) for the bfr_gym environments: the hyper-parameters in one place
-(:class:`PPOConfig`), model construction, the residual policy, the training envs, and loading a saved
+(:class:`PPOConfig`), model construction, the residual policy, and loading a saved
 policy with a check that it fits the environment.
 
 Why these defaults (RandomLine-v2: episodes of 100-300 agent steps at 25 Hz, reward about +10 on success
@@ -40,13 +40,11 @@ import numpy as np
 import torch
 from stable_baselines3 import PPO
 from stable_baselines3.common.distributions import Distribution
-from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.policies import ActorCriticPolicy
 from stable_baselines3.common.type_aliases import PyTorchObs
 from stable_baselines3.common.vec_env import VecEnv
 
 from agents.seeds import DEFAULT_ENV_ID
-from agents.wrappers import CostPenalty, RetryReset
 from bfr_gym.envs.observation import SLICES
 from bfr_gym.errors import ConfigurationError
 from bfr_gym.robot.catalog import load_robot
@@ -365,41 +363,3 @@ def load_policy(path: Path, env: gym.Env[Any, Any] | VecEnv, env_id: str, device
         raise ConfigurationError(f"{path} is not a stable-baselines3 PPO archive: {exc}") from exc
     check_spaces(model, env, str(path), env_id)
     return model
-
-
-def make_training_env(
-    env_id: str,
-    env_kwargs: dict[str, Any],
-    margin_reward: float | None = None,
-    cost_penalty: float = 0.0,
-    failure_reward: float | None = None,
-    config: PPOConfig | None = None,
-    hard_seeds: list[int] | None = None,
-) -> gym.Env[Any, Any]:
-    """One training env (``gymnasium.make`` + :class:`RetryReset` + :class:`CostPenalty` + SB3's
-    ``Monitor``), for ``DummyVecEnv`` or ``SubprocVecEnv``; ``margin_reward`` and ``failure_reward``
-    override ``RewardWeights.margin`` and ``RewardWeights.failure``; a ``config`` with policy 'lookahead'
-    wraps it in :class:`agents.residual.LookaheadResidualEnv` (replaying ``hard_seeds``).
-
-    In a worker process it registers the envs itself (``import bfr_gym``) and ignores SIGINT: on Ctrl-C the
-    main process saves its work and closes the workers.
-    """
-    import multiprocessing
-    import signal
-
-    import bfr_gym  # noqa: F401  (a fresh worker process has not registered the ids yet)
-
-    if multiprocessing.parent_process() is not None:
-        signal.signal(signal.SIGINT, signal.SIG_IGN)
-    from agents.sb3_vec import training_kwargs
-
-    env: gym.Env[Any, Any] = RetryReset(gym.make(env_id, **training_kwargs(env_kwargs, margin_reward, failure_reward)))
-    if config is not None and config.policy == "lookahead":
-        from agents.residual import LookaheadResidualEnv
-
-        env = LookaheadResidualEnv(
-            env, config.residual_scale, config.residual_cost, hard_seeds, config.hard_fraction if hard_seeds else 0.0
-        )
-    if cost_penalty:
-        env = CostPenalty(env, cost_penalty)
-    return Monitor(env)

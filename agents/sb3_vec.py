@@ -1,7 +1,7 @@
 """stable-baselines3's ``VecEnv`` over the native vector env (:mod:`bfr_gym.envs.vector`): training and evaluation
 in one process, all envs stepped in one compiled call.
 
-It gives SB3 what ``DummyVecEnv`` over :func:`agents.ppo.make_training_env` envs gives (autoreset in the same
+It gives SB3 what ``DummyVecEnv`` over :func:`agents.training_envs.make_training_env` envs gives (autoreset in the same
 step with ``terminal_observation``, ``TimeLimit.truncated``, the ``Monitor``'s ``episode`` entry, the
 ``CostPenalty`` and the ``RetryReset`` of a failed unseeded reset), without a Python trip per env: SB3's per-env
 info dicts hold only :data:`INFO_KEYS`, the scalar entries that SB3, the callbacks and the evaluation read.
@@ -35,7 +35,7 @@ def training_kwargs(
     env_kwargs: dict[str, Any], margin_reward: float | None, failure_reward: float | None
 ) -> dict[str, Any]:
     """``env_kwargs`` with ``RewardWeights.margin`` and ``.failure`` replaced where given: the training envs'
-    kwargs, here and in :func:`agents.ppo.make_training_env`."""
+    kwargs, here and in :func:`agents.training_envs.make_training_env`."""
     kwargs = dict(env_kwargs)
     overrides = {
         name: value for name, value in (("margin", margin_reward), ("failure", failure_reward)) if value is not None

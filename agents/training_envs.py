@@ -8,14 +8,52 @@ from functools import partial
 from typing import Any, Final
 
 import gymnasium as gym
+from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv
 
-from agents.ppo import PPOConfig, make_training_env
+from agents.ppo import PPOConfig
 from agents.sb3_vec import NativeVecEnv, training_kwargs
+from agents.wrappers import CostPenalty, RetryReset
 from bfr_gym.errors import BfrGymError
 
 #: How long to wait for a worker's step result that may be in flight when closing after Ctrl-C [s].
 STEP_RESULT_WAIT: Final = 2.0
+
+
+def make_training_env(
+    env_id: str,
+    env_kwargs: dict[str, Any],
+    margin_reward: float | None = None,
+    cost_penalty: float = 0.0,
+    failure_reward: float | None = None,
+    config: PPOConfig | None = None,
+    hard_seeds: list[int] | None = None,
+) -> gym.Env[Any, Any]:
+    """One training env (``gymnasium.make`` + :class:`RetryReset` + :class:`CostPenalty` + SB3's
+    ``Monitor``), for ``DummyVecEnv`` or ``SubprocVecEnv``; ``margin_reward`` and ``failure_reward``
+    override ``RewardWeights.margin`` and ``RewardWeights.failure``; a ``config`` with policy 'lookahead'
+    wraps it in :class:`agents.residual.LookaheadResidualEnv` (replaying ``hard_seeds``).
+
+    In a worker process it registers the envs itself (``import bfr_gym``) and ignores SIGINT: on Ctrl-C the
+    main process saves its work and closes the workers.
+    """
+    import multiprocessing
+    import signal
+
+    import bfr_gym  # noqa: F401  (a fresh worker process has not registered the ids yet)
+
+    if multiprocessing.parent_process() is not None:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+    env: gym.Env[Any, Any] = RetryReset(gym.make(env_id, **training_kwargs(env_kwargs, margin_reward, failure_reward)))
+    if config is not None and config.policy == "lookahead":
+        from agents.residual import LookaheadResidualEnv
+
+        env = LookaheadResidualEnv(
+            env, config.residual_scale, config.residual_cost, hard_seeds, config.hard_fraction if hard_seeds else 0.0
+        )
+    if cost_penalty:
+        env = CostPenalty(env, cost_penalty)
+    return Monitor(env)
 
 
 def make_vec_env(

@@ -1,4 +1,4 @@
-"""Training-env wrappers of :func:`agents.ppo.make_training_env`: a reset that draws again when RandomLine
+"""Training-env wrappers of :func:`agents.training_envs.make_training_env`: a reset that draws again when RandomLine
 finds no feasible task, and a per-step penalty for steps with a cost. Torch-free, so env-side tests and
 workers can use them without it."""
 

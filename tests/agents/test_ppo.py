@@ -21,8 +21,8 @@ from agents.ppo import (
     field_docs,
     load_policy,
     make_model,
-    make_training_env,
 )
+from agents.training_envs import make_training_env
 from agents.wrappers import RetryReset
 from bfr_gym.errors import ConfigurationError
 

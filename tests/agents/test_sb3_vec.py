@@ -5,8 +5,9 @@ import numpy as np
 import pytest
 from stable_baselines3.common.vec_env import DummyVecEnv
 
-from agents.ppo import PPOConfig, make_model, make_training_env
+from agents.ppo import PPOConfig, make_model
 from agents.sb3_vec import INFO_KEYS, NativeVecEnv, training_kwargs
+from agents.training_envs import make_training_env
 from bfr_gym.envs.reward import RewardWeights
 
 #: A short time limit, so that episodes end within a few steps.
