@@ -35,6 +35,8 @@ RUNS: Final[tuple[tuple[str, str, dict[str, Any], int, str, int], ...]] = (
     ("random2_random", "bfr_gym/RandomLine-v2", {}, 2, "random", 40),
     ("random5_random", "bfr_gym/RandomLine-v2", {}, 5, "random", 40),
     ("random3_dynamic", "bfr_gym/RandomLine-v2", {"plant": "dynamic"}, 3, "eq13", 20),
+    ("path0_arc_eq13", "bfr_gym/RandomPath-v0", {}, 0, "eq13", 60),  # past a task-window re-sample (25 steps)
+    ("path3_spline_random", "bfr_gym/RandomPath-v0", {}, 3, "random", 60),
 )
 #: Numeric info entries recorded per step.
 INFO_KEYS: Final = (

@@ -149,7 +149,8 @@ class RandomPathEnv(RandomLineEnv):
         positions, quats, _ = path.sample(s)
         if np.linalg.norm(positions[:, :2], axis=1).min() < MIN_AXIS_CLEARANCE or positions[:, 2].min() < 0.1:
             return None
-        if not all(self.reach.wrist_reachable(p, matrix_from_quat(q)) for p, q in zip(positions, quats, strict=True)):
+        rotations = np.ascontiguousarray(matrix_from_quat(quats))  # one call: per quaternion it cost 35 us
+        if not all(self.reach.wrist_reachable(p, r) for p, r in zip(positions, rotations, strict=True)):
             return None
         timing = SmoothTiming(path, rng.uniform(*SPEED_RANGE), rng.uniform(*ACCELERATION_RANGE))
 
