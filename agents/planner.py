@@ -46,6 +46,7 @@ from bfr_gym.robot.kinematics import Kinematics
 FloatArray = NDArray[np.float64]
 Observation = NDArray[np.float32]
 
+
 @dataclass(frozen=True)
 class PlannerConfig:
     """Settings of :class:`SearchPlanner` (chosen on training seeds 0-999 and checked on validation seeds).
