@@ -107,3 +107,29 @@ class BestModelFile:
         self.model.replace(kept)
         if record_path(self.model).exists():
             record_path(self.model).replace(unused_path(record_path(kept)))
+
+
+def for_run(
+    out: Path, validation: Validation, resumed: bool, steps_at_start: int
+) -> tuple[BestModelFile, Score | None, str]:
+    """Where a training run's best model goes (``out/best_model.zip``), the score it must beat, and a line for the
+    user (empty when there is nothing to say): on a resumed run, the score of the folder's ``best_model.zip`` if it
+    was scored on the same validation tasks (else that file is kept under another name before the run's first
+    save); a fresh run keeps an earlier run's file under another name too. No validation episodes: no best."""
+    path = out / "best_model.zip"
+    if not validation.episodes:
+        return BestModelFile(path, validation), None, ""
+    if not resumed:
+        if not path.exists():
+            return BestModelFile(path, validation), None, ""
+        earlier = unused_path(out / "best_model_of_an_earlier_run.zip")
+        line = f"{path} is from an earlier run; this run first moves it to {earlier.name}"
+        return BestModelFile(path, validation, keep_previous_as=earlier), None, line
+    score, line = previous_score(path, validation)
+    keep = None
+    if score is not None:
+        line += "; this run replaces it only with a better evaluation"
+    elif line:
+        keep = unused_path(out / f"best_model_until_{steps_at_start:09d}.zip")
+        line += f"; this run keeps its own best and first moves that file to {keep.name}"
+    return BestModelFile(path, validation, keep_previous_as=keep), score, line

@@ -42,9 +42,9 @@ from typing import Any, Final
 import gymnasium as gym
 from stable_baselines3 import PPO
 
-from agents import cli, seeds
-from agents.best_model import BestModelFile, Score, Validation, previous_score
-from agents.files import remove_stale_temporaries, unused_path, write_atomically, write_json
+from agents import best_model, cli, seeds
+from agents.best_model import Score, Validation
+from agents.files import remove_stale_temporaries, write_atomically, write_json
 from agents.ppo import TRAINING_REWARD_FIELDS, PPOConfig, config_of, describe_config, load_policy, make_model
 from agents.sb3_vec import NativeVecEnv
 from agents.training_envs import close_vec_env, make_vec_env
@@ -298,33 +298,6 @@ def _interrupt(signum: int, frame: object) -> None:
     raise KeyboardInterrupt
 
 
-def best_model_file(args: argparse.Namespace, steps_at_start: int) -> tuple[BestModelFile, Score | None]:
-    """Where this run's best model goes, and the score it must beat: on ``--resume``, that of the folder's
-    ``best_model.zip`` if it was scored on the same validation tasks (else that file is kept under another
-    name before this run's first save); a fresh run keeps an earlier run's file under another name too."""
-    out: Path = args.out
-    validation = Validation(args.env, args.env_kwargs, seeds.VALIDATION_SEED_START, args.eval_episodes)
-    path = out / "best_model.zip"
-    if not args.eval_episodes:
-        return BestModelFile(path, validation), None
-    if args.resume is None:
-        if not path.exists():
-            return BestModelFile(path, validation), None
-        earlier = unused_path(out / "best_model_of_an_earlier_run.zip")
-        print(f"{path} is from an earlier run; this run first moves it to {earlier.name}", flush=True)
-        return BestModelFile(path, validation, keep_previous_as=earlier), None
-    score, line = previous_score(path, validation)
-    keep = None
-    if score is not None:
-        line += "; this run replaces it only with a better evaluation"
-    elif line:
-        keep = unused_path(out / f"best_model_until_{steps_at_start:09d}.zip")
-        line += f"; this run keeps its own best and first moves that file to {keep.name}"
-    if line:
-        print(line, flush=True)
-    return BestModelFile(path, validation, keep_previous_as=keep), score
-
-
 def train(
     args: argparse.Namespace,
     model: PPO,
@@ -345,7 +318,10 @@ def train(
         print(f"[checkpoint @ {step:,} steps] {path}", flush=True)
         return path
 
-    best_file, previous_best = best_model_file(args, steps_at_start)
+    validation = Validation(args.env, args.env_kwargs, seeds.VALIDATION_SEED_START, args.eval_episodes)
+    best_file, previous_best, line = best_model.for_run(out, validation, args.resume is not None, steps_at_start)
+    if line:
+        print(line, flush=True)
 
     def save_best(step: int) -> None:
         assert callback.best is not None  # consider_best sets it before calling this

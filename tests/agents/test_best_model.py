@@ -2,7 +2,7 @@
 
 import json
 
-from agents.best_model import BestModelFile, Score, Validation, previous_score, record_path
+from agents.best_model import BestModelFile, Score, Validation, for_run, previous_score, record_path
 
 VALIDATION = Validation("bfr_gym/env-id", {"free_axes": "ry"}, 5_000_000, 3)
 
@@ -54,3 +54,21 @@ def test_an_incomparable_best_is_moved_aside_once_before_the_first_save(tmp_path
     assert kept_record["success_rate"] == 1.0
     assert (tmp_path / "best_model.zip").read_bytes() == b"newer"
     assert previous_score(tmp_path / "best_model.zip", VALIDATION)[0] == Score(0.6, 0.1, 256)
+
+
+def test_a_run_keeps_a_best_it_cannot_compare_and_beats_one_it_can(tmp_path):
+    """for_run: a fresh run moves an earlier file aside; a resumed run on the same tasks must beat its score;
+    without validation episodes there is nothing to say."""
+    assert for_run(tmp_path, VALIDATION, resumed=False, steps_at_start=0)[1:] == (None, "")
+    save(tmp_path, b"model", Score(0.9, 0.15, 64))
+    best, score, line = for_run(tmp_path, VALIDATION, resumed=False, steps_at_start=0)
+    assert score is None and best.keep_previous_as == tmp_path / "best_model_of_an_earlier_run.zip"
+    assert "from an earlier run" in line
+    best, score, line = for_run(tmp_path, VALIDATION, resumed=True, steps_at_start=64)
+    assert score == Score(0.9, 0.15, 64) and best.keep_previous_as is None and "only with a better" in line
+    other = Validation("bfr_gym/env-id", {}, 5_000_000, 3)
+    best, score, line = for_run(tmp_path, other, resumed=True, steps_at_start=64)
+    assert score is None and best.keep_previous_as == tmp_path / "best_model_until_000000064.zip"
+    assert "other validation tasks" in line
+    none = Validation("bfr_gym/env-id", {}, 5_000_000, 0)
+    assert for_run(tmp_path, none, resumed=True, steps_at_start=64)[1:] == (None, "")
