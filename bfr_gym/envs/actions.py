@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -26,10 +27,15 @@ def clipped(name: str, action: Any, shape: tuple[int, ...]) -> FloatArray:
         raise InputError(f"{name} must hold real numbers (int or float), got dtype {values.dtype}: {action!r}")
     if values.shape != shape:
         raise InputError(f"{name} must have shape {shape}, got shape {values.shape}")
+    # Huge finite values are clipped like any other. One env's seven numbers as Python floats (a numpy call
+    # costs microseconds at this size), many envs' as arrays: the same min and max, so the same bits.
+    if values.ndim == 1:
+        items = values.tolist()
+        if all(map(math.isfinite, items)):
+            return np.array([min(max(x, -1.0), 1.0) for x in items], dtype=np.float64)
+    elif np.isfinite(values).all():
+        result: FloatArray = np.minimum(np.maximum(values.astype(np.float64), -1.0), 1.0)
+        return result
     finite = np.isfinite(values)
-    if not finite.all():
-        bad = np.argwhere(~finite) if values.ndim > 1 else np.flatnonzero(~finite)
-        raise InputError(f"{name} must be finite; entries {bad.tolist()} are {values[~finite].tolist()}")
-    # Huge finite values are clipped like any other (= np.clip for finite values, without its wrapper).
-    result: FloatArray = np.minimum(np.maximum(values.astype(np.float64), -1.0), 1.0)
-    return result
+    bad = np.argwhere(~finite) if values.ndim > 1 else np.flatnonzero(~finite)
+    raise InputError(f"{name} must be finite; entries {bad.tolist()} are {values[~finite].tolist()}")

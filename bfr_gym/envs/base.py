@@ -120,6 +120,7 @@ class BoundedRedundancyEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self.action_space = cast(spaces.Space[NDArray[np.float32]], spaces.Box(-1.0, 1.0, (7,), np.float32))
         self.observation_space = cast(spaces.Space[NDArray[np.float32]], observation.observation_space())
         self._site = self.model.site("tcp").id
+        self._tcp_position = self.data.site_xpos[self._site]  # a view: MuJoCo's properties build one per access
         self._measure_compiled = Specialised(measurement.measure, key=3)
         self._renderer: rendering.View | None = None  # opened by the first render()
         self.task: Task | None = None
@@ -160,8 +161,8 @@ class BoundedRedundancyEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self._duration = self.task.timing.duration
         self._control_step = 0
         self._needs_reset = False
-        self._trace: list[FloatArray] = [np.array(self.data.site_xpos[self._site])]
-        obs, info = self._measure(cost=0.0, collision=False)
+        self._trace: list[FloatArray] = [self._tcp_position.copy()]
+        obs, info = self._measure(0.0, False)
         # The same keys, types and shapes as every step's info (vector envs stack them).
         info.update(joint_limit_reached=-1, bound_stop=False, self_motion_scale=1.0, task_velocity_limited=False)
         info["is_success"] = False
@@ -180,9 +181,9 @@ class BoundedRedundancyEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         )
         self._control_step += advance.steps
         cost, collision, limit_joint = float(advance.bound_exceeded), advance.collision, advance.limit_joint
-        self._trace.append(np.array(self.data.site_xpos[self._site]))
+        self._trace.append(self._tcp_position.copy())
 
-        obs, info = self._measure(cost=cost, collision=collision)
+        obs, info = self._measure(cost, collision, advance.measured)
         info["joint_limit_reached"] = -1 if limit_joint is None else limit_joint
         info["bound_stop"] = advance.bound_stop
         info["self_motion_scale"] = advance.mean_scale
@@ -244,11 +245,16 @@ class BoundedRedundancyEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         ``null_space_speed`` [rad/s]."""
         return actions.clipped("action", action, (7,))
 
-    def _measure(self, cost: float, collision: bool) -> tuple[NDArray[np.float32], dict[str, Any]]:
-        """Observation and info at the current state (:func:`bfr_gym.envs.measurement.measure`)."""
-        assert self.controller is not None
-        inputs = self.controller.inputs_for(self._control_step, 1)
-        obs, values = self._measure_compiled(self.data.qpos, self.data.qvel, self._control_step, inputs)
+    def _measure(
+        self, cost: float, collision: bool, measured: tuple[NDArray[np.float32], FloatArray] | None = None
+    ) -> tuple[NDArray[np.float32], dict[str, Any]]:
+        """Observation and info at the current state (:func:`bfr_gym.envs.measurement.measure`), or from the
+        plant's ``measured`` ``(observation, measurement vector)`` of it."""
+        if measured is None:
+            assert self.controller is not None
+            inputs = self.controller.inputs_for(self._control_step, 1)
+            measured = self._measure_compiled(self.data.qpos, self.data.qvel, self._control_step, inputs)
+        obs, values = measured
         m = measurement.MEASUREMENT
         info = {
             "deviation": values[m["deviation"]],

@@ -1,7 +1,7 @@
 """The agent step of many kinematic-plant envs in one compiled call, threaded over the envs.
 
-Each env's step is the single env's: :func:`bfr_gym.control.loop.advance_kinematic` on that env's
-:class:`~bfr_gym.control.inputs.KernelInputs`, then :func:`bfr_gym.envs.measurement.measure`. Only the storage
+Each env's step is the single env's: :func:`bfr_gym.envs.agent_step.advance_measured` on that env's
+:class:`~bfr_gym.control.inputs.KernelInputs`. Only the storage
 differs: the envs' sampled tasks are stacked into arrays (:class:`TaskStack`) and each env's inputs are
 rebuilt from its rows inside the compiled loop, with the same array types as the single env's, so the same
 compiled step runs on the same numbers. Python hands numba one call per agent step instead of one per env (a
@@ -18,9 +18,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from bfr_gym.control.inputs import WORKSPACE_SIZE, Gains, KernelInputs, TaskSamples
-from bfr_gym.control.loop import advance_kinematic
 from bfr_gym.core.jit import jit, jit_parallel
-from bfr_gym.envs.measurement import MEASUREMENT_SIZE, measure
+from bfr_gym.envs.agent_step import advance_measured
+from bfr_gym.envs.measurement import MEASUREMENT_SIZE
 from bfr_gym.envs.observation import SIZE
 from bfr_gym.robot.chain import CompiledRobot
 
@@ -137,12 +137,9 @@ def _advance_one(
         remaining[i], axes[i, :k], axes[i, k:],
     )  # fmt: skip
     inputs = KernelInputs(robot, gains, task, work[i])
-    q, qdot_c, done, joint, exceeded, stop, scale_sum, limited = advance_kinematic(
+    q, qdot_c, done, joint, exceeded, stop, scale_sum, limited, obs, values = advance_measured(
         out.q[i], control_step, qdot_n, steps, tolerance, inputs
     )
-    if joint != 0 or stop:  # the motion is aborted: the arm stands still (KinematicPlant.advance)
-        qdot_c[:] = 0.0
-    obs, values = measure(q, qdot_c, control_step + done, inputs)
     out.q[i, :], out.qvel[i, :], out.obs[i, :], out.values[i, :] = q, qdot_c, obs, values
     out.done[i], out.joint[i], out.exceeded[i], out.bound_stop[i] = done, joint, exceeded, stop
     out.scale_sum[i], out.limited[i] = scale_sum, limited

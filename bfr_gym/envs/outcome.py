@@ -76,5 +76,16 @@ def reward_terms(
         "reward_completion": _select(succeeded, weights.success, _select(failed, weights.failure, 0.0)),
         "reward_margin": agent_dt * weights.margin * joint_margin,
         "reward_deviation": -agent_dt * weights.deviation * bound_usage,
-        "reward_action": -agent_dt * weights.action * ((action * action).sum(axis=-1) / action.shape[-1]),
+        "reward_action": -agent_dt * weights.action * _mean_square(action),
     }
+
+
+def _mean_square(action: FloatArray) -> Any:
+    """Mean of the squared entries of (7,) or of each row of (n, 7): for one env in Python floats, summed in
+    numpy's order for so few entries (one after the other from 0), so both give the same bits."""
+    if action.ndim == 1:
+        total = 0.0
+        for value in action.tolist():
+            total += value * value
+        return total / action.shape[0]
+    return (action * action).sum(axis=-1) / action.shape[-1]

@@ -22,9 +22,9 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from bfr_gym.control import loop
 from bfr_gym.control.controller import BoundedRedundancyController
 from bfr_gym.core.jit import Specialised
+from bfr_gym.envs.agent_step import advance_measured
 from bfr_gym.errors import ConfigurationError
 
 FloatArray = NDArray[np.float64]
@@ -47,6 +47,8 @@ class Advance(NamedTuple):
         collision: The robot touches itself or the floor.
         mean_scale: Mean fraction of ``qdot_n`` kept by the controller.
         task_velocity_limited: The task part alone hit a joint velocity limit at some step.
+        measured: The observation (62,) float32 and measurement vector at the new state
+            (:func:`bfr_gym.envs.measurement.measure`) where the plant's compiled loop made them, else None.
     """
 
     steps: int
@@ -56,6 +58,7 @@ class Advance(NamedTuple):
     collision: bool
     mean_scale: float
     task_velocity_limited: bool
+    measured: tuple[NDArray[np.float32], FloatArray] | None = None
 
 
 def _exceeds(controller: BoundedRedundancyController, q: FloatArray, t: float, tolerance: float) -> bool:
@@ -153,13 +156,16 @@ class KinematicPlant:
 
     Args:
         stepwise: Run the agent period's loop from Python (:func:`advance_stepwise`, one compiled control step
-            per call) instead of compiled (:func:`bfr_gym.control.loop.advance_kinematic`); the same results.
+            per call) instead of compiled with the measurement after it
+            (:func:`bfr_gym.envs.agent_step.advance_measured`); the same results.
     """
 
     def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, stepwise: bool = False) -> None:
         self.model, self.data = model, data
         self.stepwise = stepwise
-        self._advance = Specialised(loop.advance_kinematic, key=5)
+        self._advance = Specialised(advance_measured, key=5)
+        # MuJoCo's array properties build a new numpy view at each access; every step reuses these.
+        self._qpos, self._qvel = data.qpos, data.qvel
 
     def reset(self, q: FloatArray) -> None:
         mujoco.mj_resetData(self.model, self.data)
@@ -188,16 +194,17 @@ class KinematicPlant:
         if self.stepwise:
             result = advance_stepwise(self, controller, qdot_n, first_step, steps, tolerance, False)
         else:
-            # The kernel works on a copy of qpos (no need to make one here).
-            q, qdot_c, done, joint, exceeded, bound_stop, scale_sum, limited = self._advance(
-                self.data.qpos, first_step, qdot_n, steps, tolerance, controller.inputs_for(first_step, steps + 1)
+            # The kernel works on a copy of qpos (no need to make one here); its qdot_c is 0 after a stop.
+            q, qdot_c, done, joint, exceeded, bound_stop, scale_sum, limited, obs, values = self._advance(
+                self._qpos, first_step, qdot_n, steps, tolerance, controller.inputs_for(first_step, steps + 1)
             )
-            self.data.qpos[:] = q
-            self.data.qvel[:] = qdot_c
+            self._qpos[:], self._qvel[:] = q, qdot_c
             self.data.time += done * controller.dt
-            result = Advance(done, joint or None, exceeded, bound_stop, False, scale_sum / steps, limited)
+            result = Advance(
+                done, joint or None, exceeded, bound_stop, False, scale_sum / steps, limited, (obs, values)
+            )
         if result.limit_joint is not None or result.bound_stop:
-            self.data.qvel[:] = 0.0  # the motion is aborted: the arm stands still
+            self._qvel[:] = 0.0  # the motion is aborted: the arm stands still
         mujoco.mj_kinematics(self.model, self.data)
         mujoco.mj_collision(self.model, self.data)
         return result._replace(collision=True) if self.data.ncon > 0 else result

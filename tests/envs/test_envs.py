@@ -251,16 +251,17 @@ def test_two_free_rotations_deviate_by_tenths_while_the_third_is_held():
 
 def test_every_id_and_the_vector_env_step_through_one_compiled_overload():
     """Each other numba type of the loop's inputs (an F-ordered path sample, prange's unsigned index) compiled
-    the control loop once more, 25 to 40 s on first use; in a fresh process, so other tests' calls don't count."""
+    the control loop once more, 25 to 40 s on first use; in a fresh process, so other tests' calls don't count.
+    The single env calls the loop through ``advance_measured``, the vector env through ``_advance_one``."""
     code = """
 import gymnasium as gym, numpy as np, bfr_gym
-from bfr_gym.control import loop, step
-from bfr_gym.envs import batch_kernel
+from bfr_gym.control import step
+from bfr_gym.envs import agent_step, batch_kernel
 for env_id in bfr_gym.ENV_IDS:
     env = gym.make(env_id); env.reset(seed=0); env.step(np.zeros(7, np.float32))
     envs = gym.make_vec(env_id, num_envs=3, vectorization_mode="vector_entry_point"); envs.reset(seed=0)
     envs.step(np.zeros((3, 7), np.float32))
-print(len(loop.advance_kinematic.signatures), len(step.step.signatures), len(batch_kernel._advance_one.signatures))
+print(len(agent_step.advance_measured.signatures), len(step.step.signatures), len(batch_kernel._advance_one.signatures))
 """
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600)
     assert result.returncode == 0, result.stderr
