@@ -31,6 +31,7 @@ from bfr_gym.control.inputs import TaskSamples
 from bfr_gym.core.jit import Specialised
 from bfr_gym.envs import actions, batch_kernel, measurement, outcome
 from bfr_gym.envs.base import BOUND_TOLERANCE, BoundedRedundancyEnv
+from bfr_gym.envs.contacts import ContactBatch
 from bfr_gym.errors import ConfigurationError, InputError
 
 FloatArray = NDArray[np.float64]
@@ -93,10 +94,11 @@ class NativeVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
             )
         factory = load_env_creator(entry_point) if isinstance(entry_point, str) else entry_point
         made = [factory(**env_kwargs) for _ in range(num_envs)]
-        self.envs: list[BoundedRedundancyEnv] = [env for env in made if isinstance(env, BoundedRedundancyEnv)]
-        if len(self.envs) != num_envs:
+        self._envs: list[BoundedRedundancyEnv] = [env for env in made if isinstance(env, BoundedRedundancyEnv)]
+        self._envs_behind = False  # the sub-envs' own state lags the vector env's (see envs)
+        if len(self._envs) != num_envs:
             raise ConfigurationError(f"{entry_point!r} is no bfr_gym env (BoundedRedundancyEnv)")
-        first = self.envs[0]
+        first = self._envs[0]
         if type(first)._get_rew is not BoundedRedundancyEnv._get_rew:
             raise ConfigurationError(
                 f"{type(first).__name__} overrides _get_rew; the native vector env computes the default reward"
@@ -113,15 +115,25 @@ class NativeVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
         self._advance = Specialised(batch_kernel.advance_batch, key=18)  # numba's dispatch costs more than a step
         self._stack: batch_kernel.TaskStack | None = None
         self._stale = np.ones(num_envs, dtype=np.bool_)  # the stack's row is not the controller's window
-        # MuJoCo's array properties build a new numpy view at each access; the contact check reuses these.
-        self._qpos = [env.data.qpos for env in self.envs]
-        self._qvel = [env.data.qvel for env in self.envs]
+        # One MuJoCo call checks every sub-env's contacts where the robot's file allows (contacts.py).
+        self._contacts = ContactBatch(first.arm.mjcf, num_envs) if ContactBatch.supports(first.model) else None
         self._control_step = np.zeros(num_envs, dtype=np.int64)
+        self._time = np.zeros(num_envs)  # each sub-env's MuJoCo time, summed as the single env's plant sums it
         self._duration = np.zeros(num_envs)
         self._elapsed = np.zeros(num_envs, dtype=np.int64)
         self._started = np.zeros(num_envs, dtype=np.bool_)
         self._autoreset = np.zeros(num_envs, dtype=np.bool_)
         self._obs = np.zeros((num_envs, *first.observation_space.shape), dtype=np.float32)  # type: ignore[misc]
+
+    @property
+    def envs(self) -> list[BoundedRedundancyEnv]:
+        """The sub-envs (each the single env), brought up to date: the step keeps their joint states, times and
+        control steps in the vector env's arrays and writes them back (with MuJoCo's kinematics) only here."""
+        if self._envs_behind:
+            for k in range(self.num_envs):
+                self._write_back(k)
+            self._envs_behind = False
+        return self._envs
 
     # -- Gymnasium API --------------------------------------------------------------------------------
 
@@ -156,8 +168,8 @@ class NativeVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
             )
         active = ~resetting
         out, stack = self._out, self._prepare(active)
-        qdot_n = clipped * self.envs[0].null_space_speed
-        robot, gains = self.envs[0].controller.inputs.robot, self.envs[0].controller.inputs.gains  # type: ignore[union-attr]
+        qdot_n = clipped * self._envs[0].null_space_speed
+        robot, gains = self._envs[0].controller.inputs.robot, self._envs[0].controller.inputs.gains  # type: ignore[union-attr]
         threads = numba.get_num_threads()
         chunk = numba.get_parallel_chunksize()
         try:
@@ -171,8 +183,10 @@ class NativeVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
         finally:
             numba.set_parallel_chunksize(chunk)
             numba.set_num_threads(threads)
-        collision = self._collide(active)
         self._control_step[active] += out.done[active]
+        self._time[active] += out.done[active] * self._dt
+        self._envs_behind = True
+        collision = self._collide(active)
         infos = self._step_info(out, collision)
         infos.update({f"_{key}": np.ones(n, dtype=np.bool_) for key in list(infos)})
         time = self._control_step * self._dt
@@ -181,7 +195,7 @@ class NativeVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
         )
         infos["is_success"] = succeeded
         terms = outcome.reward_terms(
-            self.envs[0].reward_weights, self.envs[0].agent_dt, infos["joint_margin"], infos["bound_usage"],
+            self._envs[0].reward_weights, self._envs[0].agent_dt, infos["joint_margin"], infos["bound_usage"],
             clipped, succeeded, failed,
         )  # fmt: skip
         infos.update(terms)
@@ -197,23 +211,24 @@ class NativeVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
             self._reset_one(int(k), None, infos)
         rewards[resetting], terminated[resetting], truncated[resetting] = 0.0, False, False
         for k in np.flatnonzero(active & terminated):
-            self.envs[k]._needs_reset = True
+            self._envs[k]._needs_reset = True
         self._autoreset = terminated | truncated
         return self._obs.copy(), rewards, terminated, truncated, infos
 
     def close_extras(self, **kwargs: Any) -> None:
-        for env in self.envs:
+        for env in self._envs:
             env.close()
 
     # -- internals ---------------------------------------------------------------------------------
 
     def _reset_one(self, k: int, seed: int | None, infos: dict[str, Any]) -> None:
         """Reset sub-env ``k`` through the single env's ``reset``; its observation and info into row ``k``."""
-        env = self.envs[k]
+        env = self._envs[k]
         obs, info = env.reset(seed=seed)
         self._obs[k] = obs
         self._out.q[k], self._out.qvel[k] = env.data.qpos, env.data.qvel
         self._control_step[k], self._elapsed[k], self._duration[k] = 0, 0, env.task.timing.duration  # type: ignore[union-attr]
+        self._time[k] = env.data.time
         self._started[k], self._autoreset[k], self._stale[k] = True, False, True
         for key, value in info.items():
             if key not in infos:
@@ -234,7 +249,7 @@ class NativeVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
             need = active & (self._stale | (steps < stack.first) | (steps + count > ends))
         tasks: dict[int, TaskSamples] = {}
         for k in np.flatnonzero(need).tolist():
-            controller = self.envs[k].controller
+            controller = self._envs[k].controller
             assert controller is not None
             tasks[k] = controller.inputs_for(int(steps[k]), count).task
         rows = {task.progress.shape[0] for task in tasks.values()}
@@ -248,20 +263,25 @@ class NativeVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
         return stack
 
     def _collide(self, active: BoolArray) -> BoolArray:
-        """Write the new joint states into the sub-envs' MuJoCo data and run its contact check, as the kinematic
-        plant does after each agent period: whether each sub-env touches itself or the floor."""
+        """Whether each active sub-env touches itself or the floor at its new joint state, as the kinematic plant
+        checks after each agent period: all in one MuJoCo call where the robot's file allows, else per sub-env."""
+        if self._contacts is not None:
+            return self._contacts.touching(self._out.q) & active
         collision = np.zeros(self.num_envs, dtype=np.bool_)
-        q, qvel, done, dt = self._out.q, self._out.qvel, self._out.done.tolist(), self._dt
         for k in np.flatnonzero(active).tolist():
-            env = self.envs[k]
-            model, data = env.model, env.data
-            self._qpos[k][:], self._qvel[k][:] = q[k], qvel[k]
-            data.time += done[k] * dt
-            mujoco.mj_kinematics(model, data)
-            mujoco.mj_collision(model, data)
-            collision[k] = data.ncon > 0
-            env._control_step += done[k]
+            collision[k] = self._write_back(k)
         return collision
+
+    def _write_back(self, k: int) -> bool:
+        """Sub-env ``k``'s joint state, time and control step into it, with its kinematics and contacts evaluated;
+        whether it touches itself or the floor."""
+        env = self._envs[k]
+        model, data = env.model, env.data
+        data.qpos[:], data.qvel[:], data.time = self._out.q[k], self._out.qvel[k], self._time[k]
+        env._control_step = int(self._control_step[k])
+        mujoco.mj_kinematics(model, data)
+        mujoco.mj_collision(model, data)
+        return bool(data.ncon > 0)
 
     def _step_info(self, out: batch_kernel.BatchResult, collision: BoolArray) -> dict[str, Any]:
         """The single env's step info keys, as arrays over the sub-envs (rows of resetting envs are replaced)."""

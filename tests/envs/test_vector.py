@@ -11,6 +11,7 @@ from gymnasium.vector import AutoresetMode
 import bfr_gym
 from bfr_gym.envs.vector import NativeVectorEnv
 from bfr_gym.errors import ConfigurationError, InputError
+from bfr_gym.robot.catalog import load_robot
 
 #: Agreement required between a sub-env and the single env.
 TOLERANCE = 1e-12
@@ -86,9 +87,29 @@ def test_sub_env_is_the_single_env_after_the_vector_steps():
     for _ in range(3):
         single.step(np.full(7, 0.3, dtype=np.float32))
     np.testing.assert_allclose(sub.data.qpos, single.data.qpos, atol=TOLERANCE, rtol=0)
-    assert sub._control_step == single._control_step
+    np.testing.assert_allclose(sub.data.site_xpos, single.data.site_xpos, atol=TOLERANCE, rtol=0)
+    assert sub._control_step == single._control_step and sub.data.time == single.data.time
     obs = envs.step(np.full((2, 7), -0.2, dtype=np.float32))[0]
     np.testing.assert_allclose(obs[1], single.step(np.full(7, -0.2, dtype=np.float32))[0], atol=TOLERANCE)
+    envs.close()
+
+
+def test_a_robot_file_without_a_shared_world_is_checked_per_sub_env(tmp_path):
+    """A wall plane (which copies of the arm could not share, bfr_gym.envs.contacts) makes the vector env check
+    each sub-env's contacts in its own MuJoCo data: the same steps as the single envs."""
+    wall = '<geom name="wall" type="plane" pos="3 0 0" zaxis="-1 0 0" size="1 1 0.1"/>'
+    path = tmp_path / "walled.xml"
+    path.write_text(load_robot().mjcf.replace("<worldbody>", f"<worldbody>{wall}", 1))
+    kwargs = {"robot": path, "max_episode_steps": SHORT}
+    reference = gym.make_vec("bfr_gym/LineTracking-v1", num_envs=2, vectorization_mode="sync", **kwargs)
+    envs = native("bfr_gym/LineTracking-v1", 2, **kwargs)
+    assert envs.unwrapped._contacts is None  # type: ignore[attr-defined]
+    reference.reset(seed=2), envs.reset(seed=2)
+    rng = np.random.default_rng(0)
+    for t in range(SHORT + 2):
+        actions = rng.uniform(-1.0, 1.0, size=(2, 7)).astype(np.float32)
+        assert_same_step(reference.step(actions), envs.step(actions), f"step {t}")
+    reference.close()
     envs.close()
 
 

@@ -1,0 +1,105 @@
+"""The contact check of many arms of one robot in one MuJoCo call (the native vector env's).
+
+MuJoCo's ``mj_kinematics`` and ``mj_collision`` cost a few microseconds of computation per arm but, called
+from Python once per sub-env, about four times that in the calls themselves. :class:`ContactBatch` compiles
+one model holding ``n`` copies of the robot's file side by side, copy ``k`` moved ``k * spacing`` along x,
+far enough apart that no geom of one copy can reach another's, and evaluates them all at once.
+
+What it finds equals each arm's own check: a copy keeps every geom, body, exclusion and option of the file,
+so within a copy the same pairs are tested; the floor, a horizontal plane of the world body, is kept once
+and is infinite for MuJoCo's collision, so each copy meets the same floor (the height of a point does not
+depend on the x shift). The shift does round the positions of copies after the first at 1e-15 m, which can
+decide only a contact closer than that to touching. Files with other world planes or height fields (which
+the copies could not share) are not supported (:meth:`ContactBatch.supports`).
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+from numpy.typing import NDArray
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+#: Free space between the farthest reach of two neighbouring copies [m].
+CLEARANCE = 1.0
+
+
+def _world_planes(model: mujoco.MjModel) -> list[int]:
+    """The geom ids of the world body's planes."""
+    plane = mujoco.mjtGeom.mjGEOM_PLANE
+    return [g for g in range(model.ngeom) if model.geom_bodyid[g] == 0 and model.geom_type[g] == plane]
+
+
+def _shared_planes(model: mujoco.MjModel) -> list[int]:
+    """The world body's horizontal planes (geom ids): kept once, every copy meets them."""
+    data = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, data)
+    up = np.array([0.0, 0.0, 1.0])
+    return [g for g in _world_planes(model) if np.array_equal(np.abs(data.geom_xmat[g].reshape(3, 3)[:, 2]), up)]
+
+
+def _reach(model: mujoco.MjModel, planes: list[int]) -> float:
+    """A bound on how far from the world origin any geom of the robot can be, in any configuration [m]: the
+    chain's offsets added up, plus the farthest geom's offset and bounding radius."""
+    chain = float(np.linalg.norm(model.body_pos, axis=1).sum())
+    geoms = [g for g in range(model.ngeom) if g not in planes]
+    extent = max((float(np.linalg.norm(model.geom_pos[g]) + model.geom_rbound[g]) for g in geoms), default=0.0)
+    return chain + extent
+
+
+class ContactBatch:
+    """``n`` copies of the robot in ``mjcf`` in one MuJoCo model: :meth:`touching` checks all their contacts.
+
+    Args:
+        mjcf: The robot's MJCF text (:attr:`bfr_gym.robot.arm_model.ArmModel.mjcf`).
+        n: Number of arms, >= 1.
+
+    Raises:
+        ValueError: for a file :meth:`supports` refuses.
+    """
+
+    def __init__(self, mjcf: str, n: int) -> None:
+        single = mujoco.MjModel.from_xml_string(mjcf)
+        if not self.supports(single):
+            raise ValueError("ContactBatch needs a robot whose world planes are named horizontal floors (no hfield)")
+        planes = _shared_planes(single)
+        plane_names = [single.geom(g).name for g in planes]
+        spacing = 2.0 * _reach(single, planes) + CLEARANCE
+        spec = mujoco.MjSpec.from_string(mjcf)
+        for k in range(1, n):
+            copy = mujoco.MjSpec.from_string(mjcf)
+            for name in plane_names:
+                copy.delete(copy.geom(name))
+            spec.attach(copy, frame=spec.worldbody.add_frame(pos=[k * spacing, 0.0, 0.0]), prefix=f"arm{k}_")
+        self.model = spec.compile()
+        self.data = mujoco.MjData(self.model)
+        self.n, self.spacing = n, spacing
+        # Each geom's arm, from where it is (copy k lies within spacing / 2 of x = k spacing); -1: a shared plane.
+        mujoco.mj_kinematics(self.model, self.data)
+        self._owner = np.rint(self.data.geom_xpos[:, 0] / spacing).astype(np.int64)
+        self._owner[_shared_planes(self.model)] = -1
+        counts = np.bincount(self._owner[self._owner >= 0], minlength=n)
+        if self.model.nq != n * single.nq or counts.shape != (n,) or np.any(counts != single.ngeom - len(planes)):
+            raise AssertionError(f"the copies of the robot did not compile into {n} arms: geoms per arm {counts}")
+
+    @staticmethod
+    def supports(model: mujoco.MjModel) -> bool:
+        """Whether copies of ``model`` can share its world: every plane of its world body is a named horizontal
+        plane (a floor), and it has no height field."""
+        shared = _shared_planes(model)
+        has_hfield = bool(np.any(model.geom_type == mujoco.mjtGeom.mjGEOM_HFIELD))
+        return shared == _world_planes(model) and all(model.geom(g).name for g in shared) and not has_hfield
+
+    def touching(self, q: FloatArray) -> BoolArray:
+        """Whether arm ``k`` at joint positions ``q[k]`` [rad] (n, nq) touches itself or the floor, (n,)."""
+        self.data.qpos[:] = q.reshape(-1)
+        mujoco.mj_kinematics(self.model, self.data)
+        mujoco.mj_collision(self.model, self.data)
+        result = np.zeros(self.n, dtype=np.bool_)
+        if self.data.ncon:
+            result[self._owner[self.data.contact.geom[: self.data.ncon]].max(axis=1)] = True
+        return result
+
+
+__all__ = ["ContactBatch"]
