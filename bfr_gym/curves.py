@@ -18,6 +18,7 @@ from bfr_gym.errors import ConfigurationError
 from bfr_gym.validation import finite_array
 
 FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.intp]
 
 
 def _unit_quaternions(name: str, value: ArrayLike) -> FloatArray:
@@ -188,7 +189,6 @@ class SplinePath(_Sampled):
     orientation: OrientationProfile
     _knots: FloatArray = field(init=False, repr=False)
     _second: FloatArray = field(init=False, repr=False)  # second derivatives at the knots, (m, 3)
-    _length: float = field(init=False, repr=False)
 
     def __init__(self, points: ArrayLike, orientation: OrientationProfile) -> None:
         p = finite_array("points", points, np.shape(points))
@@ -202,29 +202,34 @@ class SplinePath(_Sampled):
         object.__setattr__(self, "orientation", orientation)
         object.__setattr__(self, "_knots", knots)
         object.__setattr__(self, "_second", _natural_second_derivatives(knots, p))
-        grid = np.linspace(0.0, 1.0, 2001)
-        object.__setattr__(self, "_length", float(np.linalg.norm(np.diff(self._curve(grid)[0], axis=0), axis=1).sum()))
 
-    def _curve(self, s: FloatArray) -> tuple[FloatArray, FloatArray]:
-        x, m, p = self._knots, self._second, self.points
+    def _segments(self, s: FloatArray) -> tuple[IntArray, FloatArray, FloatArray, FloatArray]:
+        """Per ``s`` (n,): its segment ``i`` (n,), the segment's width ``h`` and the weights ``a``, ``b`` (n, 1)."""
+        x = self._knots
         i = np.clip(np.searchsorted(x, s, side="right") - 1, 0, len(x) - 2)
         h = (x[i + 1] - x[i])[:, None]
-        a, b = ((x[i + 1] - s)[:, None] / h), ((s - x[i])[:, None] / h)
-        position = a * p[i] + b * p[i + 1] + ((a**3 - a) * m[i] + (b**3 - b) * m[i + 1]) * h * h / 6.0
-        slope = (p[i + 1] - p[i]) / h + ((1.0 - 3.0 * a * a) * m[i] + (3.0 * b * b - 1.0) * m[i + 1]) * h / 6.0
-        return position, slope
+        return i, h, (x[i + 1] - s)[:, None] / h, (s - x[i])[:, None] / h
 
-    @property
+    def _positions(self, i: IntArray, h: FloatArray, a: FloatArray, b: FloatArray) -> FloatArray:
+        m, p = self._second, self.points
+        position: FloatArray = a * p[i] + b * p[i + 1] + ((a**3 - a) * m[i] + (b**3 - b) * m[i + 1]) * h * h / 6.0
+        return position
+
+    @functools.cached_property
     def length(self) -> float:
-        return self._length
+        """Arc length [m], of the polyline through 2001 evenly spaced ``s`` (computed when first asked)."""
+        grid = np.linspace(0.0, 1.0, 2001)
+        return float(np.linalg.norm(np.diff(self.positions(grid), axis=0), axis=1).sum())
 
     def positions(self, s: FloatArray) -> FloatArray:
-        return self._curve(s)[0]
+        return self._positions(*self._segments(s))
 
     def sample(self, s: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
-        position, slope = self._curve(s)
+        i, h, a, b = self._segments(s)
+        m, p = self._second, self.points
+        slope = (p[i + 1] - p[i]) / h + ((1.0 - 3.0 * a * a) * m[i] + (3.0 * b * b - 1.0) * m[i + 1]) * h / 6.0
         quats, rates = self.orientation.sample(s)
-        return position, quats, np.hstack([slope, rates])
+        return self._positions(i, h, a, b), quats, np.hstack([slope, rates])
 
 
 def _natural_second_derivatives(knots: FloatArray, points: FloatArray) -> FloatArray:

@@ -189,8 +189,7 @@ class FreeRegion:
             for s in _CHECKED_S:
                 self.bounds(float(s), 0.0)
         if self.constant_frame is None:
-            for s in _CHECKED_S:
-                self.frame(float(s))
+            self.sample_frames(_CHECKED_S)  # checks each frame, in one call where the function samples
 
     @property
     def k(self) -> int:
