@@ -7,6 +7,7 @@ inside its bounds whatever the action, so exploration is safe for the path const
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Mapping
 from typing import Any, NamedTuple, cast
 
@@ -273,6 +274,19 @@ class BoundedRedundancyEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
             "time": self._time,
         }
         return obs, info
+
+    @functools.cached_property
+    def _probe_data(self) -> mujoco.MjData:
+        return mujoco.MjData(self.model)
+
+    def _collision_free(self, q: FloatArray) -> bool:
+        """Whether the robot at ``q`` [rad] (7,) touches neither itself nor the floor, evaluated on a probe copy
+        of the MuJoCo data (the episode's stays as it is): for the task samplers of subclasses."""
+        probe = self._probe_data
+        probe.qpos[:] = q
+        mujoco.mj_kinematics(self.model, probe)
+        mujoco.mj_collision(self.model, probe)
+        return bool(probe.ncon == 0)
 
     def _draw_path(self) -> list[overlay.Shape]:
         """What is drawn over the robot: path, target, TCP trace and bounds (none before ``reset``)."""

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 from typing import Any, Final
 
-import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
@@ -111,7 +110,6 @@ class RandomLineEnv(BoundedRedundancyEnv):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(**kwargs)
-        self._probe_data = mujoco.MjData(self.model)
         self._chain = compiled_robot(self.kinematics).chain
         margin = MIN_START_MARGIN * 0.5 * (self.upper_limits - self.lower_limits)
         self._limits = LineLimits(
@@ -162,9 +160,3 @@ class RandomLineEnv(BoundedRedundancyEnv):
             timing = PathTiming(LinePath(start, end.copy(), quat), speed)
             return Task(timing, make_region(axes, caps, timing, shrink_to_goal=True, frame=rotation), q0)
         raise ConfigurationError(f"no feasible random task found in {MAX_ATTEMPTS} draws")
-
-    def _collision_free(self, q: FloatArray) -> bool:
-        self._probe_data.qpos[:] = q
-        mujoco.mj_kinematics(self.model, self._probe_data)
-        mujoco.mj_collision(self.model, self._probe_data)
-        return bool(self._probe_data.ncon == 0)

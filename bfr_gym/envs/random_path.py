@@ -10,6 +10,7 @@ from numpy.typing import NDArray
 from bfr_gym.control.region import AXIS_NAMES
 from bfr_gym.core.rotations import axis_angle_matrix, matrix_from_quat, quat_from_matrix, rotation_about
 from bfr_gym.curves import ArcPath, OrientationProfile, SplinePath
+from bfr_gym.envs.base import BoundedRedundancyEnv
 from bfr_gym.envs.observation import joint_margins
 from bfr_gym.envs.random_line import (
     FREE_PROBABILITY,
@@ -23,7 +24,6 @@ from bfr_gym.envs.random_line import (
     ROTATION_CAP_RANGE,
     SPEED_RANGE,
     SWEEP_RANGE,
-    RandomLineEnv,
 )
 from bfr_gym.envs.task import Task, make_region
 from bfr_gym.errors import ConfigurationError
@@ -62,7 +62,7 @@ class ToolFrame:
         return matrix_from_quat(self.path.sample(s)[1])
 
 
-class RandomPathEnv(RandomLineEnv):
+class RandomPathEnv(BoundedRedundancyEnv):
     """Follow a random line, circular arc or spline while the tool turns, with a random free region.
 
     ## Description
