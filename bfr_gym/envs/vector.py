@@ -7,6 +7,8 @@ Python around the compiled loop cost about as much as the loop itself. Each sub-
 controller samples the task windows the kernel reads; the step, measurement, outcome and reward are the single
 env's functions. So sub-env ``k`` reset with seed ``s`` gives exactly what ``gymnasium.make(id)`` reset with
 seed ``s`` gives, step for step (``tests/envs/test_vector.py``), with its time limit (``max_episode_steps``).
+The contact check after each agent period is one MuJoCo call for all sub-envs (:mod:`bfr_gym.envs.contacts`),
+and the sub-envs' own MuJoCo data get their joint states back only when read (:attr:`NativeVectorEnv.envs`).
 
 Autoreset follows Gymnasium 1.x (``metadata["autoreset_mode"]``): ``NEXT_STEP`` (the default, as
 ``SyncVectorEnv``) resets a sub-env on the step after its episode ended, returning its reset observation and
