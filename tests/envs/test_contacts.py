@@ -31,6 +31,27 @@ def test_batch_equals_each_arms_own_check(robot):
     assert 0 < sum(touching) < len(touching)
 
 
+def test_a_mesh_robot_keeps_one_mesh_and_the_same_contacts():
+    """A robot file with a mesh: the copies share the one compiled mesh, and their contacts are each arm's own."""
+    sphere = np.random.default_rng(1).normal(size=(200, 3))
+    vertices = " ".join(f"{x:.6f}" for x in (0.09 * sphere / np.linalg.norm(sphere, axis=1, keepdims=True)).ravel())
+    mjcf = (
+        load_robot()
+        .mjcf.replace("<asset>", f'<asset><mesh name="blob" vertex="{vertices}"/>', 1)
+        .replace('<geom name="link3" ', '<geom name="blob" type="mesh" mesh="blob" pos="0 0 0.1"/><geom name="link3" ')
+    )
+    batch = ContactBatch(mjcf, 8)
+    assert batch.model.nmesh == 1
+    single = mujoco.MjModel.from_xml_string(mjcf)
+    data = mujoco.MjData(single)
+    q = np.random.default_rng(2).uniform(single.jnt_range[:, 0], single.jnt_range[:, 1], (8, single.nq))
+    for k, touching in enumerate(batch.touching(q)):
+        data.qpos[:] = q[k]
+        mujoco.mj_kinematics(single, data)
+        mujoco.mj_collision(single, data)
+        assert touching == (data.ncon > 0)
+
+
 def test_arms_do_not_reach_each_other():
     batch = ContactBatch(load_robot().mjcf, 3)
     q = np.zeros((3, 7))
