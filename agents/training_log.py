@@ -21,6 +21,7 @@ The per-episode ``joint_margin`` is the mean over the episode's steps of ``info[
 
 from __future__ import annotations
 
+import json
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -66,6 +67,24 @@ _EVAL_CURVES: Final = {
 _COLOURS: Final = ((31, 119, 180), (214, 39, 40), (44, 160, 44), (148, 103, 189), (255, 127, 14), (140, 86, 75))
 #: Critical fraction ``a`` drawn as reference lines in the joint plots (eq. 13's, 0.9).
 CRITICAL_FRACTION: Final = 0.9
+
+
+def about_text(command: str, settings: dict[str, Any], hyperparameters: str | None) -> str:
+    """The recording's ``about`` page (markdown): the command, its settings (JSON-able), the PPO hyper-parameters
+    as :func:`agents.ppo.describe_config` lists them (None: taken from a resumed checkpoint), and how to read it."""
+    hyper = "(from the checkpoint)" if hyperparameters is None else f"\n```\n{hyperparameters}\n```"
+    return (
+        "# PPO training run\n\n"
+        f"Command: `{command}`\n\n```\n{json.dumps(settings, indent=2)}\n```\n\n"
+        f"Hyper-parameters: {hyper}\n\n"
+        "## Reading this recording\n\n"
+        "* **training curves** (timeline `timesteps`): means over the training episodes that ended in each rollout "
+        "(with exploration noise) and the deterministic policy on the fixed validation tasks (`eval`).\n"
+        "  Joint margin: mean over an episode's steps of the margin of the joint nearest to its limit "
+        "(1 mid-range, 0 at the limit). Bound usage: deviation / bound in the free axes (1 at the bound).\n"
+        "* **eval after N steps** tabs: the first validation task, replayed in 3-D. Switch the timeline to "
+        "`sim_time` to play it; on `timesteps` the scene shows its final pose and the whole TCP trace.\n"
+    )
 
 
 def eval_prefix(step: int) -> str:

@@ -59,14 +59,8 @@ _BLUE: Final = (40, 110, 230)
 _BOUND: Final = (150, 90, 220)
 #: matplotlib's tab10 colours, one per joint (and reused for the six task axes).
 _JOINT_COLOURS: Final = (
-    (31, 119, 180),
-    (255, 127, 14),
-    (44, 160, 44),
-    (214, 39, 40),
-    (148, 103, 189),
-    (140, 86, 75),
-    (227, 119, 194),
-)
+    (31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189), (140, 86, 75), (227, 119, 194),
+)  # fmt: skip
 
 
 class Trajectory(Protocol):

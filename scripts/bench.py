@@ -4,7 +4,7 @@ Every figure comes from one run of this script, so ratios between them are meani
 noisy machine; absolute numbers are not comparable across machines. Each figure is the median over
 repeated batches after a warm-up.
 
-    python scripts/bench.py --out runs/bench            # about 1.5 minutes
+    python scripts/bench.py --out runs/bench            # about 5 minutes on a 2-core machine
     python scripts/bench.py --out /tmp/b --budget 0.2   # a quick smoke run
 
 Writes ``summary.json`` with the keys controller_step_us, kinematics_floor_us, env_steps_per_s ({id: value}),

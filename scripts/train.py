@@ -48,7 +48,7 @@ from agents.files import remove_stale_temporaries, write_atomically, write_json
 from agents.ppo import TRAINING_REWARD_FIELDS, PPOConfig, config_of, describe_config, load_policy, make_model
 from agents.sb3_vec import NativeVecEnv
 from agents.training_envs import close_vec_env, make_vec_env
-from agents.training_log import TrainingCallback, TrainingRecorder
+from agents.training_log import TrainingCallback, TrainingRecorder, about_text
 from bfr_gym.errors import BfrGymError
 
 APP_ID: Final = "bfr_gym_train"
@@ -197,31 +197,6 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     return args
 
 
-def about_text(args: argparse.Namespace, config: PPOConfig | None) -> str:
-    settings = {
-        "env": args.env,
-        "env_kwargs": args.env_kwargs,
-        "n_envs": args.n_envs,
-        "vec": args.vec,
-        "seed": args.seed,
-        "timesteps": args.timesteps,
-        "resume": None if args.resume is None else str(args.resume),
-    }
-    hyper = "(from the checkpoint)" if config is None else f"\n```\n{describe_config(config)}\n```"
-    return (
-        "# PPO training run\n\n"
-        f"Command: `{' '.join(sys.argv)}`\n\n```\n{json.dumps(settings, indent=2)}\n```\n\n"
-        f"Hyper-parameters: {hyper}\n\n"
-        "## Reading this recording\n\n"
-        "* **training curves** (timeline `timesteps`): means over the training episodes that ended in each rollout "
-        "(with exploration noise) and the deterministic policy on the fixed validation tasks (`eval`).\n"
-        "  Joint margin: mean over an episode's steps of the margin of the joint nearest to its limit "
-        "(1 mid-range, 0 at the limit). Bound usage: deviation / bound in the free axes (1 at the bound).\n"
-        "* **eval after N steps** tabs: the first validation task, replayed in 3-D. Switch the timeline to "
-        "`sim_time` to play it; on `timesteps` the scene shows its final pose and the whole TCP trace.\n"
-    )
-
-
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     out: Path = args.out
@@ -307,7 +282,10 @@ def train(
     start: float,
 ) -> int:
     out: Path = args.out
-    recorder = TrainingRecorder(out / "train.rrd", APP_ID, about_text(args, config), spawn=args.spawn)
+    settings = {name: getattr(args, name) for name in ("env", "env_kwargs", "n_envs", "vec", "seed", "timesteps")}
+    settings["resume"] = None if args.resume is None else str(args.resume)
+    about = about_text(" ".join(sys.argv), settings, None if config is None else describe_config(config))
+    recorder = TrainingRecorder(out / "train.rrd", APP_ID, about, spawn=args.spawn)
 
     def save_model(path: Path) -> None:
         write_atomically(path, lambda tmp: model.save(tmp))
