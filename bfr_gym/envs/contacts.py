@@ -48,6 +48,35 @@ def _reach(model: mujoco.MjModel, planes: list[int]) -> float:
     return chain + extent
 
 
+def _side_by_side(mjcf: str, planes: list[str], n: int, spacing: float) -> mujoco.MjSpec:
+    """The file's model with ``n - 1`` more copies of it, but for the named ``planes``, ``k * spacing`` along x.
+
+    The copies are attached in blocks of powers of two, each block two copies of the one before: attaching into
+    a model costs time in the model's size, so one copy at a time took 2.9 s for 256 arms, blocks 1 s.
+    """
+    block = mujoco.MjSpec.from_string(mjcf)
+    for name in planes:
+        block.delete(block.geom(name))
+    blocks, size = {1: block}, 1
+    while 2 * size < n:
+        doubled = blocks[size].copy()
+        doubled.attach(
+            blocks[size].copy(), frame=doubled.worldbody.add_frame(pos=[size * spacing, 0.0, 0.0]), prefix=f"b{size}_"
+        )
+        size *= 2
+        blocks[size] = doubled
+    spec, placed = mujoco.MjSpec.from_string(mjcf), 1
+    for size in sorted(blocks, reverse=True):
+        if n - placed >= size:
+            spec.attach(
+                blocks[size].copy(),
+                frame=spec.worldbody.add_frame(pos=[placed * spacing, 0.0, 0.0]),
+                prefix=f"arms{placed}_",
+            )
+            placed += size
+    return spec
+
+
 class ContactBatch:
     """``n`` copies of the robot in ``mjcf`` in one MuJoCo model: :meth:`touching` checks all their contacts.
 
@@ -66,12 +95,7 @@ class ContactBatch:
         planes = _shared_planes(single)
         plane_names = [single.geom(g).name for g in planes]
         spacing = 2.0 * _reach(single, planes) + CLEARANCE
-        spec = mujoco.MjSpec.from_string(mjcf)
-        for k in range(1, n):
-            copy = mujoco.MjSpec.from_string(mjcf)
-            for name in plane_names:
-                copy.delete(copy.geom(name))
-            spec.attach(copy, frame=spec.worldbody.add_frame(pos=[k * spacing, 0.0, 0.0]), prefix=f"arm{k}_")
+        spec = _side_by_side(mjcf, plane_names, n, spacing)
         spec.dedup_assets()  # one mesh and texture per file, not per copy (64 copies of a mesh robot: 2.3 -> 0.4 s)
         self.model = spec.compile()
         self.data = mujoco.MjData(self.model)
