@@ -52,7 +52,7 @@ def _side_by_side(mjcf: str, planes: list[str], n: int, spacing: float) -> mujoc
     """The file's model with ``n - 1`` more copies of it, but for the named ``planes``, ``k * spacing`` along x.
 
     The copies are attached in blocks of powers of two, each block two copies of the one before: attaching into
-    a model costs time in the model's size, so one copy at a time took 2.9 s for 256 arms, blocks 1 s.
+    a model costs time in the model's size, so one copy at a time took 2.9 s for 256 arms, blocks 0.6 s.
     """
     block = mujoco.MjSpec.from_string(mjcf)
     for name in planes:
