@@ -71,19 +71,33 @@ class OrientationProfile:
 
     def sample(self, s: FloatArray) -> tuple[FloatArray, FloatArray]:
         """Orientation (n, 4) and its rate ``d omega / d s`` [rad] (n, 3), world axes, at each of ``s`` (n,)."""
-        n = s.shape[0]
         if self.keys.shape[0] == 1:
-            return np.tile(self.keys[0], (n, 1)), np.zeros((n, 3))
+            return np.tile(self.keys[0], (s.shape[0], 1)), np.zeros((s.shape[0], 3))
+        segment, width, h, dh = self._interpolation(s)
+        steps, starts = self._steps[segment], self.keys[segment]
+        # omega = R(s) step h' / width in world axes; R(s) step = R_start step (step is the rotation's axis).
+        rates = (matrix_from_quat(starts) @ steps[:, :, None])[:, :, 0] * (dh / width)[:, None]
+        return self._quaternions(segment, h), rates
+
+    def quaternions(self, s: FloatArray) -> FloatArray:
+        """:meth:`sample`'s orientations (n, 4) alone (a task frame that turns with the tool needs no rates)."""
+        if self.keys.shape[0] == 1:
+            return np.tile(self.keys[0], (s.shape[0], 1))
+        segment, _, h, _ = self._interpolation(s)
+        return self._quaternions(segment, h)
+
+    def _interpolation(self, s: FloatArray) -> tuple[NDArray[np.intp], FloatArray, FloatArray, FloatArray]:
+        """Per ``s`` (n,): its segment, the segment's width in ``s``, the eased fraction ``h`` and ``dh / du``."""
         segment = np.clip(np.searchsorted(self.knots, s, side="right") - 1, 0, len(self.knots) - 2)
         width = self.knots[segment + 1] - self.knots[segment]
         u = np.clip((s - self.knots[segment]) / width, 0.0, 1.0)
         h, dh = _smoothstep(u) if self.smooth else (u, np.ones_like(u))
-        steps, starts = self._steps[segment], self.keys[segment]
-        quats = _normalised(quat_multiply(starts, quat_exp(h[:, None] * steps)))
-        # omega = R(s) step h' / width in world axes; R(s) step = R_start step (step is the rotation's axis).
-        rates = (matrix_from_quat(starts) @ steps[:, :, None])[:, :, 0] * (dh / width)[:, None]
+        return segment, width, h, dh
+
+    def _quaternions(self, segment: NDArray[np.intp], h: FloatArray) -> FloatArray:
+        quats = _normalised(quat_multiply(self.keys[segment], quat_exp(h[:, None] * self._steps[segment])))
         quats[quats[:, 0] < 0.0] *= -1.0
-        return quats, rates
+        return quats
 
 
 class _Sampled:

@@ -27,7 +27,7 @@ from bfr_gym.envs.random_line import (
 )
 from bfr_gym.envs.task import Task, make_region
 from bfr_gym.errors import ConfigurationError
-from bfr_gym.paths import Path, SmoothTiming
+from bfr_gym.paths import SmoothTiming
 from bfr_gym.robot.ik import CompiledIK
 
 FloatArray = NDArray[np.float64]
@@ -51,15 +51,16 @@ DISTINCT_BRANCH: Final = 0.2
 class ToolFrame:
     """The task frame that turns with the tool: the path's orientation at ``s`` (a class, so that it pickles)."""
 
-    def __init__(self, path: Path) -> None:
+    def __init__(self, path: ArcPath | SplinePath) -> None:
         self.path = path
 
     def __call__(self, s: float) -> FloatArray:
-        return matrix_from_quat(self.path.quaternion(s))
+        frame: FloatArray = self.sample(np.array([s]))[0]
+        return frame
 
     def sample(self, s: FloatArray) -> FloatArray:
-        """The frames at each of ``s`` (n,), (n, 3, 3), in one call."""
-        return matrix_from_quat(self.path.sample(s)[1])
+        """The frames at each of ``s`` (n,), (n, 3, 3), in one call (the path's orientations alone)."""
+        return matrix_from_quat(self.path.orientation.quaternions(s))
 
 
 class RandomPathEnv(BoundedRedundancyEnv):
@@ -136,7 +137,7 @@ class RandomPathEnv(BoundedRedundancyEnv):
             ]
         )
         try:
-            path: Path = (
+            path: ArcPath | SplinePath = (
                 ArcPath(points[0], points[1], points[2], orientation)
                 if kind == "arc"
                 else SplinePath(points, orientation)
