@@ -9,8 +9,9 @@ What it finds equals each arm's own check: a copy keeps every geom, body, exclus
 so within a copy the same pairs are tested; the floor, a horizontal plane of the world body, is kept once
 and is infinite for MuJoCo's collision, so each copy meets the same floor (the height of a point does not
 depend on the x shift). The shift does round the positions of the copies after the first by about 1e-16 of
-the shift (1e-13 m for the 256th), which can decide only a contact closer than that to touching. Files with other world planes or height fields (which
-the copies could not share) are not supported (:meth:`ContactBatch.supports`).
+the shift (1e-13 m for the 256th), which can decide only a contact closer than that to touching. Files with
+other world planes or height fields (which the copies could not share) are not supported
+(:meth:`ContactBatch.supports`).
 """
 
 from __future__ import annotations
