@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import weakref
 from dataclasses import dataclass
 
 import numpy as np
@@ -13,7 +14,7 @@ from bfr_gym.control.inputs import Gains, KernelInputs, TaskSampler, workspace
 from bfr_gym.control.region import FreeRegion
 from bfr_gym.errors import ConfigurationError, InputError
 from bfr_gym.paths import Timing
-from bfr_gym.robot.chain import compiled_robot
+from bfr_gym.robot.chain import CompiledRobot, compiled_robot
 from bfr_gym.robot.kinematics import Kinematics
 from bfr_gym.validation import finite_array, real_array
 
@@ -134,9 +135,10 @@ class BoundedRedundancyController:
         self.lower_limits, self.upper_limits = kinematics.position_limits()
         self.velocity_limits = kinematics.velocity_limits()
         self.lookahead = float(lookahead)
-        self._robot, self._work = compiled_robot(kinematics), workspace()
+        self._robot, self._work = _compiled(kinematics), workspace()
         self._gains = gains
-        self._task, self._later_task = TaskSampler(timing, region), TaskSampler(timing, region, lookahead)
+        self._later_task = TaskSampler(timing, region, lookahead)
+        self._task: TaskSampler | None = None  # without the lookahead, for compute() and deviation(): made then
         self._window = max(2, round(WINDOW / self.dt))
         #: The compiled step's named inputs (robot, gains, task, scratch) for the loop: see :meth:`inputs_for`.
         self.inputs = self._sampled(0, self._window)
@@ -148,6 +150,8 @@ class BoundedRedundancyController:
 
     def _at(self, times: FloatArray) -> KernelInputs:
         """Inputs whose task holds ``times`` [s] (n,) from row 0."""
+        if self._task is None:
+            self._task = TaskSampler(self.timing, self.region)
         return KernelInputs(self._robot, self._gains, self._task(times), self._work)
 
     def inputs_for(self, first_step: int, count: int) -> KernelInputs:
@@ -178,6 +182,18 @@ class BoundedRedundancyController:
         qdot_c, error, lower, upper, scale, limited, predicted, at_limit = step.compute(q_, qdot_n, inputs)
         s = float(inputs.task.progress[0])
         return ControlStep(qdot_c, s, error, lower, upper, scale, limited, predicted, _indices(at_limit))
+
+
+#: Each robot's compiled form, made once per :class:`~bfr_gym.robot.kinematics.Kinematics` (an env's resets share it).
+_COMPILED: weakref.WeakKeyDictionary[Kinematics, CompiledRobot] = weakref.WeakKeyDictionary()
+
+
+def _compiled(kinematics: Kinematics) -> CompiledRobot:
+    """:func:`bfr_gym.robot.chain.compiled_robot` of ``kinematics``, built on first use (the kernels only read it)."""
+    robot = _COMPILED.get(kinematics)
+    if robot is None:
+        robot = _COMPILED[kinematics] = compiled_robot(kinematics)
+    return robot
 
 
 def controller_gains(
