@@ -40,6 +40,13 @@ def _shared_planes(model: mujoco.MjModel) -> list[int]:
     return [g for g in _world_planes(model) if np.array_equal(np.abs(data.geom_xmat[g].reshape(3, 3)[:, 2]), up)]
 
 
+def _shareable(model: mujoco.MjModel, shared: list[int]) -> bool:
+    """Whether ``shared`` (:func:`_shared_planes`) are all the world's planes, each named, and there is no height
+    field: :meth:`ContactBatch.supports`."""
+    has_hfield = bool(np.any(model.geom_type == mujoco.mjtGeom.mjGEOM_HFIELD))
+    return shared == _world_planes(model) and all(model.geom(g).name for g in shared) and not has_hfield
+
+
 def _reach(model: mujoco.MjModel, planes: list[int]) -> float:
     """A bound on how far from the world origin any geom of the robot can be, in any configuration [m]: the
     chain's offsets added up, plus the farthest geom's offset and bounding radius."""
@@ -91,9 +98,9 @@ class ContactBatch:
 
     def __init__(self, mjcf: str, n: int) -> None:
         single = mujoco.MjModel.from_xml_string(mjcf)
-        if not self.supports(single):
-            raise ValueError("ContactBatch needs a robot whose world planes are named horizontal floors (no hfield)")
         planes = _shared_planes(single)
+        if not _shareable(single, planes):
+            raise ValueError("ContactBatch needs a robot whose world planes are named horizontal floors (no hfield)")
         plane_names = [single.geom(g).name for g in planes]
         spacing = 2.0 * _reach(single, planes) + CLEARANCE
         spec = _side_by_side(mjcf, plane_names, n, spacing)
@@ -101,10 +108,11 @@ class ContactBatch:
         self.model = spec.compile()
         self.data = mujoco.MjData(self.model)
         self.n, self.spacing = n, spacing
-        # Each geom's arm, from where it is (copy k lies within spacing / 2 of x = k spacing); -1: a shared plane.
+        # Each geom's arm, from where it is (copy k lies within spacing / 2 of x = k spacing); -1: a shared plane
+        # (the copies' were deleted, so the batch's world planes are the first copy's shared ones).
         mujoco.mj_kinematics(self.model, self.data)
         self._owner = np.rint(self.data.geom_xpos[:, 0] / spacing).astype(np.int64)
-        self._owner[_shared_planes(self.model)] = -1
+        self._owner[_world_planes(self.model)] = -1
         counts = np.bincount(self._owner[self._owner >= 0], minlength=n)
         if self.model.nq != n * single.nq or counts.shape != (n,) or np.any(counts != single.ngeom - len(planes)):
             raise AssertionError(f"the copies of the robot did not compile into {n} arms: geoms per arm {counts}")
@@ -113,9 +121,7 @@ class ContactBatch:
     def supports(model: mujoco.MjModel) -> bool:
         """Whether copies of ``model`` can share its world: every plane of its world body is a named horizontal
         plane (a floor), and it has no height field."""
-        shared = _shared_planes(model)
-        has_hfield = bool(np.any(model.geom_type == mujoco.mjtGeom.mjGEOM_HFIELD))
-        return shared == _world_planes(model) and all(model.geom(g).name for g in shared) and not has_hfield
+        return _shareable(model, _shared_planes(model))
 
     def touching(self, q: FloatArray) -> BoolArray:
         """Whether arm ``k`` at joint positions ``q[k]`` [rad] (n, nq) touches itself or the floor, (n,)."""
