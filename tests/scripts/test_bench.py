@@ -22,6 +22,10 @@ KEYS = {
     "best_vector_n",
     "reset_ms",
     "ppo_native_steps_per_s",
+    "step_parts_us",
+    "pusher_v5_step_us",
+    "action_sample_us",
+    "subproc_ceiling_2",
 }
 #: Keys holding one value per bfr_gym id.
 PER_ID = {
@@ -31,6 +35,7 @@ PER_ID = {
     "vector_ratio_vs_pusher",
     "best_vector_n",
     "reset_ms",
+    "step_parts_us",
 }
 
 
@@ -53,6 +58,12 @@ def test_bench_writes_the_schema(tmp_path):
             assert abs(summary[ratios][env_id] - ratio) < 1e-9
         n, rate = summary["best_vector_n"][env_id]
         assert n in (2, 4) and rate > 0 and summary["reset_ms"][env_id] > 0
+        parts = summary["step_parts_us"][env_id]
+        assert 0 < parts["compiled_us"] < parts["step_us"]
+        expected = (summary["pusher_v5_step_us"] + summary["action_sample_us"]) / (
+            parts["compiled_us"] + summary["action_sample_us"]
+        )
+        assert abs(parts["ceiling_vs_pusher"] - expected) < 1e-9
     for key in KEYS - PER_ID:
         assert summary[key] > 0, key
     assert "controller_step_us" in result.stdout and "vec_scaling_2" in result.stdout

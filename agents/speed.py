@@ -1,0 +1,377 @@
+"""Speed measurements of the controller and the environments, for ``scripts/bench.py``.
+
+Each function measures one figure on this machine and returns it; the script runs them in one process, so
+their ratios are comparable. Rates are medians over rounds in which the compared things take turns, because a
+shared machine's speed changes within minutes. Nothing here asserts a speed.
+"""
+
+from __future__ import annotations
+
+import functools
+import statistics
+import time
+from collections.abc import Callable
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import pinocchio as pin
+
+from agents.seeds import DEFAULT_ENV_ID
+from bfr_gym import case_study
+
+#: Gymnasium's 7-DoF MuJoCo arm, the yardstick.
+PUSHER_ID = "Pusher-v5"
+#: Envs of the native vector env that PPO trains on (its rollout as long as the 1-env run's).
+PPO_NATIVE_ENVS = 8
+#: Sub-envs of the native vector env scanned for the best.
+VECTOR_SCAN = (8, 16, 32, 64, 128, 256)
+
+
+def median_call_us(function: Callable[[], object], budget_s: float, batch: int = 200) -> float:
+    """Median time of one call [us] over batches of ``batch`` calls filling ``budget_s`` seconds."""
+    for _ in range(batch):  # warm-up (and numba compilation on a first run)
+        function()
+    samples: list[float] = []
+    end = time.perf_counter() + budget_s
+    while time.perf_counter() < end or len(samples) < 3:
+        start = time.perf_counter()
+        for _ in range(batch):
+            function()
+        samples.append((time.perf_counter() - start) / batch * 1e6)
+    return statistics.median(samples)
+
+
+def controller_step_us(budget_s: float) -> tuple[float, float]:
+    """One full control step (kinematics, eqs. 5-12, limits, the exact check of the next pose) mid-path in
+    the paper's ry case, with ``qdot_n`` held: ``(in the compiled loop, one Python call)`` [us].
+
+    The first is the median over runs of 20 steps of the env's control loop
+    (:func:`bfr_gym.control.loop.advance_kinematic`) divided by 20: the cost a 1 kHz loop pays per step. The
+    second is one ``BoundedRedundancyController.compute`` call from Python (argument checks and the
+    ``ControlStep`` included).
+    """
+    from bfr_gym.control import loop
+
+    setup = case_study.build("ry")
+    controller = setup.controller
+    t, qdot_n = 1.0, np.full(7, 0.5)
+    first_step, steps = round(t / controller.dt), 20
+    inputs = controller.inputs_for(0, first_step + steps + 1)
+    # The state the loop reaches at t (a start configuration would be off the path there, and stop at once).
+    q, _, done = loop.advance_kinematic(setup.q0, 0, qdot_n, first_step, 1e-5, inputs)[:3]
+    if done != first_step:
+        raise RuntimeError(f"the ry case stopped after {done} of {first_step} control steps")
+
+    def run() -> object:
+        result = loop.advance_kinematic(q, first_step, qdot_n, steps, 1e-5, inputs)
+        if result[2] != steps:  # a measurement of fewer steps than it divides by would be no measurement
+            raise RuntimeError(f"the measured loop stopped after {result[2]} of {steps} steps")
+        return result
+
+    in_loop = median_call_us(run, budget_s, batch=20) / steps
+    call = median_call_us(lambda: controller.compute(q, t, qdot_n), budget_s)
+    return in_loop, call
+
+
+def kinematics_floor_us(budget_s: float) -> float:
+    """pinocchio forward kinematics and the TCP Jacobian, one call, reading the pose [us]."""
+    kinematics = case_study.build("ry").controller.kinematics
+    model, data = kinematics.model, kinematics.data
+    frame = model.getFrameId("tcp")
+    q = np.random.default_rng(0).uniform(-1.0, 1.0, 7)
+    local_world = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+
+    def floor() -> object:
+        jacobian = pin.computeFrameJacobian(model, data, q, frame, local_world)
+        placement = data.oMf[frame]
+        return jacobian, placement.translation, placement.rotation
+
+    return median_call_us(floor, budget_s, batch=500)
+
+
+def reset_ms(env_id: str, budget_s: float) -> float:
+    """Median time of one ``reset`` with a new seed [ms]."""
+    env = gym.make(env_id)
+    seeds = iter(range(10**6))
+    result = median_call_us(lambda: env.reset(seed=next(seeds)), budget_s, batch=5) / 1e3
+    env.close()
+    return result
+
+
+class _RandomStepper:
+    """One env from ``gym.make``, stepped with random actions (resets included)."""
+
+    def __init__(self, env_id: str, seed: int = 0) -> None:
+        self.env = gym.make(env_id)
+        self.env.reset(seed=seed)
+        self.env.action_space.seed(seed)
+        self.rate(0.0)  # warm-up
+
+    def rate(self, seconds: float) -> float:
+        """Steps per second over batches of 50 steps filling ``seconds``: total steps over total time, so
+        that the resets (every 100 steps or so) count at their real frequency."""
+        env, steps, start = self.env, 0, time.perf_counter()
+        while steps == 0 or time.perf_counter() - start < seconds:
+            for _ in range(50):
+                _, _, terminated, truncated, _ = env.step(env.action_space.sample())
+                if terminated or truncated:
+                    env.reset()
+            steps += 50
+        return steps / (time.perf_counter() - start)
+
+
+class _VectorStepper:
+    """The native vector env of ``num_envs`` envs of ``env_id``, stepped with random actions (autoreset)."""
+
+    def __init__(self, env_id: str, num_envs: int, seed: int = 0) -> None:
+        self.env = gym.make_vec(env_id, num_envs=num_envs, vectorization_mode="vector_entry_point")
+        self.env.reset(seed=seed)
+        self._rng = np.random.default_rng(seed)
+        self.rate(0.0)  # warm-up
+
+    def rate(self, seconds: float) -> float:
+        """Total steps of all envs per second over batches of 10 vector steps filling ``seconds``."""
+        env, steps, start = self.env, 0, time.perf_counter()
+        shape = (env.num_envs, 7)
+        while steps == 0 or time.perf_counter() - start < seconds:
+            for _ in range(10):
+                env.step(self._rng.uniform(-1.0, 1.0, size=shape).astype(np.float32))
+            steps += 10 * env.num_envs
+        return steps / (time.perf_counter() - start)
+
+
+def env_steps_per_s(
+    env_ids: list[str], budget_s: float, rounds: int = 5, vector_n: int | None = None
+) -> dict[str, float]:
+    """Steps per second through ``gym.make`` with random actions, resets included, for each of ``env_ids``:
+    the median over ``rounds`` rounds in which the ids take turns, so that a change of the machine's speed
+    during the run affects them alike (this machine is shared). With ``vector_n``, the native vector env of
+    ``vector_n`` envs of each bfr_gym id takes its turns too, under the key ``"<id> xN"``."""
+    steppers: dict[str, _RandomStepper | _VectorStepper] = {env_id: _RandomStepper(env_id) for env_id in env_ids}
+    if vector_n is not None:
+        for env_id in env_ids:
+            if env_id.startswith("bfr_gym/"):
+                steppers[f"{env_id} x{vector_n}"] = _VectorStepper(env_id, vector_n)
+    samples: dict[str, list[float]] = {name: [] for name in steppers}
+    for _ in range(rounds):
+        for name, stepper in steppers.items():
+            samples[name].append(stepper.rate(budget_s / rounds / len(steppers)))
+    for stepper in steppers.values():
+        stepper.env.close()
+    return {name: statistics.median(values) for name, values in samples.items()}
+
+
+def best_vector_n(env_id: str, budget_s: float, sizes: tuple[int, ...] = VECTOR_SCAN) -> tuple[int, float]:
+    """The native vector env's size with the most steps per second among ``sizes``, and that rate: each size in
+    turn over 2 rounds, the better round of each counted."""
+    steppers = {n: _VectorStepper(env_id, n) for n in sizes}
+    rates = {n: 0.0 for n in sizes}
+    for _ in range(2):
+        for n, stepper in steppers.items():
+            rates[n] = max(rates[n], stepper.rate(budget_s / 2 / len(sizes)))
+    for stepper in steppers.values():
+        stepper.env.close()
+    best = max(rates, key=lambda n: rates[n])
+    return best, rates[best]
+
+
+def _make_random_line() -> gym.Env[Any, Any]:
+    import bfr_gym  # noqa: F401  (worker processes register the ids on import)
+
+    return gym.make(DEFAULT_ENV_ID)
+
+
+def _busy_work(seconds: float) -> int:
+    """Pure-Python work for ``seconds``: how many loop rounds fit (the machine's own parallelism)."""
+    rounds, end = 0, time.perf_counter() + seconds
+    while time.perf_counter() < end:
+        sum(i * i for i in range(200))
+        rounds += 1
+    return rounds
+
+
+def parallel_ceiling_2(budget_s: float) -> float:
+    """Work done by 2 independent busy processes over 1: the most any 2-process scheme can gain here."""
+    import multiprocessing
+
+    context = multiprocessing.get_context("spawn")
+    with context.Pool(2) as pool:
+        pool.map(_busy_work, [0.1, 0.1])  # start both workers
+        one = pool.apply(_busy_work, (budget_s,))
+        two = sum(pool.map(_busy_work, [budget_s, budget_s]))
+    return two / one
+
+
+def vec_steps_per_s(
+    budget_s: float, rounds: int = 5, factory: Callable[[], gym.Env[Any, Any]] | None = None
+) -> tuple[float, float]:
+    """Total steps per second of 1 and of 2 SubprocVecEnv worker processes on RandomLine-v2 (or the envs of
+    ``factory``; random actions, resets included): medians over ``rounds`` rounds in which the two take turns."""
+    from stable_baselines3.common.vec_env import SubprocVecEnv
+
+    rng = np.random.default_rng(0)
+    make = _make_random_line if factory is None else factory
+    vec_envs = [SubprocVecEnv([make for _ in range(workers)]) for workers in (1, 2)]
+    samples: list[list[float]] = [[], []]
+    try:
+        for envs in vec_envs:
+            envs.seed(0)
+            envs.reset()
+            for _ in range(20):  # warm-up
+                envs.step(np.zeros((envs.num_envs, 7), dtype=np.float32))
+        for _ in range(rounds):
+            for envs, rates in zip(vec_envs, samples, strict=True):
+                steps, start = 0, time.perf_counter()
+                while steps == 0 or time.perf_counter() - start < budget_s / rounds / 2:
+                    for _ in range(50):
+                        envs.step(rng.uniform(-1, 1, size=(envs.num_envs, 7)).astype(np.float32))
+                    steps += 50 * envs.num_envs
+                rates.append(steps / (time.perf_counter() - start))
+    finally:
+        for envs in vec_envs:
+            envs.close()
+    return statistics.median(samples[0]), statistics.median(samples[1])
+
+
+def ppo_steps_per_s(budget_s: float, rounds: int = 2) -> tuple[float, float]:
+    """stable-baselines3 PPO (the training script's defaults, rollouts of 256 steps, minibatches of 64) learning
+    steps per second on RandomLine-v2: ``(one env in DummyVecEnv, PPO_NATIVE_ENVS envs in the native vector env)``,
+    medians over ``rounds`` rounds in which the two take turns."""
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from agents.ppo import PPOConfig, make_model
+    from agents.sb3_vec import NativeVecEnv
+
+    models = [
+        make_model(DummyVecEnv([_make_random_line]), PPOConfig(n_steps=256, batch_size=64), seed=0, device="cpu"),
+        make_model(
+            NativeVecEnv(DEFAULT_ENV_ID, PPO_NATIVE_ENVS),
+            PPOConfig(n_steps=256 // PPO_NATIVE_ENVS, batch_size=64),
+            seed=0,
+            device="cpu",
+        ),
+    ]
+    samples: list[list[float]] = [[], []]
+    for model in models:
+        model.learn(256)  # warm-up: first rollout and update
+    for _ in range(rounds):
+        for model, rates in zip(models, samples, strict=True):
+            steps, start = 0, time.perf_counter()
+            while steps == 0 or time.perf_counter() - start < budget_s / rounds / 2:
+                model.learn(256, reset_num_timesteps=False)
+                steps += 256
+            rates.append(steps / (time.perf_counter() - start))
+    for model in models:
+        env = model.get_env()
+        if env is not None:
+            env.close()
+    return statistics.median(samples[0]), statistics.median(samples[1])
+
+
+class _Timed:
+    """A callable that adds the time spent in ``inner`` to ``seconds``."""
+
+    def __init__(self, inner: Callable[..., Any]) -> None:
+        self.inner, self.seconds = inner, 0.0
+
+    def __call__(self, *args: Any) -> Any:
+        start = time.perf_counter()
+        result = self.inner(*args)
+        self.seconds += time.perf_counter() - start
+        return result
+
+
+class _PartsStepper:
+    """One env from ``gym.make`` stepped with pre-drawn random actions; for a bfr_gym id, the time inside the
+    kinematic plant's compiled call is counted apart (its ``_advance``, wrapped)."""
+
+    def __init__(self, env_id: str, seed: int = 0) -> None:
+        self.env = gym.make(env_id)
+        self.env.reset(seed=seed)
+        self.env.action_space.seed(seed)
+        plant = getattr(self.env.unwrapped, "plant", None)
+        self.compiled: _Timed | None = None
+        if plant is not None:
+            self.compiled = plant._advance = _Timed(plant._advance)
+        self.actions = [self.env.action_space.sample() for _ in range(50)]
+        self.step_s, self.steps = 0.0, 0
+        self.rate(0.0)  # warm-up
+        self.step_s, self.steps = 0.0, 0
+        if self.compiled is not None:
+            self.compiled.seconds = 0.0
+
+    def rate(self, seconds: float) -> None:
+        """Step for ``seconds`` (at least 50 steps), timing ``env.step`` alone (not the resets)."""
+        env, end = self.env, time.perf_counter() + seconds
+        while True:
+            for action in self.actions:
+                start = time.perf_counter()
+                _, _, terminated, truncated, _ = env.step(action)
+                self.step_s += time.perf_counter() - start
+                if terminated or truncated:
+                    env.reset()
+            self.steps += len(self.actions)
+            if time.perf_counter() >= end:
+                return
+
+
+def step_parts(env_ids: list[str], budget_s: float, rounds: int = 5) -> tuple[dict[str, dict[str, float]], float]:
+    """What one ``env.step`` costs, in rounds in which ``env_ids`` (with Pusher-v5 among them) take turns:
+    ``({id: {"step_us", "compiled_us"}}, action_sample_us)`` [us per step]. ``compiled_us`` is the time in
+    the kinematic plant's compiled call (the control loop and the measurement) and is absent for other envs;
+    ``action_sample_us`` is one ``action_space.sample()`` of the first id (the Box(-1, 1, (7,)) that every
+    compared env has), which ``env_steps_per_s`` pays on every step.
+
+    With these, ``(pusher step + sample) / (compiled + sample)`` bounds a bfr_gym env's ratio to Pusher-v5 in
+    ``env_steps_per_s`` if all of its step but the compiled call cost nothing."""
+    steppers = {env_id: _PartsStepper(env_id) for env_id in env_ids}
+    for _ in range(rounds):
+        for stepper in steppers.values():
+            stepper.rate(budget_s / rounds / len(steppers))
+    space = steppers[env_ids[0]].env.action_space
+    sample_us = median_call_us(space.sample, budget_s / 10)
+    parts: dict[str, dict[str, float]] = {}
+    for env_id, stepper in steppers.items():
+        parts[env_id] = {"step_us": stepper.step_s / stepper.steps * 1e6}
+        if stepper.compiled is not None:
+            parts[env_id]["compiled_us"] = stepper.compiled.seconds / stepper.steps * 1e6
+        stepper.env.close()
+    return parts, sample_us
+
+
+class StandInEnv(gym.Env[np.ndarray, np.ndarray]):
+    """An env that only spends ``step_s`` seconds of CPU per step and returns an empty info, with the
+    shapes of RandomLine's spaces and an episode of 90 steps (its length under random actions): what
+    SubprocVecEnv's lockstep costs with nothing to compute and nothing to send."""
+
+    def __init__(self, step_s: float) -> None:
+        self.observation_space = gym.spaces.Box(-1.0, 1.0, (62,), np.float32)
+        self.action_space = gym.spaces.Box(-1.0, 1.0, (7,), np.float32)
+        self._step_s, self._steps = step_s, 0
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        super().reset(seed=seed)
+        self._steps = 0
+        return np.zeros(62, np.float32), {}
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        end = time.perf_counter() + self._step_s
+        while time.perf_counter() < end:
+            pass
+        self._steps += 1
+        return np.zeros(62, np.float32), 0.0, False, self._steps >= 90, {}
+
+
+def _stand_in(step_s: float) -> StandInEnv:
+    return StandInEnv(step_s)
+
+
+def subproc_ceiling_2(step_us: float, budget_s: float) -> float:
+    """:func:`vec_steps_per_s`'s 2-worker scaling on :class:`StandInEnv` of ``step_us`` [us] per step: what
+    SubprocVecEnv's lockstep and its pipes allow on this machine for an env of that cost."""
+    factory = functools.partial(_stand_in, step_us * 1e-6)
+    one, two = vec_steps_per_s(budget_s, factory=factory)
+    return two / one
