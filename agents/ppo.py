@@ -39,7 +39,7 @@ import gymnasium as gym
 import numpy as np
 import torch
 from stable_baselines3 import PPO
-from stable_baselines3.common.distributions import Distribution
+from stable_baselines3.common.distributions import Distribution, StateDependentNoiseDistribution
 from stable_baselines3.common.policies import ActorCriticPolicy
 from stable_baselines3.common.type_aliases import PyTorchObs
 from stable_baselines3.common.vec_env import VecEnv
@@ -247,6 +247,8 @@ class ResidualPolicy(ActorCriticPolicy):
 
     def _get_action_dist_from_latent(self, latent_pi: torch.Tensor) -> Distribution:
         mean = self.action_net(latent_pi) + self._prior
+        if isinstance(self.action_dist, StateDependentNoiseDistribution):  # gSDE: the noise depends on latent_pi
+            return self.action_dist.proba_distribution(mean, self.log_std, latent_pi)
         return self.action_dist.proba_distribution(mean, self.log_std)
 
 

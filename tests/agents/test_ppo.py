@@ -137,6 +137,18 @@ def test_residual_policy_starts_from_its_eq13_prior_and_survives_saving(tmp_path
     env.close()
 
 
+def test_residual_policy_learns_with_state_dependent_noise():
+    venv = DummyVecEnv([lambda: make_training_env("bfr_gym/RandomLine-v2", {})])
+    config = PPOConfig(policy="residual", n_steps=32, batch_size=16, n_epochs=1, use_sde=True, sde_sample_freq=4)
+    model = make_model(venv, config, seed=0, device="cpu")
+    model.learn(64)  # a rollout and an update with gSDE's noise
+    assert model.num_timesteps == 64
+    observations = np.zeros((4, 62), dtype=np.float32)
+    actions, _ = model.predict(observations, deterministic=False)
+    assert actions.shape == (4, 7) and np.isfinite(actions).all()
+    venv.close()
+
+
 def test_retry_reset_draws_again_only_without_a_seed():
     class Flaky(gym.Env):
         observation_space = gym.spaces.Box(-1, 1, (1,))
