@@ -296,12 +296,12 @@ class _PartsStepper:
             self.compiled = plant._advance = _Timed(plant._advance)
         self.actions = [self.env.action_space.sample() for _ in range(50)]
         self.step_s, self.steps = 0.0, 0
-        self.rate(0.0)  # warm-up
+        self.run(0.0)  # warm-up
         self.step_s, self.steps = 0.0, 0
         if self.compiled is not None:
             self.compiled.seconds = 0.0
 
-    def rate(self, seconds: float) -> None:
+    def run(self, seconds: float) -> None:
         """Step for ``seconds`` (at least 50 steps), timing ``env.step`` alone (not the resets)."""
         env, end = self.env, time.perf_counter() + seconds
         while True:
@@ -328,7 +328,7 @@ def step_parts(env_ids: list[str], budget_s: float, rounds: int = 5) -> tuple[di
     steppers = {env_id: _PartsStepper(env_id) for env_id in env_ids}
     for _ in range(rounds):
         for stepper in steppers.values():
-            stepper.rate(budget_s / rounds / len(steppers))
+            stepper.run(budget_s / rounds / len(steppers))
     space = steppers[env_ids[0]].env.action_space
     sample_us = median_call_us(space.sample, budget_s / 10)
     parts: dict[str, dict[str, float]] = {}
@@ -365,13 +365,9 @@ class StandInEnv(gym.Env[np.ndarray, np.ndarray]):
         return np.zeros(62, np.float32), 0.0, False, self._steps >= 90, {}
 
 
-def _stand_in(step_s: float) -> StandInEnv:
-    return StandInEnv(step_s)
-
-
 def subproc_ceiling_2(step_us: float, budget_s: float) -> float:
     """:func:`vec_steps_per_s`'s 2-worker scaling on :class:`StandInEnv` of ``step_us`` [us] per step: what
     SubprocVecEnv's lockstep and its pipes allow on this machine for an env of that cost."""
-    factory = functools.partial(_stand_in, step_us * 1e-6)
+    factory = functools.partial(StandInEnv, step_us * 1e-6)
     one, two = vec_steps_per_s(budget_s, factory=factory)
     return two / one
