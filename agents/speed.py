@@ -282,24 +282,18 @@ class _Timed:
         return result
 
 
-class _PartsStepper:
-    """One env from ``gym.make`` stepped with pre-drawn random actions; for a bfr_gym id, the time inside the
+class _PartsStepper(_RandomStepper):
+    """:class:`_RandomStepper`'s env stepped with pre-drawn random actions; for a bfr_gym id, the time inside the
     kinematic plant's compiled call is counted apart (its ``_advance``, wrapped)."""
 
     def __init__(self, env_id: str, seed: int = 0) -> None:
-        self.env = gym.make(env_id)
-        self.env.reset(seed=seed)
-        self.env.action_space.seed(seed)
+        super().__init__(env_id, seed)  # made, seeded and warmed up
         plant = getattr(self.env.unwrapped, "plant", None)
         self.compiled: _Timed | None = None
         if plant is not None:
             self.compiled = plant._advance = _Timed(plant._advance)
         self.actions = [self.env.action_space.sample() for _ in range(50)]
         self.step_s, self.steps = 0.0, 0
-        self.run(0.0)  # warm-up
-        self.step_s, self.steps = 0.0, 0
-        if self.compiled is not None:
-            self.compiled.seconds = 0.0
 
     def run(self, seconds: float) -> None:
         """Step for ``seconds`` (at least 50 steps), timing ``env.step`` alone (not the resets)."""
