@@ -18,6 +18,9 @@ the task-frame Jacobian (``7 - m`` directions for ``m`` constrained axes), the a
 current free deviation (in the task frame, clipped into ``bound_fraction`` of the future bounds), as the
 controller's dead zone does; the controller's saturation (eqs. 9-11) keeps it inside the bounds.
 
+The numbers are compiled (:mod:`agents.lookahead_kernel`); :class:`LookaheadBatch` computes the one-dimensional
+rule for many envs in one call (the sub-envs of a native vector env), and the single policy is that batch of one.
+
 It reads the task (the path and its timing, which a controller is given) and the robot model from the env, and
 the configuration from the observation; it does not see the simulator's future, unlike :mod:`agents.planner`.
 Not learned: a hand-designed reference between eq. 13 and the planner. Its constants were chosen on validation
@@ -26,7 +29,9 @@ seeds (agents/policies/README.md).
 
 from __future__ import annotations
 
+import dataclasses
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -35,9 +40,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from agents.baselines import JointLimitAvoidancePolicy
+from agents.lookahead_kernel import MAX_TERMS, joint_margins, null_vector, slope_batch, slope_into, soft_minimum
 from bfr_gym.core.rotations import quat_exp, quat_multiply
 from bfr_gym.envs.base import BoundedRedundancyEnv
 from bfr_gym.envs.observation import SLICES, joint_positions
+from bfr_gym.envs.task import Task
+from bfr_gym.errors import ConfigurationError
+from bfr_gym.paths import Timing
 from bfr_gym.robot.chain import compiled_robot, forward_kinematics, tcp_jacobian
 from bfr_gym.robot.ik import follow_poses
 
@@ -84,6 +93,11 @@ class LookaheadConfig:
     keep_gain: float = 0.0
     steer_positions: bool = True
 
+    def __post_init__(self) -> None:
+        most = MAX_TERMS // 7
+        if not 1 <= len(self.horizons) <= most:
+            raise ConfigurationError(f"LookaheadConfig needs 1 to {most} horizons, got {len(self.horizons)}")
+
 
 #: The free-axes rule with the settings chosen on validation seeds (agents/policies/README.md): steer the free
 #: rotation axes, hold half the bounds 1 s ahead.
@@ -111,6 +125,97 @@ class Anticipation:
     direction: FloatArray
 
 
+def horizon_times(timing: Timing, now: float, horizons: Sequence[float]) -> list[float]:
+    """The distinct times ``min(now + horizon, end)`` [s] in order: when the predictions are taken."""
+    return sorted({min(now + h, timing.duration) for h in horizons})
+
+
+@dataclass(frozen=True)
+class BatchAnticipation:
+    """One :meth:`LookaheadBatch.analyse` of ``n`` envs (:class:`Anticipation`'s fields, stacked).
+
+    Attributes:
+        action: (n, 7) float32. margins: (n, h, 7) for the ``h`` horizons; env ``i``'s first ``counts[i]`` rows
+            are its distinct horizons, the rest repeat its last one. counts: (n,). slope: (n,) [1/rad].
+        direction: (n, 7). goal: (n, 3) the path's end position [m].
+    """
+
+    action: Observation
+    margins: FloatArray
+    counts: NDArray[np.int64]
+    slope: FloatArray
+    direction: FloatArray
+    goal: FloatArray
+
+
+class LookaheadBatch:
+    """The one-dimensional rule (module docstring) for many envs of one robot at once, their predictions in one
+    compiled call threaded over the envs (:func:`agents.lookahead_kernel.slope_batch`): for each env what
+    :class:`LookaheadPolicy` gives, from its observation and task. For the sub-envs of a native vector env.
+
+    Args:
+        env: One of the envs (a ``bfr_gym`` env): the robot, its limits and the action scaling, which all
+            the envs must share.
+        config: Constants, without ``free_axes`` (that rule runs per env, in :class:`LookaheadPolicy`).
+    """
+
+    def __init__(self, env: gym.Env[Any, Any], config: LookaheadConfig | None = None) -> None:
+        base = env.unwrapped
+        if not isinstance(base, BoundedRedundancyEnv):
+            raise TypeError(f"the lookahead needs a bfr_gym env, got {type(base).__name__}")
+        self.config = config or LookaheadConfig()
+        if self.config.free_axes:
+            raise ConfigurationError("LookaheadBatch runs the one-dimensional rule; free_axes runs in LookaheadPolicy")
+        self.eq13 = JointLimitAvoidancePolicy.for_env(
+            env, critical_fraction=self.config.critical_fraction, gain=self.config.eq13_gain
+        )
+        self.chain = compiled_robot(base.kinematics).chain
+        self.lower, self.upper, self.speed = base.lower_limits, base.upper_limits, base.null_space_speed
+
+    def targets(
+        self, tasks: Sequence[Task], nows: Sequence[float]
+    ) -> tuple[FloatArray, FloatArray, NDArray[np.int64], FloatArray]:
+        """Per env the target poses at :func:`horizon_times` from ``nows`` [s]: positions (n, h, 3) [m] and
+        quaternions (n, h, 4) (rows past the count are zero), the counts (n,), and the goals (n, 3) [m]."""
+        n, h = len(tasks), len(self.config.horizons)
+        positions, quats = np.zeros((n, h, 3)), np.zeros((n, h, 4))
+        counts, goals = np.zeros(n, dtype=np.int64), np.zeros((n, 3))
+        for i, (task, now) in enumerate(zip(tasks, nows, strict=True)):
+            times = horizon_times(task.timing, now, self.config.horizons)
+            k = counts[i] = len(times)
+            _, position, quat, _ = task.timing.sample(np.array([*times, task.timing.duration]))
+            positions[i, :k], quats[i, :k], goals[i] = position[:k], quat[:k], position[k]
+        return positions, quats, counts, goals
+
+    def analyse(self, observations: NDArray[np.floating], tasks: Sequence[Task]) -> BatchAnticipation:
+        """The actions for ``observations`` (n, SIZE) of envs whose current tasks are ``tasks``."""
+        obs = np.asarray(observations, dtype=np.float64)
+        if obs.ndim != 2 or obs.shape[0] != len(tasks):
+            raise ValueError(f"need one observation row per task ({len(tasks)}), got shape {obs.shape}")
+        config, n = self.config, obs.shape[0]
+        action, _ = self.eq13.predict(observations)
+        q = joint_positions(obs, self.lower, self.upper)
+        nows = [float(obs[i, SLICES["progress"]][0]) * task.timing.duration for i, task in enumerate(tasks)]
+        positions, quats, counts, goals = self.targets(tasks, nows)
+        margins, direction, slope = np.zeros((n, positions.shape[1], 7)), np.zeros((n, 7)), np.zeros(n)
+        if n == 1:  # one env: no threads to start
+            k = counts[0]
+            slope[0] = slope_into(
+                q[0], self.chain, self.lower, self.upper, positions[0, :k], quats[0, :k], config.probe,
+                config.iterations, config.temperature, margins[0, :k], direction[0],
+            )  # fmt: skip
+        else:
+            slope_batch(
+                q, self.chain, self.lower, self.upper, positions, quats, counts, config.probe, config.iterations,
+                config.temperature, margins, direction, slope,
+            )  # fmt: skip
+        for i, k in enumerate(counts):
+            margins[i, k:] = margins[i, k - 1]
+        qdot = config.gain * slope[:, None] * direction
+        result: Observation = np.clip(action + qdot / self.speed, -1.0, 1.0).astype(np.float32)
+        return BatchAnticipation(result, margins, counts, slope, direction, goals)
+
+
 class LookaheadPolicy:
     """Eq. 13 plus anticipation (module docstring), with stable-baselines3's ``predict`` signature.
 
@@ -128,7 +233,8 @@ class LookaheadPolicy:
         self.eq13 = JointLimitAvoidancePolicy.for_env(
             env, critical_fraction=self.config.critical_fraction, gain=self.config.eq13_gain
         )
-        self.chain = compiled_robot(base.kinematics).chain
+        self.batch = LookaheadBatch(env, dataclasses.replace(self.config, free_axes=False))
+        self.chain = self.batch.chain
         self.lower, self.upper = base.lower_limits, base.upper_limits
 
     def predict(
@@ -143,29 +249,22 @@ class LookaheadPolicy:
             raise ValueError(f"LookaheadPolicy acts on one observation of its env, got shape {obs.shape}")
         if self.env.task is None:
             raise gym.error.ResetNeeded("reset the env before asking LookaheadPolicy for an action")
-        action, _ = self.eq13.predict(observation)
-        q = joint_positions(obs, self.lower, self.upper)
-        now = float(obs[SLICES["progress"]][0]) * self.env.task.timing.duration
         if self.config.free_axes and self.steered().any():
+            action, _ = self.eq13.predict(observation)
+            q = joint_positions(obs, self.lower, self.upper)
+            now = float(obs[SLICES["progress"]][0]) * self.env.task.timing.duration
             basis, free_rows = self.free_directions(q, now)
             margins, slope, direction = self.free_gradient(q, now, basis)
             qdot = self.config.gain * slope * direction + self.keep_in(q, now, basis, free_rows)
-            result_: Observation = np.clip(action + qdot / self.env.null_space_speed, -1.0, 1.0).astype(np.float32)
-            return Anticipation(action=result_, margins=margins, slope=slope, direction=direction)
-        direction, probe = self.null_vector(q), self.config.probe
-        plus = self.joint_margins(self.predicted_configurations(q + probe * direction, now))
-        minus = self.joint_margins(self.predicted_configurations(q - probe * direction, now))
-        slope = (self.soft_minimum(plus) - self.soft_minimum(minus)) / (2.0 * probe)
-        qdot = self.config.gain * slope * direction
-        result: Observation = np.clip(action + qdot / self.env.null_space_speed, -1.0, 1.0).astype(np.float32)
-        return Anticipation(action=result, margins=0.5 * (plus + minus), slope=slope, direction=direction)
+            result: Observation = np.clip(action + qdot / self.env.null_space_speed, -1.0, 1.0).astype(np.float32)
+            return Anticipation(action=result, margins=margins, slope=slope, direction=direction)
+        found = self.batch.analyse(np.asarray(observation)[None], [self.env.task])
+        k = found.counts[0]
+        return Anticipation(found.action[0], found.margins[0, :k], float(found.slope[0]), found.direction[0])
 
     def null_vector(self, q: FloatArray) -> FloatArray:
-        """Unit vector (7,) spanning the null space of the TCP Jacobian at ``q`` (its last right-singular
-        vector; the sign does not matter, the slope along it changes sign with it)."""
-        p, _, joint_positions, joint_axes = forward_kinematics(q, self.chain)
-        vector: FloatArray = np.linalg.svd(tcp_jacobian(p, joint_positions, joint_axes))[2][-1]
-        return vector
+        """Unit vector (7,) spanning the null space of the TCP Jacobian at ``q`` (sign immaterial)."""
+        return null_vector(q, self.chain)
 
     def predicted_margin(self, q: FloatArray, now: float) -> float:
         """Soft minimum of the joint margins (1 at mid-range, 0 at a limit, negative beyond) of the
@@ -174,29 +273,18 @@ class LookaheadPolicy:
 
     def predicted_configurations(self, q: FloatArray, now: float) -> FloatArray:
         """(k, 7) configurations at the distinct times ``min(now + horizon, end)``, in time order [rad]."""
-        assert self.env.task is not None, "reset the env first"  # analyse() checks it
-        timing = self.env.task.timing
-        times = sorted({min(now + h, timing.duration) for h in self.config.horizons})
-        targets = [timing.target(t) for t in times]
-        configurations: FloatArray = follow_poses(
-            self.env.kinematics,
-            np.array([p for _, p, _, _ in targets]),
-            np.array([quat for _, _, quat, _ in targets]),
-            q,
-            self.config.iterations,
-        )
-        return configurations
+        assert self.env.task is not None, "reset the env first"
+        positions, quats, counts, _ = self.batch.targets([self.env.task], [now])
+        k = counts[0]
+        return follow_poses(self.env.kinematics, positions[0, :k], quats[0, :k], q, self.config.iterations)
 
     def joint_margins(self, configurations: FloatArray) -> FloatArray:
         """Per joint margin of each configuration: 1 at mid-range, 0 at a limit, negative beyond."""
-        half_range = 0.5 * (self.upper - self.lower)
-        margins: FloatArray = np.minimum(configurations - self.lower, self.upper - configurations) / half_range
-        return margins
+        return joint_margins(configurations, self.lower, self.upper)
 
     def soft_minimum(self, margins: FloatArray) -> float:
         """Soft minimum (the configured temperature) over all entries of ``margins``."""
-        temperature = self.config.temperature
-        return float(-temperature * np.log(np.sum(np.exp(-margins / temperature))))
+        return soft_minimum(margins, self.config.temperature)
 
     # -- free axes: the null space of the constrained rows, and predictions that hold the free deviation --
 
@@ -275,7 +363,7 @@ class LookaheadPolicy:
         assert self.env.task is not None, "reset the env first"
         timing, region = self.env.task.timing, self.env.task.region
         deviation = self.deviation(q, now)[region.indices]
-        times = np.array(sorted({min(now + h, timing.duration) for h in self.config.horizons}))
+        times = np.array(horizon_times(timing, now, self.config.horizons))
         s, positions, quats, _ = timing.sample(times)
         lower, upper = region.sample_bounds(s, times)
         held = np.zeros((times.shape[0], 6))

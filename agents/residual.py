@@ -18,6 +18,7 @@ only: the env ids and their spaces do not change.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any, Final, SupportsFloat
 
 import gymnasium as gym
@@ -25,8 +26,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from agents import seeds
-from agents.lookahead import LookaheadPolicy
+from agents.lookahead import LookaheadBatch
 from bfr_gym.envs.observation import SLICES, joint_positions
+from bfr_gym.envs.task import Task
 from bfr_gym.errors import ConfigurationError
 from bfr_gym.robot.chain import forward_kinematics
 
@@ -43,42 +45,56 @@ TIME_SCALE: Final = 10.0
 SLOPE_SCALE: Final = 5.0
 
 
-class LookaheadFeatures:
-    """The lookahead prior's action and the extra observation, for one ``bfr_gym`` env."""
+class BatchFeatures:
+    """The lookahead prior's actions and the extra observations for many envs of one robot at once
+    (:class:`agents.lookahead.LookaheadBatch`: one compiled call for all of them).
+
+    Args:
+        env: One of the envs (its robot and action scaling, which all must share).
+    """
 
     def __init__(self, env: gym.Env[Any, Any]) -> None:
-        self.lookahead = LookaheadPolicy(env)
-        self.env = self.lookahead.env
+        self.lookahead = LookaheadBatch(env)
 
-    def __call__(self, observation: Observation) -> tuple[Observation, Observation]:
-        """``(prior action (7,), augmented observation (62 + EXTRA_SIZE,))`` for the env's current state."""
-        found = self.lookahead.analyse(observation)
-        rows = found.margins[:HORIZON_ROWS]
-        if len(rows) < HORIZON_ROWS:
-            rows = np.vstack([rows, np.repeat(rows[-1:], HORIZON_ROWS - len(rows), axis=0)])
-        task = self.env.task
-        assert task is not None, "analyse() checks that the env was reset"
-        timing = task.timing
-        now = float(observation[SLICES["progress"]][0]) * timing.duration
-        _, goal, _, _ = timing.target(timing.duration)
-        q = joint_positions(observation, self.lookahead.lower, self.lookahead.upper)
-        tcp = forward_kinematics(q, self.lookahead.chain)[0]
-        extra = np.concatenate(
-            [
-                found.action,
-                rows.ravel(),
-                [np.tanh(found.slope / SLOPE_SCALE)],
-                np.asarray(goal, dtype=float) - tcp,
-                [(timing.duration - now) / TIME_SCALE],
-            ]
-        )
-        augmented = np.clip(np.concatenate([observation, extra]), -1.0, 1.0).astype(np.float32)
+    def __call__(self, observations: Observation, tasks: Sequence[Task]) -> tuple[Observation, Observation]:
+        """``(prior actions (n, 7), augmented observations (n, SIZE + EXTRA_SIZE))`` for the envs whose
+        observations (n, SIZE) and current tasks these are."""
+        lookahead = self.lookahead
+        found = lookahead.analyse(observations, tasks)
+        q = joint_positions(observations, lookahead.lower, lookahead.upper)
+        tcp = np.array([forward_kinematics(row, lookahead.chain)[0] for row in q])
+        progress = np.asarray(observations, dtype=np.float64)[:, SLICES["progress"]][:, 0]
+        durations = np.array([task.timing.duration for task in tasks])
+        remaining = (durations - progress * durations) / TIME_SCALE
+        extra = [
+            found.action,
+            found.margins[:, :HORIZON_ROWS].reshape(len(tasks), -1),
+            np.tanh(found.slope / SLOPE_SCALE)[:, None],
+            found.goal - tcp,
+            remaining[:, None],
+        ]
+        augmented = np.clip(np.concatenate([observations, *extra], axis=1), -1.0, 1.0).astype(np.float32)
         return found.action, augmented
 
 
+class LookaheadFeatures:
+    """:class:`BatchFeatures` of one ``bfr_gym`` env, from its current task."""
+
+    def __init__(self, env: gym.Env[Any, Any]) -> None:
+        self.batch, self.env = BatchFeatures(env), env.unwrapped
+
+    def __call__(self, observation: Observation) -> tuple[Observation, Observation]:
+        """``(prior action (7,), augmented observation (SIZE + EXTRA_SIZE,))`` for the env's current state."""
+        task = getattr(self.env, "task", None)
+        if task is None:
+            raise gym.error.ResetNeeded("reset the env before asking for the lookahead's features")
+        prior, augmented = self.batch(np.asarray(observation)[None], [task])
+        return prior[0], augmented[0]
+
+
 def combine(prior: Observation, residual: Any, scale: float) -> Observation:
-    """The env action: ``clip(prior + scale * clip(residual, -1, 1), -1, 1)``."""
-    correction = np.clip(np.asarray(residual, dtype=np.float64).reshape(7), -1.0, 1.0)
+    """The env action: ``clip(prior + scale * clip(residual, -1, 1), -1, 1)`` (one env's (7,) or a batch's)."""
+    correction = np.clip(np.asarray(residual, dtype=np.float64).reshape(np.shape(prior)), -1.0, 1.0)
     action: Observation = np.clip(prior + scale * correction, -1.0, 1.0).astype(np.float32)
     return action
 

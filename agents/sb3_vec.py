@@ -17,9 +17,10 @@ from typing import Any, Final
 import gymnasium as gym
 import numpy as np
 from numpy.typing import NDArray
-from stable_baselines3.common.vec_env import VecEnv
+from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvObs, VecEnvStepReturn
 
+from agents.residual import EXTRA_SIZE, BatchFeatures, augmented_space, combine
 from bfr_gym.envs.reward import RewardWeights
 from bfr_gym.envs.vector import NativeVectorEnv
 from bfr_gym.errors import ConfigurationError
@@ -156,3 +157,43 @@ class NativeVecEnv(VecEnv):
 
     def get_images(self) -> Sequence[NDArray[np.uint8] | None]:
         return [None for _ in range(self.num_envs)]
+
+
+class LookaheadResidualVecEnv(VecEnvWrapper):
+    """:class:`agents.residual.LookaheadResidualEnv` over a :class:`NativeVecEnv`: actions are residuals on the
+    lookahead, observations the augmented ones, the lookahead of all envs in one compiled call.
+
+    Args:
+        venv: The native envs.
+        scale: Residual magnitude at action 1, as a fraction of the joint velocity limits.
+        residual_cost: Subtracted per step times ``mean(residual²)`` (training only).
+    """
+
+    def __init__(self, venv: NativeVecEnv, scale: float = 0.5, residual_cost: float = 0.0) -> None:
+        first = venv.native.envs[0]
+        super().__init__(venv, augmented_space(first), gym.spaces.Box(-1.0, 1.0, (7,), np.float32))
+        self.native, self.features = venv.native, BatchFeatures(first)
+        self.scale, self.residual_cost = scale, residual_cost
+        self._prior = np.zeros((venv.num_envs, 7), dtype=np.float32)
+        self._residual = np.zeros((venv.num_envs, 7))
+
+    def reset(self) -> VecEnvObs:
+        obs = self.venv.reset()
+        assert isinstance(obs, np.ndarray)
+        self._prior, augmented = self.features(obs, self.native.tasks)  # type: ignore[arg-type]  # all reset
+        return augmented
+
+    def step_async(self, actions: NDArray[Any]) -> None:
+        self._residual = np.clip(np.asarray(actions, dtype=np.float64).reshape(self.num_envs, 7), -1.0, 1.0)
+        self.venv.step_async(combine(self._prior, self._residual, self.scale))
+
+    def step_wait(self) -> VecEnvStepReturn:
+        obs, rewards, dones, infos = self.venv.step_wait()
+        if self.residual_cost:
+            rewards = (rewards - self.residual_cost * np.mean(self._residual**2, axis=1)).astype(np.float32)
+        for k in np.flatnonzero(dones):  # the single wrapper's terminal observation: no lookahead after the end
+            terminal = np.concatenate([infos[k]["terminal_observation"], np.zeros(EXTRA_SIZE)])
+            infos[k]["terminal_observation"] = np.clip(terminal, -1.0, 1.0).astype(np.float32)
+        assert isinstance(obs, np.ndarray)
+        self._prior, augmented = self.features(obs, self.native.tasks)  # type: ignore[arg-type]  # all running
+        return augmented, rewards, dones, infos

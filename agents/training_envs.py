@@ -12,7 +12,7 @@ from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv
 
 from agents.ppo import PPOConfig
-from agents.sb3_vec import NativeVecEnv, training_kwargs
+from agents.sb3_vec import LookaheadResidualVecEnv, NativeVecEnv, training_kwargs
 from agents.wrappers import CostPenalty, RetryReset
 from bfr_gym.errors import BfrGymError
 
@@ -66,15 +66,20 @@ def make_vec_env(
 ) -> VecEnv:
     """``n_envs`` training envs with ``config``'s training-only reward terms and, for policy 'lookahead', its
     residual wrapper (replaying ``hard_seeds``); seeded later by PPO (``seed + i``). ``vec``: see ``--vec``
-    (the residual wrapper runs per env in Python, so it takes the process-based envs)."""
+    (the native envs cannot replay hard seeds: those take the process-based envs)."""
     margin = None if config is None else config.margin_reward
     penalty = 0.0 if config is None else config.cost_penalty
     failure = None if config is None else config.failure_reward
     residual = config is not None and config.policy == "lookahead"
-    if vec == "native" and residual:
-        raise BfrGymError("--vec native cannot run the lookahead residual's wrapper; use --vec subproc or auto")
-    if not residual and (vec == "native" or (vec == "auto" and env_kwargs.get("plant", "kinematic") == "kinematic")):
-        return NativeVecEnv(env_id, n_envs, training_kwargs(env_kwargs, margin, failure), cost_penalty=penalty)
+    replay = residual and bool(hard_seeds) and config is not None and config.hard_fraction > 0.0
+    if vec == "native" and replay:
+        raise BfrGymError("--vec native cannot replay hard seeds (hard_fraction > 0); use --vec subproc or auto")
+    kinematic = env_kwargs.get("plant", "kinematic") == "kinematic"
+    if vec == "native" or (vec == "auto" and kinematic and not replay):
+        native = NativeVecEnv(env_id, n_envs, training_kwargs(env_kwargs, margin, failure), cost_penalty=penalty)
+        if residual and config is not None:
+            return LookaheadResidualVecEnv(native, config.residual_scale, config.residual_cost)
+        return native
     factories: list[Callable[[], gym.Env[Any, Any]]] = [
         partial(make_training_env, env_id, env_kwargs, margin, penalty, failure, config, hard_seeds)
         for _ in range(n_envs)

@@ -34,6 +34,7 @@ from bfr_gym.core.jit import Specialised
 from bfr_gym.envs import actions, batch_kernel, measurement, outcome
 from bfr_gym.envs.base import BOUND_TOLERANCE, BoundedRedundancyEnv
 from bfr_gym.envs.contacts import ContactBatch
+from bfr_gym.envs.task import Task
 from bfr_gym.errors import ConfigurationError, InputError
 
 FloatArray = NDArray[np.float64]
@@ -136,6 +137,12 @@ class NativeVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
                 self._write_back(k)
             self._envs_behind = False
         return self._envs
+
+    @property
+    def tasks(self) -> list[Task | None]:
+        """Each sub-env's current task (None before its first reset): no write-back needed, a task changes
+        only at a reset."""
+        return [env.task for env in self._envs]
 
     # -- Gymnasium API --------------------------------------------------------------------------------
 

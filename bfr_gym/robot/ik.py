@@ -133,15 +133,16 @@ def follow_poses(
     """
     targets_p = np.asarray(positions, dtype=float).reshape(-1, 3)
     targets_q = np.asarray(quats, dtype=float).reshape(-1, 4)
-    return _follow_poses_compiled(
+    return follow_poses_kernel(
         _chain(kinematics), targets_p, targets_q, finite_array("start", start, (7,)), max_iterations
     )
 
 
 @jit
-def _follow_poses_compiled(
+def follow_poses_kernel(
     chain: FloatArray, positions: FloatArray, quats: FloatArray, start: FloatArray, max_iterations: int
 ) -> FloatArray:
+    """:func:`follow_poses` in compiled code, on a compiled chain (:func:`bfr_gym.robot.chain.compiled_chain`)."""
     work, out = np.empty(IK_WORK_SIZE), np.empty((positions.shape[0], 7))
     unlimited = np.full(7, np.inf)
     seed = start.copy()

@@ -8,8 +8,9 @@ import pytest
 import bfr_gym  # noqa: F401
 from agents.baselines import JointLimitAvoidancePolicy
 from agents.evaluation import run_episode
-from agents.lookahead import FREE_AXES, LookaheadConfig, LookaheadPolicy
+from agents.lookahead import FREE_AXES, LookaheadBatch, LookaheadConfig, LookaheadPolicy
 from bfr_gym.envs.observation import SLICES, joint_positions
+from bfr_gym.errors import ConfigurationError
 from bfr_gym.robot.chain import forward_kinematics, tcp_jacobian
 
 #: A training-range task (agents.seeds) that eq. 13 fails at a joint limit and the lookahead policy finishes.
@@ -65,6 +66,46 @@ def test_a_batch_or_an_env_not_reset_is_refused():
     obs, _ = fresh.reset(seed=0)
     with pytest.raises(ValueError, match="one observation"):
         policy.predict(np.stack([obs, obs]))
+
+
+def test_the_batch_gives_each_env_what_its_own_policy_gives():
+    """Sub-envs at different tasks and times (near the end too, where horizons coincide), in one compiled call."""
+    envs = [gym.make("bfr_gym/RandomLine-v2") for _ in range(4)]
+    observations = []
+    for seed, (env, steps) in enumerate(zip(envs, (0, 3, 10, 80), strict=True)):
+        policy = LookaheadPolicy(env)
+        obs, _ = env.reset(seed=seed)
+        for _ in range(steps):
+            obs, *_ = env.step(policy.predict(obs)[0])
+        observations.append(obs)
+    found = LookaheadBatch(envs[0]).analyse(np.stack(observations), [env.unwrapped.task for env in envs])
+    assert found.counts.min() < found.counts.max()  # some env is within 4 s of its path's end
+    for i, (env, obs) in enumerate(zip(envs, observations, strict=True)):
+        single = LookaheadPolicy(env).analyse(obs)
+        np.testing.assert_array_equal(found.action[i], single.action)
+        np.testing.assert_array_equal(found.margins[i, : found.counts[i]], single.margins)
+        np.testing.assert_array_equal(
+            found.margins[i, found.counts[i] :], single.margins[-1:].repeat(5 - found.counts[i], 0)
+        )
+        assert found.slope[i] == single.slope
+        np.testing.assert_array_equal(found.direction[i], single.direction)
+        np.testing.assert_array_equal(found.goal[i], env.unwrapped.task.timing.target(1e9)[1])
+        env.close()
+
+
+def test_the_batch_refuses_the_free_axes_rule_and_mismatched_rows(env):
+    with pytest.raises(ConfigurationError, match="one-dimensional"):
+        LookaheadBatch(env, FREE_AXES)
+    obs, _ = env.reset(seed=0)
+    with pytest.raises(ValueError, match="one observation row per task"):
+        LookaheadBatch(env).analyse(np.stack([obs, obs]), [env.unwrapped.task])
+
+
+def test_too_many_horizons_are_refused_at_the_config():
+    with pytest.raises(ConfigurationError, match="1 to 18 horizons"):
+        LookaheadConfig(horizons=tuple(float(h) for h in range(1, 20)))
+    with pytest.raises(ConfigurationError, match="1 to 18 horizons"):
+        LookaheadConfig(horizons=())
 
 
 # -- free axes (LookaheadConfig.free_axes): the null space of the constrained rows -------------------------

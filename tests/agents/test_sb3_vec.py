@@ -6,7 +6,7 @@ import pytest
 from stable_baselines3.common.vec_env import DummyVecEnv
 
 from agents.ppo import PPOConfig, make_model
-from agents.sb3_vec import INFO_KEYS, NativeVecEnv, training_kwargs
+from agents.sb3_vec import INFO_KEYS, LookaheadResidualVecEnv, NativeVecEnv, training_kwargs
 from agents.training_envs import make_training_env
 from bfr_gym.envs.reward import RewardWeights
 
@@ -70,4 +70,31 @@ def test_ppo_learns_on_it():
     model = make_model(venv, PPOConfig(n_steps=16, batch_size=16, n_epochs=1), seed=0, device="cpu")
     model.learn(32)
     assert model.num_timesteps == 32
+    venv.close()
+
+
+def test_the_lookahead_residual_over_native_envs_equals_its_single_wrapper():
+    """LookaheadResidualVecEnv gives what DummyVecEnv of LookaheadResidualEnv training envs gives: augmented
+    observations (terminal ones too), rewards with the residual cost, dones."""
+    env_id, n, config = "bfr_gym/RandomLine-v2", 2, PPOConfig(policy="lookahead", residual_cost=0.5)
+    reference = DummyVecEnv([lambda: make_training_env(env_id, KWARGS, None, 0.0, None, config) for _ in range(n)])
+    venv = LookaheadResidualVecEnv(NativeVecEnv(env_id, n, KWARGS), config.residual_scale, config.residual_cost)
+    assert venv.observation_space == reference.observation_space and venv.action_space == reference.action_space
+    for envs in (reference, venv):
+        envs.seed(3)
+    np.testing.assert_array_equal(np.asarray(venv.reset()), np.asarray(reference.reset()))
+    rng = np.random.default_rng(0)
+    ended = 0
+    for _ in range(12):
+        residuals = rng.uniform(-1.5, 1.5, size=(n, 7)).astype(np.float32)
+        expected, actual = reference.step(residuals), venv.step(residuals)
+        np.testing.assert_array_equal(actual[0], expected[0])
+        np.testing.assert_allclose(actual[1], expected[1], atol=1e-6, rtol=0)
+        np.testing.assert_array_equal(actual[2], expected[2])
+        for info, reference_info in zip(actual[3], expected[3], strict=True):
+            if "terminal_observation" in reference_info:
+                ended += 1
+                np.testing.assert_array_equal(info["terminal_observation"], reference_info["terminal_observation"])
+    assert ended >= n
+    reference.close()
     venv.close()

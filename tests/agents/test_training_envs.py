@@ -1,11 +1,13 @@
-"""agents/training_envs.py: the vec env each ``--vec`` kind makes."""
+"""agents/training_envs.py: the vec env each ``--vec`` kind makes, for the plain policy and the lookahead residual."""
 
+import pytest
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
 import bfr_gym  # noqa: F401 (registers the ids)
 from agents.ppo import PPOConfig
-from agents.sb3_vec import NativeVecEnv
+from agents.sb3_vec import LookaheadResidualVecEnv, NativeVecEnv
 from agents.training_envs import make_vec_env
+from bfr_gym.errors import BfrGymError
 
 
 def test_vec_kinds_make_the_vec_envs_they_name():
@@ -23,3 +25,14 @@ def test_vec_kinds_make_the_vec_envs_they_name():
     venv = make_vec_env(env_id, {}, 2, PPOConfig(), "subproc")
     assert isinstance(venv, SubprocVecEnv)
     venv.close()
+
+
+def test_the_lookahead_residual_runs_native_unless_it_replays_hard_seeds():
+    env_id, residual = "bfr_gym/RandomLine-v2", PPOConfig(policy="lookahead", hard_fraction=0.5)
+    for hard_seeds, vec, kind in ((None, "auto", LookaheadResidualVecEnv), (None, "native", LookaheadResidualVecEnv),
+                                  ([3, 4], "auto", DummyVecEnv)):  # fmt: skip
+        venv = make_vec_env(env_id, {}, 1, residual, vec, hard_seeds)
+        assert type(venv) is kind, (hard_seeds, vec)
+        venv.close()
+    with pytest.raises(BfrGymError, match="cannot replay hard seeds"):
+        make_vec_env(env_id, {}, 1, residual, "native", [3, 4])

@@ -75,6 +75,18 @@ def test_native_vector_env_equals_single_envs_across_task_windows(env_id):
     envs.close()
 
 
+def test_tasks_are_the_sub_envs_own_and_change_at_their_resets():
+    envs = native("bfr_gym/RandomLine-v2", 2, autoreset_mode="Disabled")
+    assert envs.unwrapped.tasks == [None, None]  # type: ignore[attr-defined]
+    envs.reset(seed=0)
+    first = envs.unwrapped.tasks  # type: ignore[attr-defined]
+    assert first == [env.task for env in envs.unwrapped.envs]  # type: ignore[attr-defined]
+    envs.reset(seed=10, options={"reset_mask": np.array([False, True])})
+    second = envs.unwrapped.tasks  # type: ignore[attr-defined]
+    assert second[0] is first[0] and second[1] is not first[1]
+    envs.close()
+
+
 def test_sub_env_is_the_single_env_after_the_vector_steps():
     """A sub-env's own state follows the vector env's steps: the single env's step from there is the same."""
     envs = native("bfr_gym/LineTracking-v1", 2)

@@ -344,6 +344,19 @@ def test_the_lookahead_residual_trains_on_replayed_tasks_and_acts_on_the_plain_e
     assert action.shape == (7,) and np.abs(action - LookaheadPolicy(env).predict(obs)[0]).max() < 0.05
 
 
+def test_the_lookahead_residual_trains_on_the_native_envs(tmp_path):
+    """policy 'lookahead' without replay on --vec native: its lookahead for both envs in one compiled call."""
+    out = tmp_path / "run"
+    settings = LOOKAHEAD.replace('"hard_fraction": 1.0', '"hard_fraction": 0.0')
+    completed = run_script(
+        "--out", str(out), "--timesteps", "64", "--n-envs", "2", "--vec", "native", "--eval-every", "0",
+        "--eval-episodes", "0", "--checkpoint-every", "0", "--hyperparams", settings,
+    )  # fmt: skip
+    assert completed.returncode == 0, completed.stdout + completed.stderr
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["timesteps"] >= 64 and summary["hyperparameters"]["policy"] == "lookahead"
+
+
 def test_a_bad_hard_seed_file_is_refused(tmp_path, capsys):
     module = load_module()
     pool = tmp_path / "pool.json"
