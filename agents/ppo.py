@@ -103,6 +103,9 @@ class PPOConfig:
     """'lookahead' only: the residual's size at action 1, as a fraction of the joint velocity limits."""
     residual_cost: float = 0.0
     """'lookahead', training only: per-step penalty times mean(residual^2)."""
+    residual_gate: float = 0.0
+    """'lookahead' only: the residual acts only where the lookahead predicts a joint margin below this, fully
+    at a predicted limit (agents.residual.gate); 0: everywhere. Its exploration noise is gated with it."""
     hard_fraction: float = 0.0
     """'lookahead', training only: probability that a training episode replays one of the training tasks the
     lookahead fails (train.py --hard-seeds, from agents.screening)."""
@@ -131,10 +134,15 @@ class PPOConfig:
         for name in ("n_steps", "batch_size", "n_epochs"):
             if int(getattr(self, name)) < 1:
                 raise ConfigurationError(f"{name} must be >= 1, got {getattr(self, name)!r}")
-        if not 0.0 <= self.hard_fraction <= 1.0 or self.residual_scale <= 0.0 or self.residual_cost < 0.0:
+        if (
+            not 0.0 <= self.hard_fraction <= 1.0
+            or self.residual_scale <= 0.0
+            or self.residual_cost < 0.0
+            or not 0.0 <= self.residual_gate < 1.0
+        ):
             raise ConfigurationError(
-                f"need 0 <= hard_fraction <= 1, residual_scale > 0, residual_cost >= 0; got {self.hard_fraction}, "
-                f"{self.residual_scale}, {self.residual_cost}"
+                f"need 0 <= hard_fraction <= 1, residual_scale > 0, residual_cost >= 0, 0 <= residual_gate < 1; got "
+                f"{self.hard_fraction}, {self.residual_scale}, {self.residual_cost}, {self.residual_gate}"
             )
         if not 0.0 < self.prior_critical_fraction < 1.0:
             raise ConfigurationError(f"prior_critical_fraction must be in (0, 1), got {self.prior_critical_fraction!r}")

@@ -56,9 +56,11 @@ class BatchFeatures:
     def __init__(self, env: gym.Env[Any, Any]) -> None:
         self.lookahead = LookaheadBatch(env)
 
-    def __call__(self, observations: Observation, tasks: Sequence[Task]) -> tuple[Observation, Observation]:
-        """``(prior actions (n, 7), augmented observations (n, SIZE + EXTRA_SIZE))`` for the envs whose
-        observations (n, SIZE) and current tasks these are."""
+    def __call__(
+        self, observations: Observation, tasks: Sequence[Task]
+    ) -> tuple[Observation, Observation, FloatArray]:
+        """``(prior actions (n, 7), augmented observations (n, SIZE + EXTRA_SIZE), smallest predicted joint
+        margins (n,))`` for the envs whose observations (n, SIZE) and current tasks these are."""
         lookahead = self.lookahead
         found = lookahead.analyse(observations, tasks)
         q = joint_positions(observations, lookahead.lower, lookahead.upper)
@@ -74,7 +76,7 @@ class BatchFeatures:
             remaining[:, None],
         ]
         augmented = np.clip(np.concatenate([observations, *extra], axis=1), -1.0, 1.0).astype(np.float32)
-        return found.action, augmented
+        return found.action, augmented, found.margins.min(axis=(1, 2))
 
 
 class LookaheadFeatures:
@@ -83,17 +85,28 @@ class LookaheadFeatures:
     def __init__(self, env: gym.Env[Any, Any]) -> None:
         self.batch, self.env = BatchFeatures(env), env.unwrapped
 
-    def __call__(self, observation: Observation) -> tuple[Observation, Observation]:
-        """``(prior action (7,), augmented observation (SIZE + EXTRA_SIZE,))`` for the env's current state."""
+    def __call__(self, observation: Observation) -> tuple[Observation, Observation, float]:
+        """``(prior action (7,), augmented observation (SIZE + EXTRA_SIZE,), smallest predicted joint margin)``
+        for the env's current state."""
         task = getattr(self.env, "task", None)
         if task is None:
             raise gym.error.ResetNeeded("reset the env before asking for the lookahead's features")
-        prior, augmented = self.batch(np.asarray(observation)[None], [task])
-        return prior[0], augmented[0]
+        prior, augmented, margin = self.batch(np.asarray(observation)[None], [task])
+        return prior[0], augmented[0], float(margin[0])
 
 
-def combine(prior: Observation, residual: Any, scale: float) -> Observation:
-    """The env action: ``clip(prior + scale * clip(residual, -1, 1), -1, 1)`` (one env's (7,) or a batch's)."""
+def gate(margin: Any, gate_margin: float) -> Any:
+    """The residual's share where the lookahead's smallest predicted joint margin is ``margin`` (scalar or
+    (n,)): 0 at ``gate_margin`` and above, rising to 1 at a predicted limit (margin 0) and beyond; 1 everywhere
+    for ``gate_margin`` 0 (no gate)."""
+    if gate_margin <= 0.0:
+        return np.ones_like(margin, dtype=np.float64)
+    return np.clip((gate_margin - np.asarray(margin, dtype=np.float64)) / gate_margin, 0.0, 1.0)
+
+
+def combine(prior: Observation, residual: Any, scale: Any) -> Observation:
+    """The env action: ``clip(prior + scale * clip(residual, -1, 1), -1, 1)`` (one env's (7,) or a batch's,
+    ``scale`` a number or one per env (n, 1))."""
     correction = np.clip(np.asarray(residual, dtype=np.float64).reshape(np.shape(prior)), -1.0, 1.0)
     action: Observation = np.clip(prior + scale * correction, -1.0, 1.0).astype(np.float32)
     return action
@@ -117,6 +130,8 @@ class LookaheadResidualEnv(gym.Wrapper[Observation, Observation, Observation, Ob
             at each unseeded reset; the other unseeded resets draw a fresh training seed. Both draws use one
             generator seeded from the first seeded reset, so a run is reproducible.
         hard_fraction: See ``hard_seeds``.
+        gate_margin: The residual acts only where the lookahead predicts a joint margin below this (:func:`gate`;
+            0: everywhere).
     """
 
     def __init__(
@@ -126,14 +141,15 @@ class LookaheadResidualEnv(gym.Wrapper[Observation, Observation, Observation, Ob
         residual_cost: float = 0.0,
         hard_seeds: list[int] | None = None,
         hard_fraction: float = 0.0,
+        gate_margin: float = 0.0,
     ) -> None:
         super().__init__(env)
         self.features = LookaheadFeatures(env)
-        self.scale, self.residual_cost = scale, residual_cost
+        self.scale, self.residual_cost, self.gate_margin = scale, residual_cost, gate_margin
         self.hard_seeds, self.hard_fraction = list(hard_seeds or []), hard_fraction
         self.observation_space = augmented_space(env)  # type: ignore[assignment]  # a Box of float32
         self.action_space = gym.spaces.Box(-1.0, 1.0, (7,), np.float32)
-        self._prior = np.zeros(7, dtype=np.float32)
+        self._prior, self._scale = np.zeros(7, dtype=np.float32), scale
         self._draws: np.random.Generator | None = None
 
     def _seed_for(self, seed: int | None) -> int | None:
@@ -157,16 +173,22 @@ class LookaheadResidualEnv(gym.Wrapper[Observation, Observation, Observation, Ob
             except ConfigurationError:  # RandomLine found no feasible task for a drawn seed: draw another
                 if drawn is None or seed is not None or attempt == 9:
                     raise
-        self._prior, augmented = self.features(obs)
+        augmented = self._observe(obs)
         return augmented, info
 
+    def _observe(self, obs: Observation) -> Observation:
+        """The augmented observation; the prior and the residual's scale for the next step."""
+        self._prior, augmented, margin = self.features(obs)
+        self._scale = self.scale * float(gate(margin, self.gate_margin))
+        return augmented
+
     def step(self, action: Observation) -> tuple[Observation, SupportsFloat, bool, bool, dict[str, Any]]:
-        obs, reward, terminated, truncated, info = self.env.step(combine(self._prior, action, self.scale))
+        obs, reward, terminated, truncated, info = self.env.step(combine(self._prior, action, self._scale))
         if self.residual_cost:
             residual = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
             reward = float(reward) - self.residual_cost * float(np.mean(residual**2))
         if not (terminated or truncated):
-            self._prior, obs = self.features(obs)
+            obs = self._observe(obs)
         else:
             obs = np.clip(np.concatenate([obs, np.zeros(EXTRA_SIZE)]), -1.0, 1.0).astype(np.float32)
         return obs, reward, terminated, truncated, info
@@ -181,17 +203,18 @@ class LookaheadResidualPolicy:
         model: Anything with SB3's ``predict`` taking the augmented observation (a PPO trained on
             :class:`LookaheadResidualEnv`).
         scale: The ``scale`` it was trained with.
+        gate_margin: The ``gate_margin`` it was trained with.
     """
 
-    def __init__(self, env: gym.Env[Any, Any], model: Any, scale: float) -> None:
-        self.features, self.model, self.scale = LookaheadFeatures(env), model, scale
+    def __init__(self, env: gym.Env[Any, Any], model: Any, scale: float, gate_margin: float = 0.0) -> None:
+        self.features, self.model, self.scale, self.gate_margin = LookaheadFeatures(env), model, scale, gate_margin
 
     def predict(
         self, observation: Observation, state: Any = None, episode_start: Any = None, deterministic: bool = True
     ) -> tuple[Observation, Any]:
-        prior, augmented = self.features(np.asarray(observation, dtype=np.float32))
+        prior, augmented, margin = self.features(np.asarray(observation, dtype=np.float32))
         residual, _ = self.model.predict(augmented, deterministic=deterministic)
-        return combine(prior, residual, self.scale), state
+        return combine(prior, residual, self.scale * float(gate(margin, self.gate_margin))), state
 
 
 def learned_policy(env: gym.Env[Any, Any], model: Any) -> Any:
@@ -199,5 +222,6 @@ def learned_policy(env: gym.Env[Any, Any], model: Any) -> Any:
     settings travel in the archive, ``bfr_config``) inside :class:`LookaheadResidualPolicy`, any other as it is."""
     settings = getattr(model, "bfr_config", None)
     if isinstance(settings, dict) and settings.get("policy") == "lookahead":
-        return LookaheadResidualPolicy(env, model, float(settings["residual_scale"]))
+        scale, gate_margin = float(settings["residual_scale"]), float(settings.get("residual_gate", 0.0))
+        return LookaheadResidualPolicy(env, model, scale, gate_margin)
     return model

@@ -20,7 +20,7 @@ from numpy.typing import NDArray
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvObs, VecEnvStepReturn
 
-from agents.residual import EXTRA_SIZE, BatchFeatures, augmented_space, combine
+from agents.residual import EXTRA_SIZE, BatchFeatures, augmented_space, combine, gate
 from bfr_gym.envs.reward import RewardWeights
 from bfr_gym.envs.vector import NativeVectorEnv
 from bfr_gym.errors import ConfigurationError
@@ -167,25 +167,33 @@ class LookaheadResidualVecEnv(VecEnvWrapper):
         venv: The native envs.
         scale: Residual magnitude at action 1, as a fraction of the joint velocity limits.
         residual_cost: Subtracted per step times ``mean(residual²)`` (training only).
+        gate_margin: See :class:`agents.residual.LookaheadResidualEnv`.
     """
 
-    def __init__(self, venv: NativeVecEnv, scale: float = 0.5, residual_cost: float = 0.0) -> None:
+    def __init__(
+        self, venv: NativeVecEnv, scale: float = 0.5, residual_cost: float = 0.0, gate_margin: float = 0.0
+    ) -> None:
         first = venv.native.envs[0]
         super().__init__(venv, augmented_space(first), gym.spaces.Box(-1.0, 1.0, (7,), np.float32))
         self.native, self.features = venv.native, BatchFeatures(first)
-        self.scale, self.residual_cost = scale, residual_cost
-        self._prior = np.zeros((venv.num_envs, 7), dtype=np.float32)
+        self.scale, self.residual_cost, self.gate_margin = scale, residual_cost, gate_margin
+        self._prior, self._scale = np.zeros((venv.num_envs, 7), dtype=np.float32), np.full((venv.num_envs, 1), scale)
         self._residual = np.zeros((venv.num_envs, 7))
 
     def reset(self) -> VecEnvObs:
         obs = self.venv.reset()
         assert isinstance(obs, np.ndarray)
-        self._prior, augmented = self.features(obs, self.native.tasks)  # type: ignore[arg-type]  # all reset
+        return self._observe(obs)
+
+    def _observe(self, obs: NDArray[np.float32]) -> NDArray[np.float32]:
+        """The augmented observations; the priors and the residuals' scales for the next step."""
+        self._prior, augmented, margin = self.features(obs, self.native.tasks)  # type: ignore[arg-type]  # every env has started
+        self._scale = self.scale * gate(margin, self.gate_margin)[:, None]
         return augmented
 
     def step_async(self, actions: NDArray[Any]) -> None:
         self._residual = np.clip(np.asarray(actions, dtype=np.float64).reshape(self.num_envs, 7), -1.0, 1.0)
-        self.venv.step_async(combine(self._prior, self._residual, self.scale))
+        self.venv.step_async(combine(self._prior, self._residual, self._scale))
 
     def step_wait(self) -> VecEnvStepReturn:
         obs, rewards, dones, infos = self.venv.step_wait()
@@ -195,5 +203,4 @@ class LookaheadResidualVecEnv(VecEnvWrapper):
             terminal = np.concatenate([infos[k]["terminal_observation"], np.zeros(EXTRA_SIZE)])
             infos[k]["terminal_observation"] = np.clip(terminal, -1.0, 1.0).astype(np.float32)
         assert isinstance(obs, np.ndarray)
-        self._prior, augmented = self.features(obs, self.native.tasks)  # type: ignore[arg-type]  # all running
-        return augmented, rewards, dones, infos
+        return self._observe(obs), rewards, dones, infos

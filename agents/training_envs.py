@@ -48,8 +48,9 @@ def make_training_env(
     if config is not None and config.policy == "lookahead":
         from agents.residual import LookaheadResidualEnv
 
+        fraction = config.hard_fraction if hard_seeds else 0.0
         env = LookaheadResidualEnv(
-            env, config.residual_scale, config.residual_cost, hard_seeds, config.hard_fraction if hard_seeds else 0.0
+            env, config.residual_scale, config.residual_cost, hard_seeds, fraction, config.residual_gate
         )
     if cost_penalty:
         env = CostPenalty(env, cost_penalty)
@@ -78,7 +79,7 @@ def make_vec_env(
     if vec == "native" or (vec == "auto" and kinematic and not replay):
         native = NativeVecEnv(env_id, n_envs, training_kwargs(env_kwargs, margin, failure), cost_penalty=penalty)
         if residual and config is not None:
-            return LookaheadResidualVecEnv(native, config.residual_scale, config.residual_cost)
+            return LookaheadResidualVecEnv(native, config.residual_scale, config.residual_cost, config.residual_gate)
         return native
     factories: list[Callable[[], gym.Env[Any, Any]]] = [
         partial(make_training_env, env_id, env_kwargs, margin, penalty, failure, config, hard_seeds)

@@ -237,7 +237,8 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"train.py: error: --hard-seeds: {exc}", file=sys.stderr)
                 eval_env.close()
                 return 2
-        eval_env = LookaheadResidualEnv(eval_env, config.residual_scale)  # validation without training terms
+        # validation without the training terms
+        eval_env = LookaheadResidualEnv(eval_env, config.residual_scale, gate_margin=config.residual_gate)
     try:
         venv = make_vec_env(args.env, args.env_kwargs, args.n_envs, config, args.vec, hard_seeds)
     except BfrGymError as exc:

@@ -15,6 +15,7 @@ from agents.residual import (
     LookaheadResidualEnv,
     LookaheadResidualPolicy,
     combine,
+    gate,
     learned_policy,
 )
 from agents.screening import load_seed_pool, screen
@@ -59,6 +60,26 @@ def test_a_residual_changes_the_motion(env):
     assert reference.trajectory is not None and pushed.trajectory is not None
     steps = min(len(reference.trajectory.q), len(pushed.trajectory.q))
     assert np.abs(reference.trajectory.q[:steps] - pushed.trajectory.q[:steps]).max() > 1e-2
+
+
+#: Training tasks on which the lookahead predicts no joint margin below 0.1 all episode, and one where it predicts
+#: a limit (margin < 0) from the start.
+CLEAR_SEED, CRITICAL_SEED = 1, 5
+
+
+def test_gate_is_zero_above_its_margin_and_one_at_a_predicted_limit():
+    np.testing.assert_allclose(gate(np.array([0.5, 0.04, 0.02, 0.01, 0.0, -0.3]), 0.04), [0, 0, 0.5, 0.75, 1, 1])
+    np.testing.assert_array_equal(gate(np.array([0.5, -0.3]), 0.0), [1.0, 1.0])
+
+
+def test_a_gated_residual_acts_only_where_a_limit_is_predicted(env):
+    for seed, moved in ((CLEAR_SEED, False), (CRITICAL_SEED, True)):
+        reference = run_episode(env, LookaheadPolicy(env), seed, record=True)
+        pushed = run_episode(env, LookaheadResidualPolicy(env, Constant(1.0), 0.5, gate_margin=0.05), seed, record=True)
+        assert reference.trajectory is not None and pushed.trajectory is not None
+        steps = min(len(reference.trajectory.q), len(pushed.trajectory.q))
+        difference = np.abs(reference.trajectory.q[:steps] - pushed.trajectory.q[:steps]).max()
+        assert (difference > 1e-2) if moved else (difference == 0.0), seed
 
 
 def test_the_augmented_observation_carries_the_lookahead(env):

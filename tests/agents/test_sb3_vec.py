@@ -75,10 +75,12 @@ def test_ppo_learns_on_it():
 
 def test_the_lookahead_residual_over_native_envs_equals_its_single_wrapper():
     """LookaheadResidualVecEnv gives what DummyVecEnv of LookaheadResidualEnv training envs gives: augmented
-    observations (terminal ones too), rewards with the residual cost, dones."""
-    env_id, n, config = "bfr_gym/RandomLine-v2", 2, PPOConfig(policy="lookahead", residual_cost=0.5)
+    observations (terminal ones too), rewards with the residual cost, dones, with the gate."""
+    env_id, n = "bfr_gym/RandomLine-v2", 2
+    config = PPOConfig(policy="lookahead", residual_cost=0.5, residual_gate=0.3)
     reference = DummyVecEnv([lambda: make_training_env(env_id, KWARGS, None, 0.0, None, config) for _ in range(n)])
-    venv = LookaheadResidualVecEnv(NativeVecEnv(env_id, n, KWARGS), config.residual_scale, config.residual_cost)
+    native = NativeVecEnv(env_id, n, KWARGS)
+    venv = LookaheadResidualVecEnv(native, config.residual_scale, config.residual_cost, config.residual_gate)
     assert venv.observation_space == reference.observation_space and venv.action_space == reference.action_space
     for envs in (reference, venv):
         envs.seed(3)
