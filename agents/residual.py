@@ -146,21 +146,16 @@ class LookaheadResidualEnv(gym.Wrapper[Observation, Observation, Observation, Ob
         super().__init__(env)
         self.features = LookaheadFeatures(env)
         self.scale, self.residual_cost, self.gate_margin = scale, residual_cost, gate_margin
-        self.hard_seeds, self.hard_fraction = list(hard_seeds or []), hard_fraction
+        self.replay = seeds.TaskReplay(hard_seeds, hard_fraction)
         self.observation_space = augmented_space(env)  # type: ignore[assignment]  # a Box of float32
         self.action_space = gym.spaces.Box(-1.0, 1.0, (7,), np.float32)
         self._prior, self._scale = np.zeros(7, dtype=np.float32), scale
-        self._draws: np.random.Generator | None = None
 
     def _seed_for(self, seed: int | None) -> int | None:
         if seed is not None:
-            self._draws = np.random.default_rng([seed, 12])
+            self.replay.start(seed)
             return seed
-        if self._draws is None or not (self.hard_seeds or self.hard_fraction):
-            return None  # the env's own RNG stream, as without this wrapper
-        if self.hard_seeds and self._draws.random() < self.hard_fraction:
-            return int(self.hard_seeds[int(self._draws.integers(len(self.hard_seeds)))])
-        return int(self._draws.integers(seeds.TRAIN_SEED_END))
+        return self.replay.next()
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None

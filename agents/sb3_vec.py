@@ -21,6 +21,7 @@ from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvObs, VecEnvStepReturn
 
 from agents.residual import EXTRA_SIZE, BatchFeatures, augmented_space, combine, gate
+from agents.seeds import TaskReplay
 from bfr_gym.envs.reward import RewardWeights
 from bfr_gym.envs.vector import NativeVectorEnv
 from bfr_gym.errors import ConfigurationError
@@ -56,6 +57,9 @@ class NativeVecEnv(VecEnv):
         cost_penalty: Subtracted from the reward of every step with ``info["cost"] > 0`` (training only).
         reset_attempts: Tries of an unseeded reset that finds no feasible task before the error is raised.
         threads: numba threads (None: one per core).
+        hard_seeds: Training tasks that an ended env replays with probability ``hard_fraction``, each env drawing
+            from its own :class:`agents.seeds.TaskReplay` (as :class:`agents.residual.LookaheadResidualEnv`).
+        hard_fraction: See ``hard_seeds``.
     """
 
     def __init__(
@@ -66,6 +70,8 @@ class NativeVecEnv(VecEnv):
         cost_penalty: float = 0.0,
         reset_attempts: int = 10,
         threads: int | None = None,
+        hard_seeds: Sequence[int] | None = None,
+        hard_fraction: float = 0.0,
     ) -> None:
         native = gym.make_vec(
             env_id,
@@ -83,9 +89,13 @@ class NativeVecEnv(VecEnv):
         self._returns, self._lengths = np.zeros(n_envs), np.zeros(n_envs, dtype=np.int64)
         self._start = time.time()
         self._actions: NDArray[Any] = np.zeros((n_envs, 7), dtype=np.float32)
+        self._replays = [TaskReplay(hard_seeds, hard_fraction) for _ in range(n_envs)]
 
     def reset(self) -> VecEnvObs:
         seeds = None if all(seed is None for seed in self._seeds) else list(self._seeds)
+        for replay, seed in zip(self._replays, seeds or [], strict=False):
+            if seed is not None:
+                replay.start(seed)
         obs, _ = self.native.reset(seed=seeds)
         self._reset_seeds()
         self._reset_options()
@@ -118,14 +128,18 @@ class NativeVecEnv(VecEnv):
         return obs, rewards.astype(np.float32), dones, info_list
 
     def _reset_ended(self, ended: Iterable[int]) -> NDArray[np.float32]:
-        """Reset the ended envs (unseeded), each tried up to ``reset_attempts`` times: the new observations."""
+        """Reset the ended envs (unseeded, or replaying a hard task), each tried up to ``reset_attempts`` times:
+        the new observations."""
         obs = np.zeros(0, dtype=np.float32)
         for k in ended:
             mask = np.zeros(self.num_envs, dtype=np.bool_)
             mask[k] = True
             for attempt in range(self.reset_attempts):
+                drawn, seeds = self._replays[k].next(), None
+                if drawn is not None:
+                    seeds = [drawn if i == k else None for i in range(self.num_envs)]
                 try:
-                    obs = self.native.reset(options={"reset_mask": mask})[0]
+                    obs = self.native.reset(seed=seeds, options={"reset_mask": mask})[0]
                     break
                 except ConfigurationError:
                     if attempt == self.reset_attempts - 1:

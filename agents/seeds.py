@@ -11,7 +11,10 @@ keeping the ranges disjoint keeps the held-out tasks out of training and out of 
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Final
+
+import numpy as np
 
 from bfr_gym.errors import ConfigurationError
 
@@ -44,3 +47,26 @@ def held_out_seeds(count: int, offset: int = 0) -> list[int]:
     if count < 0 or offset < 0:
         raise ConfigurationError(f"count and offset must be >= 0, got {count} and {offset}")
     return [TEST_SEED_START + offset + k for k in range(count)]
+
+
+class TaskReplay:
+    """The seed of an env's next unseeded training reset: with probability ``fraction`` one of ``hard_seeds``
+    (training tasks to practise on, e.g. those a prior fails), else a fresh training seed. The draws come from a
+    generator that :meth:`start` seeds at the env's seeded reset, so a run is reproducible; without hard seeds
+    or fraction :meth:`next` leaves every reset to the env's own RNG stream (None)."""
+
+    def __init__(self, hard_seeds: Sequence[int] | None = None, fraction: float = 0.0) -> None:
+        self.hard_seeds, self.fraction = list(hard_seeds or []), fraction
+        self._draws: np.random.Generator | None = None
+
+    def start(self, seed: int) -> None:
+        """Seed the draws from the env's seeded reset with ``seed``."""
+        self._draws = np.random.default_rng([seed, 12])
+
+    def next(self) -> int | None:
+        """The seed for the next unseeded reset (None: the env's own stream)."""
+        if self._draws is None or not (self.hard_seeds or self.fraction):
+            return None
+        if self.hard_seeds and self._draws.random() < self.fraction:
+            return int(self.hard_seeds[int(self._draws.integers(len(self.hard_seeds)))])
+        return int(self._draws.integers(TRAIN_SEED_END))

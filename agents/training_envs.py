@@ -14,7 +14,6 @@ from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv
 from agents.ppo import PPOConfig
 from agents.sb3_vec import LookaheadResidualVecEnv, NativeVecEnv, training_kwargs
 from agents.wrappers import CostPenalty, RetryReset
-from bfr_gym.errors import BfrGymError
 
 #: How long to wait for a worker's step result that may be in flight when closing after Ctrl-C [s].
 STEP_RESULT_WAIT: Final = 2.0
@@ -66,21 +65,17 @@ def make_vec_env(
     hard_seeds: list[int] | None = None,
 ) -> VecEnv:
     """``n_envs`` training envs with ``config``'s training-only reward terms and, for policy 'lookahead', its
-    residual wrapper (replaying ``hard_seeds``); seeded later by PPO (``seed + i``). ``vec``: see ``--vec``
-    (the native envs cannot replay hard seeds: those take the process-based envs)."""
+    residual wrapper (replaying ``hard_seeds``); seeded later by PPO (``seed + i``). ``vec``: see ``--vec``."""
     margin = None if config is None else config.margin_reward
     penalty = 0.0 if config is None else config.cost_penalty
     failure = None if config is None else config.failure_reward
-    residual = config is not None and config.policy == "lookahead"
-    replay = residual and bool(hard_seeds) and config is not None and config.hard_fraction > 0.0
-    if vec == "native" and replay:
-        raise BfrGymError("--vec native cannot replay hard seeds (hard_fraction > 0); use --vec subproc or auto")
-    kinematic = env_kwargs.get("plant", "kinematic") == "kinematic"
-    if vec == "native" or (vec == "auto" and kinematic and not replay):
-        native = NativeVecEnv(env_id, n_envs, training_kwargs(env_kwargs, margin, failure), cost_penalty=penalty)
-        if residual and config is not None:
-            return LookaheadResidualVecEnv(native, config.residual_scale, config.residual_cost, config.residual_gate)
-        return native
+    if vec == "native" or (vec == "auto" and env_kwargs.get("plant", "kinematic") == "kinematic"):
+        kwargs = training_kwargs(env_kwargs, margin, failure)
+        if config is None or config.policy != "lookahead":
+            return NativeVecEnv(env_id, n_envs, kwargs, cost_penalty=penalty)
+        fraction = config.hard_fraction if hard_seeds else 0.0
+        native = NativeVecEnv(env_id, n_envs, kwargs, penalty, hard_seeds=hard_seeds, hard_fraction=fraction)
+        return LookaheadResidualVecEnv(native, config.residual_scale, config.residual_cost, config.residual_gate)
     factories: list[Callable[[], gym.Env[Any, Any]]] = [
         partial(make_training_env, env_id, env_kwargs, margin, penalty, failure, config, hard_seeds)
         for _ in range(n_envs)

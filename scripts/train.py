@@ -95,8 +95,8 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         choices=VEC_KINDS,
         default="auto",
         help="how the N envs run: 'native' steps all in one compiled call in this process (agents/sb3_vec.py; "
-        "kinematic plant only; policy 'lookahead' too, with its lookahead for all envs in one call, but without "
-        "replaying hard seeds), 'subproc' one process each (SubprocVecEnv; DummyVecEnv for 1); 'auto' is native "
+        "kinematic plant only; for policy 'lookahead' with its lookahead for all envs in one call), 'subproc' one "
+        "process each (SubprocVecEnv; DummyVecEnv for 1); 'auto' is native "
         "where it applies, the faster (README, Speed) (default: %(default)s)",
     )
     parser.add_argument(

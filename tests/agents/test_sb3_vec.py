@@ -75,11 +75,14 @@ def test_ppo_learns_on_it():
 
 def test_the_lookahead_residual_over_native_envs_equals_its_single_wrapper():
     """LookaheadResidualVecEnv gives what DummyVecEnv of LookaheadResidualEnv training envs gives: augmented
-    observations (terminal ones too), rewards with the residual cost, dones, with the gate."""
-    env_id, n = "bfr_gym/RandomLine-v2", 2
-    config = PPOConfig(policy="lookahead", residual_cost=0.5, residual_gate=0.3)
-    reference = DummyVecEnv([lambda: make_training_env(env_id, KWARGS, None, 0.0, None, config) for _ in range(n)])
-    native = NativeVecEnv(env_id, n, KWARGS)
+    observations (terminal ones too), rewards with the residual cost, dones, with the gate and replayed tasks."""
+    env_id, n, pool = "bfr_gym/RandomLine-v2", 2, [7, 11]
+    config = PPOConfig(policy="lookahead", residual_cost=0.5, residual_gate=0.3, hard_fraction=1.0)
+    starts = [gym.make(env_id).reset(seed=seed)[0] for seed in pool]
+    reference = DummyVecEnv(
+        [lambda: make_training_env(env_id, KWARGS, None, 0.0, None, config, pool) for _ in range(n)]
+    )
+    native = NativeVecEnv(env_id, n, KWARGS, hard_seeds=pool, hard_fraction=config.hard_fraction)
     venv = LookaheadResidualVecEnv(native, config.residual_scale, config.residual_cost, config.residual_gate)
     assert venv.observation_space == reference.observation_space and venv.action_space == reference.action_space
     for envs in (reference, venv):
@@ -87,16 +90,19 @@ def test_the_lookahead_residual_over_native_envs_equals_its_single_wrapper():
     np.testing.assert_array_equal(np.asarray(venv.reset()), np.asarray(reference.reset()))
     rng = np.random.default_rng(0)
     ended = 0
-    for _ in range(12):
+    for _ in range(25):
         residuals = rng.uniform(-1.5, 1.5, size=(n, 7)).astype(np.float32)
         expected, actual = reference.step(residuals), venv.step(residuals)
-        np.testing.assert_array_equal(actual[0], expected[0])
+        obs = actual[0]
+        assert isinstance(obs, np.ndarray)
+        np.testing.assert_array_equal(obs, expected[0])
         np.testing.assert_allclose(actual[1], expected[1], atol=1e-6, rtol=0)
         np.testing.assert_array_equal(actual[2], expected[2])
-        for info, reference_info in zip(actual[3], expected[3], strict=True):
+        for k, (info, reference_info) in enumerate(zip(actual[3], expected[3], strict=True)):
             if "terminal_observation" in reference_info:
                 ended += 1
                 np.testing.assert_array_equal(info["terminal_observation"], reference_info["terminal_observation"])
+                assert any(np.array_equal(obs[k][:62], start) for start in starts)  # a replayed task
     assert ended >= n
     reference.close()
     venv.close()

@@ -1,13 +1,11 @@
 """agents/training_envs.py: the vec env each ``--vec`` kind makes, for the plain policy and the lookahead residual."""
 
-import pytest
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
 import bfr_gym  # noqa: F401 (registers the ids)
 from agents.ppo import PPOConfig
 from agents.sb3_vec import LookaheadResidualVecEnv, NativeVecEnv
 from agents.training_envs import make_vec_env
-from bfr_gym.errors import BfrGymError
 
 
 def test_vec_kinds_make_the_vec_envs_they_name():
@@ -27,12 +25,13 @@ def test_vec_kinds_make_the_vec_envs_they_name():
     venv.close()
 
 
-def test_the_lookahead_residual_runs_native_unless_it_replays_hard_seeds():
+def test_the_lookahead_residual_runs_native_where_it_applies():
     env_id, residual = "bfr_gym/RandomLine-v2", PPOConfig(policy="lookahead", hard_fraction=0.5)
-    for hard_seeds, vec, kind in ((None, "auto", LookaheadResidualVecEnv), (None, "native", LookaheadResidualVecEnv),
-                                  ([3, 4], "auto", DummyVecEnv)):  # fmt: skip
-        venv = make_vec_env(env_id, {}, 1, residual, vec, hard_seeds)
-        assert type(venv) is kind, (hard_seeds, vec)
+    for kwargs, hard_seeds, vec, kind in (
+        ({}, None, "auto", LookaheadResidualVecEnv),
+        ({}, [3, 4], "native", LookaheadResidualVecEnv),
+        ({"plant": "dynamic"}, [3, 4], "auto", DummyVecEnv),
+    ):
+        venv = make_vec_env(env_id, kwargs, 1, residual, vec, hard_seeds)
+        assert type(venv) is kind, (kwargs, vec)
         venv.close()
-    with pytest.raises(BfrGymError, match="cannot replay hard seeds"):
-        make_vec_env(env_id, {}, 1, residual, "native", [3, 4])
