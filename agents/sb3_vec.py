@@ -4,7 +4,10 @@ in one process, all envs stepped in one compiled call.
 It gives SB3 what ``DummyVecEnv`` over :func:`agents.training_envs.make_training_env` envs gives (autoreset in the same
 step with ``terminal_observation``, ``TimeLimit.truncated``, the ``Monitor``'s ``episode`` entry, the
 ``CostPenalty`` and the ``RetryReset`` of a failed unseeded reset), without a Python trip per env: SB3's per-env
-info dicts hold only :data:`INFO_KEYS`, the scalar entries that SB3, the callbacks and the evaluation read.
+info dicts hold only :data:`INFO_KEYS`, the scalar entries that SB3, the callbacks and the evaluation read. For the
+lookahead residual, :class:`LookaheadResidualVecEnv` over it gives what the single
+:class:`agents.residual.LookaheadResidualEnv` gives (replayed hard tasks included), the lookahead of all envs in one
+compiled call.
 """
 
 from __future__ import annotations
@@ -201,7 +204,8 @@ class LookaheadResidualVecEnv(VecEnvWrapper):
 
     def _observe(self, obs: NDArray[np.float32]) -> NDArray[np.float32]:
         """The augmented observations; the priors and the residuals' scales for the next step."""
-        self._prior, augmented, margin = self.features(obs, self.native.tasks)  # type: ignore[arg-type]  # every env has started
+        tasks = self.native.tasks  # every env has started: no None among them
+        self._prior, augmented, margin = self.features(obs, tasks)  # type: ignore[arg-type]
         self._scale = self.scale * gate(margin, self.gate_margin)[:, None]
         return augmented
 
