@@ -17,28 +17,52 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import gymnasium as gym
+import numpy as np
 
 from agents import seeds
-from agents.evaluation import run_episode
-from agents.lookahead import LookaheadPolicy
+from agents.evaluation import end_reason
+from agents.lookahead import LookaheadBatch
+from bfr_gym.envs.vector import NativeVectorEnv
 from bfr_gym.errors import ConfigurationError
 
 
-def screen(env_id: str, task_seeds: Sequence[int]) -> dict[int, str]:
-    """Run the lookahead policy on each seed; return ``{seed: end reason}`` of the episodes it fails."""
+def screen(env_id: str, task_seeds: Sequence[int], num_envs: int = 64) -> dict[int, str]:
+    """Run the lookahead policy on each seed; return ``{seed: end reason}`` of the episodes it fails.
+
+    The episodes run ``num_envs`` at a time on the native vector env, the lookahead of all of them in one
+    compiled call (:class:`agents.lookahead.LookaheadBatch`): sub-env ``k`` reset with seed ``s`` is
+    ``gymnasium.make(env_id)`` reset with ``s``, so each outcome is :func:`agents.evaluation.run_episode`'s.
+    """
     for seed in task_seeds:
         if not 0 <= seed < seeds.TRAIN_SEED_END:
             raise ConfigurationError(f"screening uses training seeds only (below {seeds.TRAIN_SEED_END}), got {seed}")
-    env = gym.make(env_id)
-    policy = LookaheadPolicy(env)
     failures: dict[int, str] = {}
+    if not task_seeds:
+        return failures
+    n = min(num_envs, len(task_seeds))
+    envs = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point")
+    native = envs.unwrapped
+    assert isinstance(native, NativeVectorEnv), f"{env_id}'s vector entry point is not bfr_gym's"
+    lookahead = LookaheadBatch(native.envs[0])
     try:
-        for seed in task_seeds:
-            episode = run_episode(env, policy, seed)
-            if not episode.success:
-                failures[seed] = episode.end_reason
+        for first in range(0, len(task_seeds), n):
+            chunk = list(task_seeds[first : first + n])
+            padded: list[int | None] = [*chunk, *[chunk[-1]] * (n - len(chunk))]  # spare sub-envs repeat a task
+            obs, _ = envs.reset(seed=padded)
+            running = np.arange(n) < len(chunk)
+            while running.any():
+                # An ended sub-env starts another task on the next step (autoreset); its results are not read.
+                actions = lookahead.analyse(obs, native.tasks).action  # type: ignore[arg-type]  # all reset
+                obs, _, terminated, truncated, infos = envs.step(actions)
+                for k in np.flatnonzero(running & (terminated | truncated)):
+                    info = {
+                        key: infos[key][k] for key in ("is_success", "joint_limit_reached", "bound_stop", "collision")
+                    }
+                    if not info["is_success"]:
+                        failures[chunk[k]] = end_reason(info, bool(terminated[k]))
+                running &= ~(terminated | truncated)
     finally:
-        env.close()
+        envs.close()
     return failures
 
 

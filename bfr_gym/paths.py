@@ -62,6 +62,7 @@ class LinePath:
     end: FloatArray
     quat: FloatArray
     _delta: FloatArray = field(init=False, repr=False)
+    _length: float = field(init=False, repr=False)  # read at every target a controller or policy samples
 
     def __init__(self, start: ArrayLike, end: ArrayLike, quat: ArrayLike) -> None:
         start_ = finite_array("start", start, (3,))
@@ -75,10 +76,11 @@ class LinePath:
         object.__setattr__(self, "end", end_)
         object.__setattr__(self, "quat", quat_ / np.linalg.norm(quat_))
         object.__setattr__(self, "_delta", end_ - start_)
+        object.__setattr__(self, "_length", float(np.linalg.norm(end_ - start_)))
 
     @property
     def length(self) -> float:
-        return float(np.linalg.norm(self._delta))
+        return self._length
 
     def position(self, s: float) -> FloatArray:
         return self.start + s * self._delta

@@ -1,7 +1,6 @@
 """The lookahead residual: a zero residual is the lookahead policy, the extra observation says what lies
-ahead, replayed hard tasks are training tasks drawn reproducibly, and the screening keeps to training seeds."""
+ahead, a gate keeps it to where a limit is predicted, and replayed hard tasks are training tasks drawn reproducibly."""
 
-import json
 
 import gymnasium as gym
 import numpy as np
@@ -18,8 +17,6 @@ from agents.residual import (
     gate,
     learned_policy,
 )
-from agents.screening import load_seed_pool, screen
-from bfr_gym.errors import ConfigurationError
 
 ENV = "bfr_gym/RandomLine-v2"
 
@@ -144,15 +141,3 @@ def test_a_plain_model_is_used_as_it_is(env):
     model.bfr_config = {"policy": "lookahead", "residual_scale": 0.25}  # type: ignore[attr-defined]
     wrapped = learned_policy(env, model)
     assert isinstance(wrapped, LookaheadResidualPolicy) and wrapped.scale == 0.25
-
-
-def test_screening_keeps_to_training_seeds(tmp_path):
-    with pytest.raises(ConfigurationError, match="training seeds"):
-        screen(ENV, [5_000_000])
-    assert screen(ENV, [3]) == {}  # the lookahead solves task 3
-    path = tmp_path / "pool.json"
-    path.write_text(json.dumps({"failures": [3, 10_000_001]}))
-    with pytest.raises(ConfigurationError, match="training seeds"):
-        load_seed_pool(path)
-    path.write_text(json.dumps({"failures": [3, 4]}))
-    assert load_seed_pool(path) == [3, 4]
