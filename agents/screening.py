@@ -48,12 +48,12 @@ def screen(env_id: str, task_seeds: Sequence[int], num_envs: int = 64) -> dict[i
         for first in range(0, len(task_seeds), n):
             chunk = list(task_seeds[first : first + n])
             padded: list[int | None] = [*chunk, *[chunk[-1]] * (n - len(chunk))]  # spare sub-envs repeat a task
-            obs, _ = envs.reset(seed=padded)
+            obs, _ = native.reset(seed=padded)
             running = np.arange(n) < len(chunk)
             while running.any():
                 # An ended sub-env starts another task on the next step (autoreset); its results are not read.
                 actions = lookahead.analyse(obs, native.tasks).action  # type: ignore[arg-type]  # all reset
-                obs, _, terminated, truncated, infos = envs.step(actions)
+                obs, _, terminated, truncated, infos = native.step(actions)
                 for k in np.flatnonzero(running & (terminated | truncated)):
                     info = {
                         key: infos[key][k] for key in ("is_success", "joint_limit_reached", "bound_stop", "collision")
