@@ -13,7 +13,7 @@ from __future__ import annotations
 import argparse
 import json
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import gymnasium as gym
@@ -26,8 +26,14 @@ from bfr_gym.envs.vector import NativeVectorEnv
 from bfr_gym.errors import ConfigurationError
 
 
-def screen(env_id: str, task_seeds: Sequence[int], num_envs: int = 64) -> dict[int, str]:
-    """Run the lookahead policy on each seed; return ``{seed: end reason}`` of the episodes it fails.
+def screen(
+    env_id: str,
+    task_seeds: Sequence[int],
+    num_envs: int = 64,
+    progress: Callable[[int, int], None] | None = None,
+) -> dict[int, str]:
+    """Run the lookahead policy on each seed; return ``{seed: end reason}`` of the episodes it fails
+    (``progress(tasks done, failures so far)`` after each batch).
 
     The episodes run ``num_envs`` at a time on the native vector env, the lookahead of all of them in one
     compiled call (:class:`agents.lookahead.LookaheadBatch`): sub-env ``k`` reset with seed ``s`` is
@@ -61,6 +67,8 @@ def screen(env_id: str, task_seeds: Sequence[int], num_envs: int = 64) -> dict[i
                     if not info["is_success"]:
                         failures[chunk[k]] = end_reason(info, bool(terminated[k]))
                 running &= ~(terminated | truncated)
+            if progress is not None:
+                progress(first + len(chunk), len(failures))
     finally:
         envs.close()
     return failures
@@ -86,7 +94,14 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     begin = time.perf_counter()
     task_seeds = list(range(args.start, args.start + args.count))
-    failures = screen(args.env, task_seeds)
+    tenths = [0]
+
+    def report(done: int, failed: int) -> None:  # a line at each tenth of the way
+        if done * 10 // args.count > tenths[0]:
+            tenths[0] = done * 10 // args.count
+            print(f"screened {done:,} of {args.count:,} tasks, {failed} failed ({time.perf_counter() - begin:.0f} s)")
+
+    failures = screen(args.env, task_seeds, progress=report)
     record = {
         "env_id": args.env,
         "policy": "agents.lookahead.LookaheadPolicy()",
