@@ -56,9 +56,7 @@ class BatchFeatures:
     def __init__(self, env: gym.Env[Any, Any]) -> None:
         self.lookahead = LookaheadBatch(env)
 
-    def __call__(
-        self, observations: Observation, tasks: Sequence[Task]
-    ) -> tuple[Observation, Observation, FloatArray]:
+    def __call__(self, observations: Observation, tasks: Sequence[Task]) -> tuple[Observation, Observation, FloatArray]:
         """``(prior actions (n, 7), augmented observations (n, SIZE + EXTRA_SIZE), smallest predicted joint
         margins (n,))`` for the envs whose observations (n, SIZE) and current tasks these are."""
         lookahead = self.lookahead

@@ -1,7 +1,6 @@
 """The lookahead residual: a zero residual is the lookahead policy, the extra observation says what lies
 ahead, a gate keeps it to where a limit is predicted, and replayed hard tasks are training tasks drawn reproducibly."""
 
-
 import gymnasium as gym
 import numpy as np
 import pytest
