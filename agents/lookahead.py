@@ -230,12 +230,9 @@ class LookaheadPolicy:
         if not isinstance(base, BoundedRedundancyEnv):
             raise TypeError(f"LookaheadPolicy needs a bfr_gym env, got {type(base).__name__}")
         self.env, self.config = base, config or LookaheadConfig()
-        self.eq13 = JointLimitAvoidancePolicy.for_env(
-            env, critical_fraction=self.config.critical_fraction, gain=self.config.eq13_gain
-        )
         self.batch = LookaheadBatch(env, dataclasses.replace(self.config, free_axes=False))
-        self.chain = self.batch.chain
-        self.lower, self.upper = base.lower_limits, base.upper_limits
+        batch = self.batch  # the eq. 13 prior, chain and limits are the batch's
+        self.eq13, self.chain, self.lower, self.upper = batch.eq13, batch.chain, batch.lower, batch.upper
 
     def predict(
         self, observation: Observation, state: Any = None, episode_start: Any = None, deterministic: bool = True

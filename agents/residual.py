@@ -102,6 +102,13 @@ def gate(margin: Any, gate_margin: float) -> Any:
     return np.clip((gate_margin - np.asarray(margin, dtype=np.float64)) / gate_margin, 0.0, 1.0)
 
 
+def terminal_observation(observation: Observation) -> Observation:
+    """The augmented observation (SIZE + EXTRA_SIZE,) of an ended episode: nothing lies ahead, so the extra part
+    is zero."""
+    augmented: Observation = np.clip(np.concatenate([observation, np.zeros(EXTRA_SIZE)]), -1.0, 1.0).astype(np.float32)
+    return augmented
+
+
 def combine(prior: Observation, residual: Any, scale: Any) -> Observation:
     """The env action: ``clip(prior + scale * clip(residual, -1, 1), -1, 1)`` (one env's (7,) or a batch's,
     ``scale`` a number or one per env (n, 1))."""
@@ -180,10 +187,7 @@ class LookaheadResidualEnv(gym.Wrapper[Observation, Observation, Observation, Ob
         if self.residual_cost:
             residual = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
             reward = float(reward) - self.residual_cost * float(np.mean(residual**2))
-        if not (terminated or truncated):
-            obs = self._observe(obs)
-        else:
-            obs = np.clip(np.concatenate([obs, np.zeros(EXTRA_SIZE)]), -1.0, 1.0).astype(np.float32)
+        obs = terminal_observation(obs) if terminated or truncated else self._observe(obs)
         return obs, reward, terminated, truncated, info
 
 

@@ -23,7 +23,7 @@ from numpy.typing import NDArray
 from stable_baselines3.common.vec_env import VecEnv, VecEnvWrapper
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvObs, VecEnvStepReturn
 
-from agents.residual import EXTRA_SIZE, BatchFeatures, augmented_space, combine, gate
+from agents.residual import BatchFeatures, augmented_space, combine, gate, terminal_observation
 from agents.seeds import TaskReplay
 from bfr_gym.envs.reward import RewardWeights
 from bfr_gym.envs.vector import NativeVectorEnv
@@ -218,7 +218,6 @@ class LookaheadResidualVecEnv(VecEnvWrapper):
         if self.residual_cost:
             rewards = (rewards - self.residual_cost * np.mean(self._residual**2, axis=1)).astype(np.float32)
         for k in np.flatnonzero(dones):  # the single wrapper's terminal observation: no lookahead after the end
-            terminal = np.concatenate([infos[k]["terminal_observation"], np.zeros(EXTRA_SIZE)])
-            infos[k]["terminal_observation"] = np.clip(terminal, -1.0, 1.0).astype(np.float32)
+            infos[k]["terminal_observation"] = terminal_observation(infos[k]["terminal_observation"])
         assert isinstance(obs, np.ndarray)
         return self._observe(obs), rewards, dones, infos
