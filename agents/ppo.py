@@ -4,23 +4,27 @@ policy with a check that it fits the environment.
 
 Why these defaults (RandomLine-v2: episodes of 100-300 agent steps at 25 Hz, reward about +10 on success
 and -10 on failure plus small per-step shaping, observations of 62 entries in [-1, 1], actions of 7
-entries in [-1, 1] scaled to the joint velocity limits). Measured on this 2-core machine, see
-``agents/policies/README.md`` for the runs:
+entries in [-1, 1] scaled to the joint velocity limits). Measured on this 2-core machine; every run is in
+``agents/policies/README.md``:
 
-* ``policy = "residual"``: the action mean is ``network(obs) + eq. 13 (obs)``, so training starts from a
-  hand-coded policy instead of from the zero policy. A plain MLP policy (``"mlp"``, log std -1.5) did not improve
-  on the zero policy in 170k steps; its validation success fell from 0.80 to 0.65.
-* ``log_std_init = -2`` (std 0.14): the null-space velocity is ``action * qdot_max``; Gaussian noise of
-  std 1 (SB3's default) or even 0.37 drives joints into their limits and fails many tasks the zero policy
-  solves (30 tasks: zero policy 80 %, noise std 0.14: 80 %, std 0.37: 63 %).
-* ``prior_critical_fraction = 0.85``, ``margin_reward = None`` (the env's reward as it is),
-  ``learning_rate = 1e-4``: the shipped run. Larger margin rewards (5 to 25) raised the joint margin but
-  lowered the success rate below the baseline's in every run; the env's weight 1 with the prior pushing
-  from 85 % of each joint's range (eq. 13 with ``a = 0.85``) gave the best validation result of all runs.
-* ``n_steps = 4096`` per env, ``batch_size = 512``: rollouts of 8192 steps (about 80 episodes) average out
-  the outcome noise; with 2048-step rollouts and 3e-4 the policy drifted and validation success fell below
-  the baseline's.
-* ``gamma = 0.99``: a horizon of about 100 steps (4 s), long enough to see a joint limit coming.
+* ``policy = "lookahead"``, ``residual_scale = 0.5``: the action is a residual on
+  :class:`agents.lookahead.LookaheadPolicy` (eq. 13 plus a look along the rest of the path), so training
+  starts from the best hand-coded policy (held-out success 0.966 against eq. 13's 0.940). A residual on eq. 13
+  alone (``"residual"``) kept its prior's success in every run; a plain MLP (``"mlp"``) did not reach the
+  zero policy's.
+* ``margin_reward = 0``, ``gamma = 0.999``, ``gae_lambda = 0.98``: the outcome (+-10 at the episode's end)
+  is the reward. Per-step margin rewards raised the joint margin and lowered success in every run, and with
+  gamma 0.99 the outcome is discounted to nothing over an episode's 100-300 steps.
+* ``residual_gate = 0.05``: the residual and its noise act only where the lookahead predicts a joint margin
+  below 0.05 (agents.residual.gate); elsewhere the lookahead rarely fails (the predicted margin is < 0 on
+  2 % of its successes' steps and in 93 % of its failures).
+* ``hard_fraction = 0.5``: half of the training episodes replay a training task the lookahead fails
+  (``scripts/train.py --hard-seeds``, 665 of seeds 0-17,999 shipped), so each rollout sees failures.
+* ``log_std_init = -2`` (std 0.14): the null-space velocity is ``action * qdot_max``; std 1 (SB3's default)
+  or 0.37 drives joints into their limits and fails tasks the prior solves.
+* ``n_steps = 512`` on 16 native envs, ``batch_size = 1024``, ``target_kl = 0.02``, ``learning_rate = 1e-4``:
+  rollouts of 8192 steps (about 40 episodes) with small, KL-limited updates; larger steps drifted away from
+  the prior's success.
 * A small tanh MLP (64, 64) for actor and critic: the inputs are already normalised, no VecNormalize is
   needed, so a saved ``.zip`` is the whole policy.
 """
@@ -63,15 +67,15 @@ class PPOConfig:
 
     learning_rate: float = 1e-4
     """Adam step size (constant)."""
-    n_steps: int = 4096
+    n_steps: int = 512
     """Steps collected per env between updates (the rollout is ``n_steps * n_envs`` long)."""
-    batch_size: int = 512
+    batch_size: int = 1024
     """Minibatch size of each gradient step."""
     n_epochs: int = 10
     """Passes over each rollout."""
-    gamma: float = 0.99
+    gamma: float = 0.999
     """Discount factor per agent step (0.04 s)."""
-    gae_lambda: float = 0.95
+    gae_lambda: float = 0.98
     """GAE bias-variance trade-off."""
     clip_range: float = 0.2
     """PPO's ratio clipping."""
@@ -81,7 +85,7 @@ class PPOConfig:
     """Value-loss weight."""
     max_grad_norm: float = 0.5
     """Gradient-norm clipping."""
-    target_kl: float | None = 0.05
+    target_kl: float | None = 0.02
     """Stop an update's epochs early when the approximate KL divergence exceeds this (None: never)."""
     net_arch: tuple[int, ...] = (64, 64)
     """Hidden layer sizes, the same for the actor and the critic (separate networks)."""
@@ -89,7 +93,7 @@ class PPOConfig:
     """Hidden activation: 'tanh' or 'relu'."""
     log_std_init: float = -2.0
     """Initial log standard deviation of the Gaussian actions (-2: std 0.14)."""
-    policy: str = "residual"
+    policy: str = "lookahead"
     """'mlp': the network's output is the action mean; 'residual': it is added to the eq. (13) joint-limit
     avoidance computed from the observation (the output layer starts near 0, so training starts from that
     prior); 'lookahead': the env is wrapped in agents.residual.LookaheadResidualEnv, the action is a residual
@@ -103,17 +107,17 @@ class PPOConfig:
     """'lookahead' only: the residual's size at action 1, as a fraction of the joint velocity limits."""
     residual_cost: float = 0.0
     """'lookahead', training only: per-step penalty times mean(residual^2)."""
-    residual_gate: float = 0.0
+    residual_gate: float = 0.05
     """'lookahead' only: the residual acts only where the lookahead predicts a joint margin below this, fully
     at a predicted limit (agents.residual.gate); 0: everywhere. Its exploration noise is gated with it."""
-    hard_fraction: float = 0.0
+    hard_fraction: float = 0.5
     """'lookahead', training only: probability that a training episode replays one of the training tasks the
     lookahead fails (train.py --hard-seeds, from agents.screening)."""
     prior_critical_fraction: float = 0.85
     """'residual' only: ``a`` of the eq. (13) prior, the fraction of each joint's range beyond which it pushes
     the joint back (the paper's and the baseline's: 0.9; 0.85 gave the best validation results, as a
     prior and after training: agents/policies/README.md)."""
-    margin_reward: float | None = None
+    margin_reward: float | None = 0.0
     """Training only: weight of the per-step joint-margin reward (the env's RewardWeights.margin, default 1);
     None keeps the env's. Evaluations use the env's own reward."""
     failure_reward: float | None = None

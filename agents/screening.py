@@ -5,7 +5,7 @@ carry almost no signal about the tasks that matter (an episode's outcome is its 
 range of *training* seeds once (agents/seeds.py: never validation or held-out ones) and replaying the
 failures more often lets PPO see them a few times per rollout.
 
-    python -m agents.screening --start 0 --count 3000 --out agents/policies/lookahead_failures.json
+    python -m agents.screening --start 0 --count 18000 --out agents/policies/lookahead_failures.json
 """
 
 from __future__ import annotations
@@ -15,11 +15,12 @@ import json
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
 
-from agents import seeds
+from agents import cli, seeds
 from agents.evaluation import end_reason
 from agents.lookahead import LookaheadBatch
 from bfr_gym.envs.vector import NativeVectorEnv
@@ -31,13 +32,15 @@ def screen(
     task_seeds: Sequence[int],
     num_envs: int = 64,
     progress: Callable[[int, int], None] | None = None,
+    env_kwargs: dict[str, Any] | None = None,
 ) -> dict[int, str]:
-    """Run the lookahead policy on each seed; return ``{seed: end reason}`` of the episodes it fails
-    (``progress(tasks done, failures so far)`` after each batch).
+    """Run the lookahead policy on each seed of ``env_id`` made with ``env_kwargs``; return
+    ``{seed: end reason}`` of the episodes it fails (``progress(tasks done, failures so far)`` after each batch).
 
     The episodes run ``num_envs`` at a time on the native vector env, the lookahead of all of them in one
     compiled call (:class:`agents.lookahead.LookaheadBatch`): sub-env ``k`` reset with seed ``s`` is
-    ``gymnasium.make(env_id)`` reset with ``s``, so each outcome is :func:`agents.evaluation.run_episode`'s.
+    ``gymnasium.make(env_id, **env_kwargs)`` reset with ``s``, so each outcome is
+    :func:`agents.evaluation.run_episode`'s.
     """
     for seed in task_seeds:
         if not 0 <= seed < seeds.TRAIN_SEED_END:
@@ -46,7 +49,7 @@ def screen(
     if not task_seeds:
         return failures
     n = min(num_envs, len(task_seeds))
-    envs = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point")
+    envs = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point", **(env_kwargs or {}))
     native = envs.unwrapped
     assert isinstance(native, NativeVectorEnv), f"{env_id}'s vector entry point is not bfr_gym's"
     lookahead = LookaheadBatch(native.envs[0])
@@ -74,23 +77,31 @@ def screen(
     return failures
 
 
-def load_seed_pool(path: Path) -> list[int]:
-    """The failing training seeds in a file written by this module's ``main``."""
+def load_seed_pool(path: Path, env_id: str, env_kwargs: dict[str, Any]) -> list[int]:
+    """The failing training seeds in a file written by this module's ``main``, screened on ``env_id`` made
+    with ``env_kwargs`` (a pool of another env's tasks would replay unrelated tasks)."""
     data = json.loads(path.read_text())
     pool = [int(s) for s in data["failures"]]
     if not pool or any(not 0 <= s < seeds.TRAIN_SEED_END for s in pool):
         raise ConfigurationError(f"{path}: need a non-empty list of training seeds (below {seeds.TRAIN_SEED_END})")
+    screened_on = (data.get("env_id"), data.get("env_kwargs", {}))
+    if screened_on != (env_id, env_kwargs):
+        raise ConfigurationError(
+            f"{path} holds tasks of {screened_on[0]} with kwargs {json.dumps(screened_on[1])}, not of {env_id} with "
+            f"{json.dumps(env_kwargs)}; screen this env's training tasks (python -m agents.screening --env {env_id} "
+            "--env-kwargs ... --out FILE) and pass that FILE, or train without replay (hard_fraction 0)"
+        )
     return pool
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m agents.screening", description=__doc__.splitlines()[0])
-    parser.add_argument("--env", default=seeds.DEFAULT_ENV_ID)
+    cli.add_env_arguments(parser)
     parser.add_argument("--start", type=int, default=0, help="first training seed (default: %(default)s)")
-    parser.add_argument("--count", type=int, default=3000, help="seeds to screen (default: %(default)s)")
+    parser.add_argument("--count", type=int, default=18000, help="seeds to screen (default: %(default)s)")
     parser.add_argument("--out", type=Path, required=True, help="JSON file to write")
     args = parser.parse_args(argv)
-    import bfr_gym  # noqa: F401  (registers the ids)
+    kwargs = cli.env_kwargs(parser, args)
 
     begin = time.perf_counter()
     task_seeds = list(range(args.start, args.start + args.count))
@@ -101,9 +112,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             tenths[0] = done * 10 // args.count
             print(f"screened {done:,} of {args.count:,} tasks, {failed} failed ({time.perf_counter() - begin:.0f} s)")
 
-    failures = screen(args.env, task_seeds, progress=report)
+    failures = screen(args.env, task_seeds, progress=report, env_kwargs=kwargs)
     record = {
         "env_id": args.env,
+        "env_kwargs": kwargs,
         "policy": "agents.lookahead.LookaheadPolicy()",
         "screened": [args.start, args.start + args.count],
         "failures": sorted(failures),

@@ -256,6 +256,9 @@ class TrainingCallback(BaseCallback):
             rate, or the same with a higher mean joint margin); writes the best model.
         best: (success rate, mean joint margin, step) to beat from an earlier run on the same validation tasks
             (``None``: the first evaluation is the best so far).
+        should_stop: Polled at every step and between evaluation episodes: true ends training at that step
+            (``learn`` returns) and abandons an evaluation under way. (A stop raised by a signal handler inside
+            compiled code, numba's or MuJoCo's, would surface as ``SystemError`` instead.)
     """
 
     def __init__(
@@ -269,11 +272,13 @@ class TrainingCallback(BaseCallback):
         report: Callable[[str], None] = print,
         save_best: Callable[[int], object] | None = None,
         best: tuple[float, float, int] | None = None,
+        should_stop: Callable[[], bool] = lambda: False,
     ) -> None:
         super().__init__()
         self.recorder, self.eval_env, self.eval_seeds = recorder, eval_env, list(eval_seeds)
         self.eval_every, self.checkpoint_every = eval_every, checkpoint_every
         self.save_checkpoint, self.report, self.save_best = save_checkpoint, report, save_best
+        self.should_stop = should_stop
         #: (success rate, mean joint margin, step) of the best evaluation so far, or None.
         self.best = best
         self.finished = _Finished()
@@ -307,7 +312,7 @@ class TrainingCallback(BaseCallback):
                 self.finished.margins.append(stats.margin_sum / stats.steps)
                 self.finished.usages.append(stats.max_usage)
                 self.current[i] = _EpisodeStats()
-        return True
+        return not self.should_stop()
 
     def _on_rollout_end(self) -> None:
         step = self.num_timesteps
@@ -339,13 +344,17 @@ class TrainingCallback(BaseCallback):
             self.save_checkpoint(step)
             self.last_checkpoint_step = step
 
-    def evaluate(self) -> float:
-        """Run the deterministic policy on the evaluation seeds, print and log the result; the success rate."""
+    def evaluate(self) -> float | None:
+        """Run the deterministic policy on the evaluation seeds, print and log the result; the success rate
+        (``None``: abandoned when ``should_stop``)."""
         step = self.num_timesteps
         start = time.perf_counter()
-        episodes = [
-            run_episode(self.eval_env, self.model, seed, record=k == 0) for k, seed in enumerate(self.eval_seeds)
-        ]
+        episodes = []
+        for k, seed in enumerate(self.eval_seeds):
+            if self.should_stop():
+                self.report(f"[eval @ {step:,} steps] abandoned after {k} of {len(self.eval_seeds)} tasks")
+                return None
+            episodes.append(run_episode(self.eval_env, self.model, seed, record=k == 0))
         rate = float(np.mean([e.success for e in episodes]))
         margin = float(np.mean([e.joint_margin for e in episodes]))
         self.recorder.log_evaluation(step, episodes, self.eval_env.unwrapped.kinematics)  # type: ignore[attr-defined]

@@ -135,7 +135,8 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     )  # fmt: skip
     parser.add_argument(
         "--cpus-per-trial", type=int, default=None, metavar="C", help="CPUs Ray reserves per trial; torch, BLAS and "
-        "numba threads are held to it (default: --n-envs)"
+        "numba threads are held to it (default: 1 for the kinematic plant, whose envs train.py steps in its own "
+        "process; --n-envs, a process each, for the dynamic plant)"
     )  # fmt: skip
     parser.add_argument(
         "--num-cpus", type=int, default=os.cpu_count() or 1, metavar="C", help="CPUs of the local Ray instance "
@@ -164,7 +165,8 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         parser.error("--timesteps, --n-envs, --eval-episodes and --num-cpus must be >= 1 (a sweep needs validation)")
     if min(args.eval_every, args.checkpoint_every, args.test_episodes, args.max_concurrent) < 0:
         parser.error("--eval-every, --checkpoint-every, --test-episodes and --max-concurrent must be >= 0")
-    args.cpus_per_trial = args.n_envs if args.cpus_per_trial is None else args.cpus_per_trial
+    if args.cpus_per_trial is None:  # train.py --vec auto: one process for the kinematic plant's native envs
+        args.cpus_per_trial = 1 if args.env_kwargs.get("plant", "kinematic") == "kinematic" else args.n_envs
     if args.cpus_per_trial < 1:
         parser.error("--cpus-per-trial must be >= 1")
     return args

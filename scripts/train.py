@@ -16,11 +16,13 @@ path deviations inside their bounds whatever it does. Outputs in ``--out``:
 * ``checkpoints/ppo_<steps>.zip`` every ``--checkpoint-every`` steps.
 
 Ctrl-C (or SIGTERM) saves ``checkpoints/ppo_<steps>_interrupted.zip``, ``model.zip``, ``summary.json`` (``interrupted``
-true) and a closed ``train.rrd``, then exits with status 130; ``--resume`` continues from any checkpoint.
+true) and a closed ``train.rrd``, then exits with status 130 (training stops at its next step; a second Ctrl-C stops
+at once); ``--resume`` continues from any checkpoint. An error during training saves
+``checkpoints/ppo_<steps>_crashed.zip`` and a closed ``train.rrd`` before it propagates.
 Every file is written under a temporary name and renamed into place; temporary files left by a run killed
 outright are cleared by the next run in the folder (a recording is kept as ``train_unfinished_<pid>.rrd``).
 
-    .venv/bin/python scripts/train.py --out runs/ppo    # the defaults: 400k steps, 2 envs, 6-12 min on 2 cores
+    .venv/bin/python scripts/train.py --out runs/ppo    # the defaults: 2M steps, 16 native envs, ~15 min on 2 cores
 """
 
 from __future__ import annotations
@@ -86,7 +88,7 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     parser.add_argument(
         "--n-envs",
         type=int,
-        default=2,
+        default=16,
         metavar="N",
         help="parallel environments, run as --vec says (default: %(default)s)",
     )
@@ -109,7 +111,7 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     parser.add_argument(
         "--timesteps",
         type=int,
-        default=400_000,
+        default=2_000_000,
         metavar="N",
         help="total environment steps (all envs together) to train to; with --resume the count continues from the "
         "checkpoint's, so training stops at N in all (SB3 rounds up to whole rollouts) (default: %(default)s)",
@@ -142,7 +144,7 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     parser.add_argument(
         "--eval-every",
         type=int,
-        default=100_000,
+        default=250_000,
         metavar="N",
         help="evaluate the deterministic policy on the validation tasks after every N steps; 0: only at the end "
         "(default: %(default)s)",
@@ -159,7 +161,7 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     parser.add_argument(
         "--checkpoint-every",
         type=int,
-        default=50_000,
+        default=250_000,
         metavar="N",
         help="write checkpoints/ppo_<steps>.zip after every N steps; 0: none (default: %(default)s)",
     )
@@ -169,7 +171,9 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         default=None,
         metavar="FILE.json",
         help="policy 'lookahead' with hard_fraction > 0: the training tasks to replay, as written by "
-        f"python -m agents.screening (default: {HARD_SEEDS.relative_to(HARD_SEEDS.parents[2])})",
+        "python -m agents.screening for --env and --env-kwargs (default: "
+        f"{HARD_SEEDS.relative_to(HARD_SEEDS.parents[2])}, the lookahead's 665 failures among training seeds "
+        "0-17,999 of RandomLine-v2 with default kwargs)",
     )
     parser.add_argument(
         "--device",
@@ -232,7 +236,7 @@ def main(argv: list[str] | None = None) -> int:
 
         if config.hard_fraction > 0.0:
             try:
-                hard_seeds = load_seed_pool(args.hard_seeds or HARD_SEEDS)
+                hard_seeds = load_seed_pool(args.hard_seeds or HARD_SEEDS, args.env, args.env_kwargs)
             except (OSError, ValueError, KeyError, BfrGymError) as exc:
                 print(f"train.py: error: --hard-seeds: {exc}", file=sys.stderr)
                 eval_env.close()
@@ -271,8 +275,23 @@ def main(argv: list[str] | None = None) -> int:
         close_vec_env(venv)
 
 
-def _interrupt(signum: int, frame: object) -> None:
-    raise KeyboardInterrupt
+class StopRequest:
+    """The handler of Ctrl-C and SIGTERM: the first asks training to stop at its next step (TrainingCallback's
+    ``should_stop``), a second stops at once. Raising in the handler instead would interrupt whatever runs,
+    and inside compiled code (the native envs, MuJoCo) that surfaces as ``SystemError``, not
+    ``KeyboardInterrupt``."""
+
+    def __init__(self) -> None:
+        self.requested = False
+
+    def __call__(self, signum: int, frame: object) -> None:
+        if self.requested:
+            raise KeyboardInterrupt
+        self.requested = True
+        print(f"\n{signal.Signals(signum).name}: stopping at the next step (again to stop at once)", flush=True)
+
+    def __bool__(self) -> bool:
+        return self.requested
 
 
 def train(
@@ -317,12 +336,13 @@ def train(
         report=lambda line: print(line, flush=True),
         save_best=save_best,
         best=None if previous_best is None else previous_best.as_tuple(),
+        should_stop=lambda: stop.requested,
     )
-    interrupted = False
     final_rate: float | None = None
-    signal.signal(signal.SIGTERM, _interrupt)  # `kill PID` (a scheduler's stop) saves like Ctrl-C
+    stop = StopRequest()
+    signal.signal(signal.SIGTERM, stop)  # `kill PID` (a scheduler's stop) saves like Ctrl-C
     # Explicitly: a process started in the background of a script inherits SIGINT ignored, and would not stop.
-    signal.signal(signal.SIGINT, _interrupt)
+    signal.signal(signal.SIGINT, stop)
     keep = out / f"train_until_{steps_at_start:09d}.rrd" if args.resume is not None else None
     try:
         remaining = args.timesteps - steps_at_start
@@ -335,17 +355,22 @@ def train(
             )
         else:
             print(f"the model already has {steps_at_start:,} >= --timesteps steps; nothing to train", flush=True)
-        if args.eval_episodes:
+        if args.eval_episodes and not stop:
             if callback.last_eval_success_rate is not None and callback.last_eval_step == model.num_timesteps:
                 final_rate = callback.last_eval_success_rate  # the last rollout ended with this very evaluation
             else:
                 callback.num_timesteps = model.num_timesteps
                 final_rate = callback.evaluate()
-    except KeyboardInterrupt:
-        interrupted = True
-    except BaseException:
-        recorder.close(keep_previous_as=keep)  # what was recorded stays readable
-        raise
+    except BaseException as exc:
+        if not stop:  # a crash (a second Ctrl-C is a stop, even where compiled code reports it as SystemError)
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
+            recorder.close(keep_previous_as=keep)  # what was recorded stays readable
+            try:
+                save_checkpoint(int(model.num_timesteps), "_crashed")
+            except Exception as save_error:  # the crash's own error is the one to see
+                print(f"could not save a checkpoint after {exc!r}: {save_error!r}", file=sys.stderr)
+            raise
+    interrupted = bool(stop)
     # From here on a second Ctrl-C must not cut the saving short.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_IGN)

@@ -38,7 +38,7 @@ def test_config_is_frozen_and_overrides_are_checked():
     with pytest.raises(dataclasses.FrozenInstanceError):
         config.gamma = 0.5  # type: ignore[misc]
     changed = config.with_overrides({"n_steps": 64, "net_arch": [32]})
-    assert changed.n_steps == 64 and changed.net_arch == (32,) and config.n_steps == 4096
+    assert changed.n_steps == 64 and changed.net_arch == (32,) and config.n_steps == 512
     with pytest.raises(ConfigurationError, match="accepted are"):
         config.with_overrides({"gama": 0.9})
     with pytest.raises(ConfigurationError, match="activation"):
@@ -71,11 +71,14 @@ def test_mismatched_spaces_are_refused(tmp_path):
     env.close()
 
 
-def test_shipped_policy_fits_both_envs():
+def test_shipped_policy_fits_every_env():
+    """A lookahead residual: it sees each env's observation plus the lookahead's predictions."""
+    from agents.residual import augmented_space
+
     for env_id in bfr_gym.ENV_IDS:
         env = gym.make(env_id)
         model = load_policy(SHIPPED_POLICIES["bfr_gym/RandomLine-v2"], env, env_id)
-        assert model.observation_space == env.observation_space
+        assert model.observation_space == augmented_space(env) != env.observation_space
         env.close()
 
 

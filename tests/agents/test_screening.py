@@ -2,6 +2,7 @@
 and keeps to training seeds."""
 
 import json
+from pathlib import Path
 
 import gymnasium as gym
 import pytest
@@ -34,8 +35,31 @@ def test_screening_keeps_to_training_seeds(tmp_path):
         screen(ENV, [5_000_000])
     assert screen(ENV, [3]) == {}  # the lookahead solves task 3
     path = tmp_path / "pool.json"
-    path.write_text(json.dumps({"failures": [3, 10_000_001]}))
+    path.write_text(json.dumps({"env_id": ENV, "failures": [3, 10_000_001]}))
     with pytest.raises(ConfigurationError, match="training seeds"):
-        load_seed_pool(path)
-    path.write_text(json.dumps({"failures": [3, 4]}))
-    assert load_seed_pool(path) == [3, 4]
+        load_seed_pool(path, ENV, {})
+    path.write_text(json.dumps({"env_id": ENV, "failures": [3, 4]}))
+    assert load_seed_pool(path, ENV, {}) == [3, 4]
+
+
+def test_a_pool_is_refused_for_another_env_or_other_kwargs(tmp_path):
+    """Seeds name tasks of one env made one way: elsewhere they would replay unrelated tasks."""
+    path = tmp_path / "pool.json"
+    path.write_text(json.dumps({"env_id": ENV, "env_kwargs": {"robot": "iiwa14"}, "failures": [3]}))
+    assert load_seed_pool(path, ENV, {"robot": "iiwa14"}) == [3]
+    for env_id, kwargs in ((ENV, {}), ("bfr_gym/LineTracking-v1", {"robot": "iiwa14"})):
+        with pytest.raises(ConfigurationError, match="screen this env's training tasks"):
+            load_seed_pool(path, env_id, kwargs)
+    path.write_text(json.dumps({"failures": [3]}))  # not written by agents.screening
+    with pytest.raises(ConfigurationError, match="holds tasks of None"):
+        load_seed_pool(path, ENV, {})
+
+
+def test_the_shipped_pool_is_the_screening_of_its_seed_range():
+    """agents/policies/lookahead_failures.json (train.py's default --hard-seeds): a stretch of its range screened
+    again gives the same failures and end reasons."""
+    shipped = json.loads((Path(__file__).resolve().parents[2] / "agents/policies/lookahead_failures.json").read_text())
+    assert (shipped["env_id"], shipped["env_kwargs"], shipped["screened"]) == (ENV, {}, [0, 18_000])
+    stretch = range(17_800, 18_000)
+    expected = {s: shipped["end_reasons"][str(s)] for s in shipped["failures"] if s in stretch}
+    assert expected and screen(ENV, list(stretch)) == expected

@@ -10,17 +10,17 @@ from agents.training_envs import make_vec_env
 
 def test_vec_kinds_make_the_vec_envs_they_name():
     """``--vec auto`` is the native vector env where it applies (the kinematic plant), else worker processes."""
-    env_id = "bfr_gym/LineTracking-v1"
+    env_id, plain = "bfr_gym/LineTracking-v1", PPOConfig(policy="residual")
     for kwargs, vec, kind in (
         ({}, "auto", NativeVecEnv),
         ({}, "native", NativeVecEnv),
         ({}, "subproc", DummyVecEnv),
         ({"plant": "dynamic"}, "auto", DummyVecEnv),
     ):
-        venv = make_vec_env(env_id, kwargs, 1, PPOConfig(), vec)
+        venv = make_vec_env(env_id, kwargs, 1, plain, vec)
         assert type(venv) is kind, (kwargs, vec)
         venv.close()
-    venv = make_vec_env(env_id, {}, 2, PPOConfig(), "subproc")
+    venv = make_vec_env(env_id, {}, 2, plain, "subproc")
     assert isinstance(venv, SubprocVecEnv)
     venv.close()
 

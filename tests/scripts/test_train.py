@@ -326,7 +326,7 @@ def test_the_lookahead_residual_trains_on_replayed_tasks_and_acts_on_the_plain_e
     from agents.residual import LookaheadResidualPolicy, learned_policy
 
     pool = tmp_path / "pool.json"
-    pool.write_text(json.dumps({"failures": [244]}))
+    pool.write_text(json.dumps({"env_id": "bfr_gym/RandomLine-v2", "failures": [244]}))
     out = tmp_path / "run"
     completed = run_script(
         "--out", str(out), "--timesteps", "64", "--n-envs", "1", "--eval-every", "32", "--eval-episodes", "1",
@@ -364,3 +364,59 @@ def test_a_bad_hard_seed_file_is_refused(tmp_path, capsys):
     argv = ["--out", str(tmp_path / "run"), "--hard-seeds", str(pool), "--hyperparams", LOOKAHEAD]
     assert module.main(argv) == 2
     assert "training seeds" in capsys.readouterr().err
+
+
+def test_the_default_pool_is_refused_for_another_env(tmp_path, capsys):
+    """The default run replays RandomLine-v2's screened tasks: on another env it stops before training, saying how
+    to screen that env or train without replay."""
+    module = load_module()
+    argv = ["--out", str(tmp_path / "run"), "--env", "bfr_gym/LineTracking-v1", "--hyperparams", '{"n_steps": 32}']
+    assert module.main(argv) == 2
+    err = capsys.readouterr().err
+    assert "holds tasks of bfr_gym/RandomLine-v2" in err and "hard_fraction 0" in err
+    assert not (tmp_path / "run" / "model.zip").exists()
+
+
+def test_a_first_signal_asks_to_stop_and_a_second_stops_at_once():
+    stop = load_module().StopRequest()
+    assert not stop
+    stop(signal.SIGTERM, None)
+    assert stop and stop.requested
+    with pytest.raises(KeyboardInterrupt):
+        stop(signal.SIGINT, None)
+
+
+def test_a_crash_leaves_a_checkpoint_and_a_readable_recording(tmp_path, monkeypatch):
+    """An error during training (here raised by the callback at step 40) saves the model before it propagates."""
+    module = load_module()
+    original = module.TrainingCallback._on_step
+
+    def crash_at_40(self):
+        if self.num_timesteps >= 40:
+            raise RuntimeError("a crash")
+        return original(self)
+
+    monkeypatch.setattr(module.TrainingCallback, "_on_step", crash_at_40)
+    handlers = {signum: signal.getsignal(signum) for signum in (signal.SIGINT, signal.SIGTERM)}
+    argv = ["--out", str(tmp_path), "--timesteps", "1000", "--n-envs", "1", "--eval-episodes", "0", "--no-progress-bar"]
+    try:
+        with pytest.raises(RuntimeError, match="a crash"):
+            module.main([*argv, *TINY])
+    finally:  # main() installed its own in this process
+        for signum, handler in handlers.items():
+            signal.signal(signum, handler)
+    assert [p.name for p in (tmp_path / "checkpoints").iterdir()] == ["ppo_000000040_crashed.zip"]
+    assert "/training/episode/return" in entity_paths(tmp_path / "train.rrd")
+
+
+def test_the_defaults_are_the_shipped_policys_run():
+    """agents/policies/random_line_ppo.json records the run that made the shipped policy: its command with
+    today's defaults gives every setting of that run, so the command reproduces it."""
+    from agents.ppo import PPOConfig
+
+    note = json.loads((REPO / "agents" / "policies" / "random_line_ppo.json").read_text())
+    script, *argv = note["command"].split()
+    assert script == "scripts/train.py"
+    args = load_module().parse_args(argv)
+    assert {name: getattr(args, name) for name in note["settings"]} == note["settings"]
+    assert PPOConfig().as_dict() == note["hyperparameters"]
