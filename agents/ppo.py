@@ -13,8 +13,8 @@ entries in [-1, 1] scaled to the joint velocity limits). Measured on this 2-core
   alone (``"residual"``) kept its prior's success in every run; a plain MLP (``"mlp"``) did not reach the
   zero policy's.
 * ``margin_reward = 0``, ``gamma = 0.999``, ``gae_lambda = 0.98``: the outcome (+-10 at the episode's end)
-  is the reward. Per-step margin rewards raised the joint margin and lowered success in every run, and with
-  gamma 0.99 the outcome is discounted to nothing over an episode's 100-300 steps.
+  is the reward. Per-step margin rewards raised the joint margin and lowered success in every run; with
+  gamma 0.99 the outcome weighs 0.08 at an action 250 steps before it, with 0.999 0.78.
 * ``residual_gate = 0.05``: the residual and its noise act only where the lookahead predicts a joint margin
   below 0.05 (agents.residual.gate); elsewhere the lookahead rarely fails (the predicted margin is < 0 on
   2 % of its successes' steps and in 93 % of its failures).
@@ -23,8 +23,8 @@ entries in [-1, 1] scaled to the joint velocity limits). Measured on this 2-core
 * ``log_std_init = -2`` (std 0.14): the null-space velocity is ``action * qdot_max``; std 1 (SB3's default)
   or 0.37 drives joints into their limits and fails tasks the prior solves.
 * ``n_steps = 512`` on 16 native envs, ``batch_size = 1024``, ``target_kl = 0.02``, ``learning_rate = 1e-4``:
-  rollouts of 8192 steps (about 40 episodes) with small, KL-limited updates; larger steps drifted away from
-  the prior's success.
+  rollouts of 8192 steps (about 40 episodes) with small, KL-limited updates (on 2 envs, 2048-step rollouts
+  with a step size of 3e-4 drifted below the prior's success).
 * A small tanh MLP (64, 64) for actor and critic: the inputs are already normalised, no VecNormalize is
   needed, so a saved ``.zip`` is the whole policy.
 """

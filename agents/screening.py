@@ -15,7 +15,7 @@ import json
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, Final
 
 import gymnasium as gym
 import numpy as np
@@ -25,6 +25,8 @@ from agents.evaluation import end_reason
 from agents.lookahead import LookaheadBatch
 from bfr_gym.envs.vector import NativeVectorEnv
 from bfr_gym.errors import ConfigurationError
+
+PROG: Final = "python -m agents.screening"
 
 
 def screen(
@@ -84,18 +86,20 @@ def load_seed_pool(path: Path, env_id: str, env_kwargs: dict[str, Any]) -> list[
     pool = [int(s) for s in data["failures"]]
     if not pool or any(not 0 <= s < seeds.TRAIN_SEED_END for s in pool):
         raise ConfigurationError(f"{path}: need a non-empty list of training seeds (below {seeds.TRAIN_SEED_END})")
-    screened_on = (data.get("env_id"), data.get("env_kwargs", {}))
+    if "env_id" not in data:
+        raise ConfigurationError(f"{path} does not say which env its tasks are of (no 'env_id'): write it with {PROG}")
+    screened_on = (data["env_id"], data.get("env_kwargs", {}))
     if screened_on != (env_id, env_kwargs):
         raise ConfigurationError(
             f"{path} holds tasks of {screened_on[0]} with kwargs {json.dumps(screened_on[1])}, not of {env_id} with "
-            f"{json.dumps(env_kwargs)}; screen this env's training tasks (python -m agents.screening --env {env_id} "
+            f"{json.dumps(env_kwargs)}; screen this env's training tasks ({PROG} --env {env_id} "
             "--env-kwargs ... --out FILE) and pass that FILE, or train without replay (hard_fraction 0)"
         )
     return pool
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m agents.screening", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog=PROG, description=__doc__.splitlines()[0])
     cli.add_env_arguments(parser)
     parser.add_argument("--start", type=int, default=0, help="first training seed (default: %(default)s)")
     parser.add_argument("--count", type=int, default=18000, help="seeds to screen (default: %(default)s)")

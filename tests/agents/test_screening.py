@@ -51,7 +51,7 @@ def test_a_pool_is_refused_for_another_env_or_other_kwargs(tmp_path):
         with pytest.raises(ConfigurationError, match="screen this env's training tasks"):
             load_seed_pool(path, env_id, kwargs)
     path.write_text(json.dumps({"failures": [3]}))  # not written by agents.screening
-    with pytest.raises(ConfigurationError, match="holds tasks of None"):
+    with pytest.raises(ConfigurationError, match="no 'env_id'"):
         load_seed_pool(path, ENV, {})
 
 
