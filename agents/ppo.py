@@ -106,7 +106,7 @@ class PPOConfig:
     residual_scale: float = 0.5
     """'lookahead' only: the residual's size at action 1, as a fraction of the joint velocity limits."""
     residual_cost: float = 0.0
-    """'lookahead', training only: per-step penalty times mean(residual^2)."""
+    """'lookahead', training only: per-step penalty times mean((gate * residual)^2), the residual that acts."""
     residual_gate: float = 0.05
     """'lookahead' only: the residual acts only where the lookahead predicts a joint margin below this, fully
     at a predicted limit (agents.residual.gate); 0: everywhere. Its exploration noise is gated with it."""

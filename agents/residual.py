@@ -129,8 +129,8 @@ class LookaheadResidualEnv(gym.Wrapper[Observation, Observation, Observation, Ob
     Args:
         env: A ``bfr_gym`` env (possibly wrapped).
         scale: Residual magnitude at action 1, as a fraction of the joint velocity limits.
-        residual_cost: Subtracted per step times ``mean(residual²)``: keeps corrections that do not pay off
-            at zero (training only; 0 for evaluation).
+        residual_cost: Subtracted per step times ``mean((gate · residual)²)``, the residual that acts: keeps
+            corrections that do not pay off at zero (training only; 0 for evaluation).
         hard_seeds: Training seeds to replay (``agents.screening``), drawn with probability ``hard_fraction``
             at each unseeded reset; the other unseeded resets draw a fresh training seed. Both draws use one
             generator seeded from the first seeded reset, so a run is reproducible.
@@ -185,8 +185,8 @@ class LookaheadResidualEnv(gym.Wrapper[Observation, Observation, Observation, Ob
     def step(self, action: Observation) -> tuple[Observation, SupportsFloat, bool, bool, dict[str, Any]]:
         obs, reward, terminated, truncated, info = self.env.step(combine(self._prior, action, self._scale))
         if self.residual_cost:
-            residual = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
-            reward = float(reward) - self.residual_cost * float(np.mean(residual**2))
+            acting = self._scale / self.scale * np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
+            reward = float(reward) - self.residual_cost * float(np.mean(acting**2))
         obs = terminal_observation(obs) if terminated or truncated else self._observe(obs)
         return obs, reward, terminated, truncated, info
 

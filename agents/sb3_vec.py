@@ -183,7 +183,7 @@ class LookaheadResidualVecEnv(VecEnvWrapper):
     Args:
         venv: The native envs.
         scale: Residual magnitude at action 1, as a fraction of the joint velocity limits.
-        residual_cost: Subtracted per step times ``mean(residual²)`` (training only).
+        residual_cost: Subtracted per step times ``mean((gate · residual)²)`` (training only).
         gate_margin: See :class:`agents.residual.LookaheadResidualEnv`.
     """
 
@@ -216,7 +216,8 @@ class LookaheadResidualVecEnv(VecEnvWrapper):
     def step_wait(self) -> VecEnvStepReturn:
         obs, rewards, dones, infos = self.venv.step_wait()
         if self.residual_cost:
-            rewards = (rewards - self.residual_cost * np.mean(self._residual**2, axis=1)).astype(np.float32)
+            acting = self._scale / self.scale * self._residual  # the gate's share of each env's residual
+            rewards = (rewards - self.residual_cost * np.mean(acting**2, axis=1)).astype(np.float32)
         for k in np.flatnonzero(dones):  # the single wrapper's terminal observation: no lookahead after the end
             infos[k]["terminal_observation"] = terminal_observation(infos[k]["terminal_observation"])
         assert isinstance(obs, np.ndarray)

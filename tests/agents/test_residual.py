@@ -97,13 +97,19 @@ def test_combine_clips_residual_and_action():
     np.testing.assert_allclose(action, [1.0, -1.0, 0.1, 0, 0, 0, 0], atol=1e-7)
 
 
-def test_residual_cost_is_charged_per_step():
-    plain, costly = LookaheadResidualEnv(gym.make(ENV)), LookaheadResidualEnv(gym.make(ENV), residual_cost=2.0)
-    plain.reset(seed=5)
-    costly.reset(seed=5)
+def test_residual_cost_is_charged_per_step_on_the_residual_that_acts():
+    """Ungated, the whole residual is charged; behind a closed gate (task 3 starts far from its limits) none of
+    it, behind a half-open one (task 9) its share."""
     residual = np.full(7, 0.5, dtype=np.float32)
-    reward = plain.step(residual)[1]
-    assert costly.step(residual)[1] == pytest.approx(float(reward) - 2.0 * 0.25)
+    for gate_margin, seed in ((0.0, 5), (0.05, 3), (0.05, 9)):
+        plain = LookaheadResidualEnv(gym.make(ENV), gate_margin=gate_margin)
+        costly = LookaheadResidualEnv(gym.make(ENV), residual_cost=2.0, gate_margin=gate_margin)
+        plain.reset(seed=seed)
+        costly.reset(seed=seed)
+        share = costly._scale / costly.scale  # the gate at the reset state
+        assert {5: share == 1.0, 3: share == 0.0, 9: 0.0 < share < 1.0}[seed]
+        reward = plain.step(residual)[1]
+        assert costly.step(residual)[1] == pytest.approx(float(reward) - 2.0 * 0.25 * share**2)
 
 
 def task_start(env) -> np.ndarray:
