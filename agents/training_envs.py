@@ -56,6 +56,12 @@ def make_training_env(
     return Monitor(env)
 
 
+def runs_native(env_kwargs: dict[str, Any], vec: str = "auto") -> bool:
+    """Whether :func:`make_vec_env` steps the envs in this process, all in one compiled call (``vec`` 'native',
+    or 'auto' with the kinematic plant), rather than one worker process each."""
+    return vec == "native" or (vec == "auto" and env_kwargs.get("plant", "kinematic") == "kinematic")
+
+
 def make_vec_env(
     env_id: str,
     env_kwargs: dict[str, Any],
@@ -69,7 +75,7 @@ def make_vec_env(
     margin = None if config is None else config.margin_reward
     penalty = 0.0 if config is None else config.cost_penalty
     failure = None if config is None else config.failure_reward
-    if vec == "native" or (vec == "auto" and env_kwargs.get("plant", "kinematic") == "kinematic"):
+    if runs_native(env_kwargs, vec):
         kwargs = training_kwargs(env_kwargs, margin, failure)
         if config is None or config.policy != "lookahead":
             return NativeVecEnv(env_id, n_envs, kwargs, cost_penalty=penalty)

@@ -55,6 +55,7 @@ from agents.sweep import (
     trial_name,
 )
 from agents.sweep_trial import Progress, TrainTrial, directory_name, result_of, thread_limits
+from agents.training_envs import runs_native
 from bfr_gym.errors import BfrGymError
 
 SCRIPTS: Final = Path(__file__).resolve().parent
@@ -165,8 +166,8 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         parser.error("--timesteps, --n-envs, --eval-episodes and --num-cpus must be >= 1 (a sweep needs validation)")
     if min(args.eval_every, args.checkpoint_every, args.test_episodes, args.max_concurrent) < 0:
         parser.error("--eval-every, --checkpoint-every, --test-episodes and --max-concurrent must be >= 0")
-    if args.cpus_per_trial is None:  # train.py --vec auto: one process for the kinematic plant's native envs
-        args.cpus_per_trial = 1 if args.env_kwargs.get("plant", "kinematic") == "kinematic" else args.n_envs
+    if args.cpus_per_trial is None:  # a trial's train.py runs with --vec auto
+        args.cpus_per_trial = 1 if runs_native(args.env_kwargs) else args.n_envs
     if args.cpus_per_trial < 1:
         parser.error("--cpus-per-trial must be >= 1")
     return args

@@ -49,6 +49,7 @@ from agents.best_model import Score, Validation
 from agents.files import remove_stale_temporaries, write_atomically, write_json
 from agents.ppo import TRAINING_REWARD_FIELDS, PPOConfig, config_of, describe_config, load_policy, make_model
 from agents.sb3_vec import NativeVecEnv
+from agents.stop_request import StopRequest
 from agents.training_envs import close_vec_env, make_vec_env
 from agents.training_log import TrainingCallback, TrainingRecorder, about_text
 from bfr_gym.errors import BfrGymError
@@ -275,25 +276,6 @@ def main(argv: list[str] | None = None) -> int:
         close_vec_env(venv)
 
 
-class StopRequest:
-    """The handler of Ctrl-C and SIGTERM: the first asks training to stop at its next step (TrainingCallback's
-    ``should_stop``), a second stops at once. Raising in the handler instead would interrupt whatever runs,
-    and inside compiled code (the native envs, MuJoCo) that surfaces as ``SystemError``, not
-    ``KeyboardInterrupt``."""
-
-    def __init__(self) -> None:
-        self.requested = False
-
-    def __call__(self, signum: int, frame: object) -> None:
-        if self.requested:
-            raise KeyboardInterrupt
-        self.requested = True
-        print(f"\n{signal.Signals(signum).name}: stopping at the next step (again to stop at once)", flush=True)
-
-    def __bool__(self) -> bool:
-        return self.requested
-
-
 def train(
     args: argparse.Namespace,
     model: PPO,
@@ -326,6 +308,7 @@ def train(
         assert callback.best is not None  # consider_best sets it before calling this
         best_file.save(lambda tmp: model.save(tmp), Score(*callback.best))
 
+    stop = StopRequest()
     callback = TrainingCallback(
         recorder,
         eval_env,
@@ -339,7 +322,6 @@ def train(
         should_stop=lambda: stop.requested,
     )
     final_rate: float | None = None
-    stop = StopRequest()
     signal.signal(signal.SIGTERM, stop)  # `kill PID` (a scheduler's stop) saves like Ctrl-C
     # Explicitly: a process started in the background of a script inherits SIGINT ignored, and would not stop.
     signal.signal(signal.SIGINT, stop)
@@ -355,14 +337,14 @@ def train(
             )
         else:
             print(f"the model already has {steps_at_start:,} >= --timesteps steps; nothing to train", flush=True)
-        if args.eval_episodes and not stop:
+        if args.eval_episodes and not stop.requested:
             if callback.last_eval_success_rate is not None and callback.last_eval_step == model.num_timesteps:
                 final_rate = callback.last_eval_success_rate  # the last rollout ended with this very evaluation
             else:
                 callback.num_timesteps = model.num_timesteps
                 final_rate = callback.evaluate()
     except BaseException as exc:
-        if not stop:  # a crash (a second Ctrl-C is a stop, even where compiled code reports it as SystemError)
+        if not stop.requested:  # a crash; a second Ctrl-C is a stop, even where compiled code made it a SystemError
             signal.signal(signal.SIGINT, signal.SIG_IGN)
             recorder.close(keep_previous_as=keep)  # what was recorded stays readable
             try:
@@ -370,7 +352,7 @@ def train(
             except Exception as save_error:  # the crash's own error is the one to see
                 print(f"could not save a checkpoint after {exc!r}: {save_error!r}", file=sys.stderr)
             raise
-    interrupted = bool(stop)
+    interrupted = stop.requested
     # From here on a second Ctrl-C must not cut the saving short.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_IGN)

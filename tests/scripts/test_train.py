@@ -377,15 +377,6 @@ def test_the_default_pool_is_refused_for_another_env(tmp_path, capsys):
     assert not (tmp_path / "run" / "model.zip").exists()
 
 
-def test_a_first_signal_asks_to_stop_and_a_second_stops_at_once():
-    stop = load_module().StopRequest()
-    assert not stop
-    stop(signal.SIGTERM, None)
-    assert stop and stop.requested
-    with pytest.raises(KeyboardInterrupt):
-        stop(signal.SIGINT, None)
-
-
 def test_a_crash_leaves_a_checkpoint_and_a_readable_recording(tmp_path, monkeypatch):
     """An error during training (here raised by the callback at step 40) saves the model before it propagates."""
     module = load_module()
