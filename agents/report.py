@@ -3,12 +3,14 @@ the episodes of every policy on the same tasks (:mod:`agents.evaluation`)."""
 
 from __future__ import annotations
 
+import textwrap
 from typing import Any, Final, cast
 
 import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+from matplotlib.ticker import FuncFormatter, MaxNLocator
 
 from agents.evaluation import Episode
 from agents.statistics import PairedComparison, paired_comparison
@@ -20,6 +22,11 @@ LABELS: Final = {
     "ppo": "learned (PPO)",
     "search": "search planner (upper bound, sees the simulator)",
 }
+#: Names for the figure's narrow places.
+SHORT_LABELS: Final = {
+    "zero": "zero", "baseline": "eq. 13", "lookahead": "eq. 13 + lookahead", "ppo": "learned (PPO)",
+    "search": "search planner",
+}  # fmt: skip
 COLOURS: Final = {
     "zero": "tab:gray", "baseline": "tab:blue", "lookahead": "tab:purple", "ppo": "tab:orange", "search": "tab:green"
 }  # fmt: skip
@@ -132,70 +139,147 @@ def comparison_markdown(
     return "\n".join(lines) + "\n"
 
 
+def success_axis_start(lows: list[float]) -> float:
+    """Where the success axis starts: a little below the lowest interval's low end, not at 0, so that the
+    few-point differences the comparison is about stay visible."""
+    lowest = min(lows)
+    return max(0.0, lowest - max(0.01, 0.1 * (1.0 - lowest)))
+
+
 def make_figure(summary: dict[str, dict[str, Any]], results: dict[str, list[Episode]]) -> Figure:
+    """The figure of ``evaluation.png``: success rates with their 95 % Wilson intervals, the paired wins and
+    losses against eq. 13, and the per-episode mean joint margins, one row per policy (names on the y axis,
+    so long labels never overlap)."""
     names = list(results)
-    fig = Figure(figsize=(14, 9), layout="constrained")
+    fig = Figure(figsize=(14, max(8.0, 4.5 + 0.9 * len(names))), layout="constrained")
     FigureCanvasAgg(fig)
-    (ax_rate, ax_margin), (ax_dist, ax_pair) = fig.subplots(2, 2)
-    positions = np.arange(len(names))
-    colours = [COLOURS[n] for n in names]
-    labels = [LABELS[n] for n in names]
-    rates = [summary[n]["success_rate"] for n in names]
-    ax_rate.bar(positions, rates, color=colours)
-    for x, rate in zip(positions, rates, strict=True):
-        ax_rate.text(x, rate + 0.01, f"{rate:.2f}", ha="center", va="bottom")
-    ax_rate.set(xticks=positions, xticklabels=labels, ylim=(0, 1.1), ylabel="success rate", title="(a) success rate")
-    margins = [np.array([e.joint_margin for e in results[n]]) for n in names]
-    means = [float(m.mean()) for m in margins]
-    errors = [float(m.std(ddof=1) / np.sqrt(m.size)) if m.size > 1 else 0.0 for m in margins]
-    ax_margin.bar(positions, means, yerr=errors, capsize=6, color=colours)
-    for x, mean, error in zip(positions, means, errors, strict=True):
-        ax_margin.text(x + 0.08, mean + error, f"{mean:.3f}", ha="left", va="bottom")
-    ax_margin.set(
-        xticks=positions,
-        xticklabels=labels,
-        ylabel="mean joint margin (±1 s.e.)",
-        title="(b) mean joint margin per episode (1: mid-range, 0: at a limit)",
-    )
-    _distributions(ax_dist, margins, labels, colours)
-    _pairs(ax_pair, results)
+    (ax_rate, ax_pair), (ax_margin, ax_scatter) = fig.subplots(2, 2, width_ratios=(3, 2))
+    rows = np.arange(len(names))
+    _success(ax_rate, summary, names, rows)
+    _paired(ax_pair, results, rows)
+    _margins(ax_margin, results, rows)
+    _scatter(ax_scatter, results)
     n = len(results[names[0]])
-    fig.suptitle(f"{n} held-out tasks: " + ", ".join(LABELS[name] for name in names), fontsize=13)
+    fig.suptitle(f"{n} held-out tasks, the same for every policy", fontsize=13)
     return fig
 
 
-def _distributions(ax: Axes, margins: list[Any], labels: list[str], colours: list[str]) -> None:
-    parts = ax.violinplot(margins, showmeans=True, showextrema=True)
-    bodies = cast(list[Any], parts["bodies"])
-    for body, colour in zip(bodies, colours, strict=True):
-        body.set_facecolor(colour)
-        body.set_alpha(0.5)
+def _policy_rows(ax: Axes, names: list[str], rows: Any, labelled: bool = True) -> None:
+    ax.set_yticks(rows, [textwrap.fill(LABELS[n], 26, break_on_hyphens=False) for n in names] if labelled else [])
+    ax.set_ylim(len(names) - 0.4, -0.6)  # first policy on top
+
+
+def _success(ax: Axes, summary: dict[str, dict[str, Any]], names: list[str], rows: Any) -> None:
+    rates = np.array([summary[n]["success_rate"] for n in names])
+    lows = np.array([summary[n]["success_ci_low"] for n in names])
+    highs = np.array([summary[n]["success_ci_high"] for n in names])
+    for row, name, rate, low, high in zip(rows, names, rates, lows, highs, strict=True):
+        ax.errorbar(
+            rate, row, xerr=[[rate - low], [high - rate]], fmt="o", ms=9, capsize=7, lw=2.5, color=COLOURS[name]
+        )
+    start = success_axis_start(list(lows))
+    ax.set_xlim(start, 1.0 + 0.02 * (1.0 - start))
+    for row, rate, low, high in zip(rows, rates, lows, highs, strict=True):
+        right = rate > start + 0.75 * (1.0 - start)  # centred text would run past the axis
+        ax.annotate(
+            f"{rate:.3f} [{low:.3f}, {high:.3f}]",
+            (high if right else rate, row),
+            xytext=(0, 9),
+            textcoords="offset points",
+            ha="right" if right else "center",
+            va="bottom",
+            fontsize=10,
+        )
+    ax.axvline(1.0, color="black", lw=0.8)
+    _policy_rows(ax, names, rows)
     ax.set(
-        xticks=np.arange(1, len(labels) + 1),
-        xticklabels=labels,
-        ylabel="mean joint margin of an episode",
-        title="(c) distribution over tasks",
+        xlabel=f"success rate (axis from {start:.2f}, not 0)", title="(a) success rate with its 95 % Wilson interval"
     )
-    ax.grid(alpha=0.3, axis="y")
+    ax.grid(alpha=0.3, axis="x")
 
 
-def _pairs(ax: Axes, results: dict[str, list[Episode]]) -> None:
+def _paired(ax: Axes, results: dict[str, list[Episode]], rows: Any) -> None:
+    names = list(results)
+    _policy_rows(ax, names, rows, labelled=False)
+    ax.set_title("(b) task by task against the eq. 13 baseline")
+    paired = paired_with_baseline(results)
+    if not paired:
+        ax.text(0.5, 0.5, "no eq. 13 baseline in this run", ha="center", va="center", transform=ax.transAxes)
+        ax.set_xticks([])
+        return
+    reach = max(1, *(max(p.wins, p.losses) for p in paired.values()))
+    for row, name in zip(rows, names, strict=True):
+        if name not in paired:
+            ax.text(0, row, " (the reference)", ha="left", va="center", fontsize=10, style="italic")
+            continue
+        p = paired[name]
+        ax.barh(row, p.wins, height=0.55, color="tab:green")
+        ax.barh(row, -p.losses, height=0.55, color="tab:red")
+        ax.text(
+            reach * 1.1,
+            row,
+            f"+{p.wins} / −{p.losses} vs eq. 13\np = {p.p_value:.2g}",
+            ha="left",
+            va="center",
+            fontsize=10,
+        )
+    ax.axvline(0, color="black", lw=0.8)
+    ax.set_xlim(-reach * 1.05, reach * 2.1)
+    ax.set_xticks([t for t in MaxNLocator(5, integer=True).tick_values(-reach, reach) if abs(t) <= reach])
+    ax.xaxis.set_major_formatter(FuncFormatter(lambda value, _: f"{abs(value):g}"))
+    ax.set_xlabel("tasks lost (red) | won (green); p: exact sign test")
+    ax.grid(alpha=0.3, axis="x")
+
+
+def _margins(ax: Axes, results: dict[str, list[Episode]], rows: Any) -> None:
+    names = list(results)
+    margins = [np.array([e.joint_margin for e in results[n]]) for n in names]
+    parts = ax.violinplot(margins, positions=rows, orientation="horizontal", widths=0.7, showextrema=False)
+    for body, name in zip(cast(list[Any], parts["bodies"]), names, strict=True):
+        body.set_facecolor(COLOURS[name])
+        body.set_alpha(0.35)
+    for row, name, m in zip(rows, names, margins, strict=True):
+        error = float(m.std(ddof=1) / np.sqrt(m.size)) if m.size > 1 else 0.0
+        ax.errorbar(float(m.mean()), row, xerr=error, fmt="D", ms=7, capsize=5, color=COLOURS[name])
+        ax.annotate(
+            f"mean {m.mean():.3f}",
+            (float(m.mean()), row),
+            xytext=(0, 7),
+            textcoords="offset points",
+            ha="center",
+            va="bottom",
+            fontsize=10,
+        )
+    _policy_rows(ax, names, rows)
+    ax.set(
+        xlabel="mean joint margin of an episode (1: mid-range, 0: at a limit)",
+        title="(c) joint margin over tasks: distribution, mean ± 1 s.e.",
+    )
+    ax.grid(alpha=0.3, axis="x")
+
+
+def _short(name: str) -> str:
+    return SHORT_LABELS.get(name, LABELS[name])
+
+
+def _scatter(ax: Axes, results: dict[str, list[Episode]]) -> None:
     names = list(results)
     other = "baseline" if "baseline" in results else names[0]
     mine = names[-1]
     a = np.array([e.joint_margin for e in results[other]])
     b = np.array([e.joint_margin for e in results[mine]])
     success = np.array([e.success for e in results[mine]])
-    ax.scatter(a[success], b[success], s=16, color=COLOURS[mine], label=f"{LABELS[mine]} succeeded")
-    ax.scatter(a[~success], b[~success], s=30, marker="x", color="tab:red", label=f"{LABELS[mine]} failed")
+    ax.scatter(a[success], b[success], s=16, color=COLOURS[mine], label=f"{_short(mine)} succeeded")
+    ax.scatter(a[~success], b[~success], s=30, marker="x", color="tab:red", label=f"{_short(mine)} failed")
     top = float(max(a.max(), b.max(), 0.1)) * 1.05
     ax.plot([0, top], [0, top], color="black", lw=0.8, ls="--", label="equal")
     ax.set(
         xlim=(0, top),
         ylim=(0, top),
-        xlabel=f"{LABELS[other]}: mean joint margin",
-        ylabel=f"{LABELS[mine]}: mean joint margin",
-        title="(d) per task",
+        xlabel=f"{_short(other)}: mean joint margin",
+        ylabel=f"{_short(mine)}: mean joint margin",
+        title=f"(d) per task: {_short(mine)} against {_short(other)}",
     )
+    ax.set_aspect("equal", adjustable="box")
     ax.legend(loc="upper left", fontsize=8)
     ax.grid(alpha=0.3)

@@ -2,6 +2,8 @@
 
 Every policy in an evaluation runs on the same tasks, so two policies are compared task by task: only the
 tasks where exactly one of them succeeds (the discordant pairs) carry information about which is better.
+The maths is :mod:`scipy.stats`'s (a core dependency), imported where it is used: it takes about a second
+to import, and every evaluation worker and script imports this module.
 """
 
 from __future__ import annotations
@@ -11,8 +13,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Final
 
-#: Two-sided 95 % normal quantile.
-Z_95 = 1.959963984540054
+#: Two-sided 95 % normal quantile, ``scipy.stats.norm.ppf(0.975)``.
+Z_95: Final = 1.959963984540054
 
 
 @dataclass(frozen=True)
@@ -29,15 +31,18 @@ class Interval:
 
 
 def wilson_interval(successes: int, trials: int, z: float = Z_95) -> Interval:
-    """The Wilson score interval of ``successes`` out of ``trials`` (> 0): unlike the normal approximation it
-    stays inside [0, 1] and keeps its coverage near rates of 0 or 1, where these policies live."""
+    """The Wilson score interval of ``successes`` out of ``trials`` (> 0) at the two-sided normal quantile
+    ``z``: unlike the normal approximation it stays inside [0, 1] and keeps its coverage near rates of 0 or 1,
+    where these policies live."""
     if trials <= 0 or not 0 <= successes <= trials:
         raise ValueError(f"need 0 <= successes <= trials and trials > 0, got {successes} of {trials}")
-    p = successes / trials
-    denominator = 1.0 + z * z / trials
-    centre = (p + z * z / (2 * trials)) / denominator
-    half = z * math.sqrt(p * (1.0 - p) / trials + z * z / (4 * trials * trials)) / denominator
-    return Interval(p, max(0.0, centre - half), min(1.0, centre + half))
+    from scipy import special, stats  # type: ignore[import-untyped]
+
+    confidence = 1.0 - 2.0 * float(special.ndtr(-z))
+    # The interval does not depend on the test's null rate; the observed one spares computing a p-value.
+    test = stats.binomtest(successes, trials, successes / trials)
+    ci = test.proportion_ci(confidence_level=confidence, method="wilson")
+    return Interval(successes / trials, max(0.0, float(ci.low)), min(1.0, float(ci.high)))
 
 
 @dataclass(frozen=True)
@@ -69,30 +74,22 @@ def paired_comparison(a: Sequence[bool], b: Sequence[bool]) -> PairedComparison:
 
 def sign_test(wins: int, losses: int) -> float:
     """Exact two-sided binomial test of ``wins`` against ``losses`` at p = 1/2 (1 when there are none)."""
-    n = wins + losses
-    if n == 0:
+    if wins < 0 or losses < 0:
+        raise ValueError(f"need counts >= 0, got {wins} wins and {losses} losses")
+    if wins + losses == 0:
         return 1.0
-    tail = sum(math.comb(n, k) for k in range(min(wins, losses) + 1)) / 2.0**n
-    return min(1.0, 2.0 * tail)
+    from scipy import stats  # type: ignore[import-untyped]
 
-
-#: Two-sided 95 % quantiles of Student's t for 1 to 30 degrees of freedom.
-_T_95: Final = (
-    12.7062, 4.3027, 3.1824, 2.7764, 2.5706, 2.4469, 2.3646, 2.3060, 2.2622, 2.2281,
-    2.2010, 2.1788, 2.1604, 2.1448, 2.1314, 2.1199, 2.1098, 2.1009, 2.0930, 2.0860,
-    2.0796, 2.0739, 2.0687, 2.0639, 2.0595, 2.0555, 2.0518, 2.0484, 2.0452, 2.0423,
-)  # fmt: skip
+    return min(1.0, float(stats.binomtest(wins, wins + losses, 0.5).pvalue))
 
 
 def t_quantile_95(dof: int) -> float:
-    """Two-sided 95 % quantile of Student's t with ``dof`` >= 1 degrees of freedom (table to 30, then the
-    Cornish-Fisher expansion, within 1e-4 there): no SciPy needed."""
+    """Two-sided 95 % quantile of Student's t with ``dof`` >= 1 degrees of freedom."""
     if dof < 1:
         raise ValueError(f"need at least 1 degree of freedom, got {dof}")
-    if dof <= len(_T_95):
-        return _T_95[dof - 1]
-    z = Z_95
-    return z + (z**3 + z) / (4 * dof) + (5 * z**5 + 16 * z**3 + 3 * z) / (96 * dof**2)
+    from scipy import stats  # type: ignore[import-untyped]
+
+    return float(stats.t.ppf(0.975, dof))
 
 
 def mean_interval(values: Sequence[float], low: float = -math.inf, high: float = math.inf) -> Interval | None:
