@@ -21,16 +21,23 @@ _REGISTRATIONS = (  # id, module:class in bfr_gym.envs, max_episode_steps (at th
     ("bfr_gym/LineTracking-v1", "line_tracking:LineTrackingEnv", 250),
     ("bfr_gym/RandomLine-v2", "random_line:RandomLineEnv", 300),
     ("bfr_gym/RandomPath-v0", "random_path:RandomPathEnv", 450),
+    ("bfr_gym/ObstacleLine-v0", "obstacle_line:ObstacleLineEnv", 300),
 )
+#: Ids without a native vector env (``gymnasium.make_vec`` steps their single envs).
+_NO_NATIVE_VECTOR = ("bfr_gym/ObstacleLine-v0",)
 for _id, _entry_point, _max_steps in _REGISTRATIONS:
     gymnasium.register(
         id=_id,
         entry_point=f"bfr_gym.envs.{_entry_point}",
-        vector_entry_point=f"bfr_gym.envs.vector:{_entry_point.split(':')[0]}",  # the native vector env
+        vector_entry_point=None
+        if _id in _NO_NATIVE_VECTOR
+        else f"bfr_gym.envs.vector:{_entry_point.split(':')[0]}",  # the native vector env
         max_episode_steps=_max_steps,
     )
 
 #: Registered environment ids, read back from Gymnasium's registry.
 ENV_IDS = tuple(env_id for env_id in gymnasium.registry if env_id.startswith("bfr_gym/"))
+#: The ids with a native vector env (``gymnasium.make_vec(id, n, vectorization_mode="vector_entry_point")``).
+NATIVE_VECTOR_IDS = tuple(env_id for env_id in ENV_IDS if gymnasium.spec(env_id).vector_entry_point is not None)
 
-__all__ = ["ENV_IDS", "BfrGymError", "ConfigurationError", "InputError", "__version__"]
+__all__ = ["ENV_IDS", "NATIVE_VECTOR_IDS", "BfrGymError", "ConfigurationError", "InputError", "__version__"]

@@ -110,7 +110,7 @@ class BoundedRedundancyEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
 
         self.kinematics = Kinematics(self.arm)
         self.reach = ArmReach.of(self.arm)
-        self.model = mujoco.MjModel.from_xml_string(self.arm.mjcf)
+        self.model = self._compile_model()
         self.data = mujoco.MjData(self.model)
         self.lower_limits, self.upper_limits = self.kinematics.position_limits()
         self.velocity_limits = self.kinematics.velocity_limits()
@@ -129,6 +129,14 @@ class BoundedRedundancyEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self._control_step = 0
         self._needs_reset = True
 
+    def __getstate__(self) -> dict[str, Any]:
+        # The view would unpickle as an array of its own, detached from the copy's data.
+        return {k: v for k, v in self.__dict__.items() if k != "_tcp_position"}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self._tcp_position = self.data.site_xpos[self._site]
+
     @property
     def _time(self) -> float:
         """Time since reset [s], counted in control steps so that it never drifts."""
@@ -143,6 +151,11 @@ class BoundedRedundancyEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
 
     def _make_task(self) -> Task:
         raise NotImplementedError
+
+    def _compile_model(self) -> mujoco.MjModel:
+        """The MuJoCo model of :attr:`arm`'s file that the plant, the contact check and the renderer share:
+        override to add to the world (:mod:`bfr_gym.envs.obstacles`)."""
+        return mujoco.MjModel.from_xml_string(self.arm.mjcf)
 
     # -- Gymnasium API --------------------------------------------------------------------------------
 

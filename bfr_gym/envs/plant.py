@@ -167,6 +167,14 @@ class KinematicPlant:
         # MuJoCo's array properties build a new numpy view at each access; every step reuses these.
         self._qpos, self._qvel = data.qpos, data.qvel
 
+    def __getstate__(self) -> dict[str, object]:
+        # The views would unpickle as arrays of their own, detached from the copy's data.
+        return {k: v for k, v in self.__dict__.items() if k not in ("_qpos", "_qvel")}
+
+    def __setstate__(self, state: dict[str, object]) -> None:
+        self.__dict__.update(state)
+        self._qpos, self._qvel = self.data.qpos, self.data.qvel
+
     def reset(self, q: FloatArray) -> None:
         mujoco.mj_resetData(self.model, self.data)
         self.data.qpos[:] = q

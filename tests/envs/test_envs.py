@@ -31,7 +31,13 @@ INFO_KEYS = {
 
 
 def test_env_ids_are_read_from_the_registry():
-    assert bfr_gym.ENV_IDS == ("bfr_gym/LineTracking-v1", "bfr_gym/RandomLine-v2", "bfr_gym/RandomPath-v0")
+    assert bfr_gym.ENV_IDS == (
+        "bfr_gym/LineTracking-v1",
+        "bfr_gym/RandomLine-v2",
+        "bfr_gym/RandomPath-v0",
+        "bfr_gym/ObstacleLine-v0",
+    )
+    assert bfr_gym.ENV_IDS[:3] == bfr_gym.NATIVE_VECTOR_IDS
     assert set(bfr_gym.ENV_IDS) == {env_id for env_id in gym.registry if env_id.startswith("bfr_gym/")}
 
 
@@ -123,7 +129,7 @@ def test_make_vec_runs_through_many_episodes(env_id, vectorization_mode):
     envs = gym.make_vec(env_id, num_envs=4, vectorization_mode=vectorization_mode)
     obs, _ = envs.reset(seed=1)
     envs.action_space.seed(1)
-    assert obs.shape == (4, 62)
+    assert obs.shape[0] == 4 and obs.shape[1:] == gym.make(env_id).observation_space.shape
     episodes = 0
     for _ in range(2000):
         obs, rewards, terminated, truncated, info = envs.step(envs.action_space.sample())

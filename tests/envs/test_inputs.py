@@ -138,3 +138,6 @@ def test_envs_pickle_with_the_standard_library_and_continue_identically(env_id):
         a, b = env.step(action), copy.step(action)
         np.testing.assert_array_equal(a[0], b[0])
         assert a[1] == b[1]
+        # The copy's MuJoCo data moves with it (its contact check and pictures read it), not only its observation.
+        np.testing.assert_array_equal(env.unwrapped.data.qpos, copy.unwrapped.data.qpos)
+        np.testing.assert_array_equal(env.unwrapped._trace[-1], copy.unwrapped._trace[-1])

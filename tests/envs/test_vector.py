@@ -35,7 +35,7 @@ def assert_same_step(expected, actual, where):
         np.testing.assert_allclose(info[key], value, atol=TOLERANCE, rtol=0, err_msg=f"{where}: info[{key!r}]")
 
 
-@pytest.mark.parametrize("env_id", bfr_gym.ENV_IDS)
+@pytest.mark.parametrize("env_id", bfr_gym.NATIVE_VECTOR_IDS)
 def test_native_vector_env_equals_single_envs(env_id):
     """Against SyncVectorEnv over gymnasium.make(id) envs (sub-env k seeded s + k, NEXT_STEP autoreset): every
     observation, reward, flag and info entry, through episodes that end by the time limit or terminate."""
@@ -203,7 +203,7 @@ def test_bad_settings_fail_at_make_vec(kwargs, match):
         native("bfr_gym/LineTracking-v1", 2, **kwargs)
 
 
-@pytest.mark.parametrize("env_id", bfr_gym.ENV_IDS)
+@pytest.mark.parametrize("env_id", bfr_gym.NATIVE_VECTOR_IDS)
 def test_spaces_seeding_and_the_sub_envs_pass_gymnasiums_checker(env_id):
     """gymnasium.utils.env_checker checks single envs: it runs on a sub-env; the vector env's own contract
     (batched spaces, observations inside them, one seed giving one result) is checked here."""

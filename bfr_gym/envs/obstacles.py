@@ -1,0 +1,199 @@
+"""Static obstacles in the arm's world: MuJoCo geoms placed anew each episode, and the arm's distances to them.
+
+A model gets :data:`MAX_OBSTACLES` geom slots on the world body (:func:`with_obstacle_slots`); an episode fills
+some of them (:meth:`ObstacleWorld.place`) and hides the rest (no contacts, fully transparent, far away). They are
+real geoms, so MuJoCo's contact check (the plants' ``mj_collision``) and its renderer see them, and every
+distance is MuJoCo's own ``mj_geomDistance`` between an arm geom and an obstacle geom: no geometry is written
+here but the sampling of shapes.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Final, Literal
+
+import mujoco
+import numpy as np
+from numpy.typing import NDArray
+
+from bfr_gym.core.rotations import quat_from_matrix
+
+FloatArray = NDArray[np.float64]
+ObstacleKind = Literal["sphere", "capsule", "box"]
+
+#: Most obstacles an episode can hold (geom slots in the model).
+MAX_OBSTACLES: Final = 4
+KINDS: Final[tuple[ObstacleKind, ...]] = ("sphere", "capsule", "box")
+#: Distance beyond which the arm's sensors see no obstacle [m]: ``mj_geomDistance``'s ``distmax``.
+DETECTION_DISTANCE: Final = 0.3
+#: Where a hidden slot waits [m]: beyond any arm's reach.
+PARKED: Final = (0.0, 0.0, -100.0)
+OBSTACLE_RGBA: Final = (0.55, 0.2, 0.75, 0.85)
+SLOT_PREFIX: Final = "obstacle"
+_GEOM_TYPES: Final = {
+    "sphere": mujoco.mjtGeom.mjGEOM_SPHERE,
+    "capsule": mujoco.mjtGeom.mjGEOM_CAPSULE,
+    "box": mujoco.mjtGeom.mjGEOM_BOX,
+}
+
+
+@dataclass(frozen=True)
+class Obstacle:
+    """One static obstacle, in MuJoCo's geom conventions.
+
+    Attributes:
+        kind: ``"sphere"``, ``"capsule"`` (axis along its local z) or ``"box"``.
+        position: Centre in the world [m] (3,).
+        rotation: World from obstacle frame (3, 3).
+        size: MuJoCo's ``geom_size`` [m] (3,): sphere ``(r, 0, 0)``, capsule ``(r, half length, 0)``, box half sizes.
+    """
+
+    kind: ObstacleKind
+    position: FloatArray
+    rotation: FloatArray
+    size: FloatArray
+
+    @property
+    def bounding_radius(self) -> float:
+        """Radius of the smallest sphere about :attr:`position` holding the obstacle [m] (MuJoCo's ``rbound``)."""
+        r, h, _ = self.size
+        if self.kind == "sphere":
+            return float(r)
+        if self.kind == "capsule":
+            return float(r + h)
+        return float(np.linalg.norm(self.size))
+
+
+def with_obstacle_slots(mjcf: str) -> mujoco.MjModel:
+    """The robot file's model with :data:`MAX_OBSTACLES` hidden obstacle slots (geoms ``obstacle0``...) on the world
+    body; contact filtering as the file's first moving geom, so that the slots meet the arm as its links meet the
+    floor (geoms of one body, the world's, never meet each other)."""
+    spec = mujoco.MjSpec.from_string(mjcf)
+    for k in range(MAX_OBSTACLES):
+        geom = spec.worldbody.add_geom()
+        geom.name = f"{SLOT_PREFIX}{k}"
+        geom.type = mujoco.mjtGeom.mjGEOM_SPHERE
+        geom.size = [0.05, 0.0, 0.0]
+        geom.pos = list(PARKED)
+        geom.rgba = [*OBSTACLE_RGBA[:3], 0.0]
+    # The mid-phase culls geom pairs by bounding volumes computed once, at compile time, for the slots' parked
+    # sizes and places; the broad phase alone reads the bounds that :meth:`ObstacleWorld.place` writes.
+    spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_MIDPHASE
+    model: mujoco.MjModel = spec.compile()
+    return model
+
+
+class ObstacleWorld:
+    """The obstacle slots of one model and the arm geoms they are measured against.
+
+    Args:
+        model: A model from :func:`with_obstacle_slots` (its slot fields are written by :meth:`place`).
+    """
+
+    def __init__(self, model: mujoco.MjModel) -> None:
+        self.model = model
+        self.slots = np.array([model.geom(f"{SLOT_PREFIX}{k}").id for k in range(MAX_OBSTACLES)])
+        #: Geoms of the moving bodies (the arm's links and tool), in model order: one observation row each.
+        self.arm_geoms = np.array([g for g in range(model.ngeom) if model.geom_bodyid[g] != 0])
+        first = int(self.arm_geoms[0])
+        self._contype, self._conaffinity = int(model.geom_contype[first]), int(model.geom_conaffinity[first])
+        self.obstacles: tuple[Obstacle, ...] = ()
+        self._fromto = np.zeros(6)
+        self.clear()
+
+    def clear(self) -> None:
+        """Hide every slot: no obstacle takes part in contacts, distances or pictures."""
+        self.place(())
+
+    def place(self, obstacles: tuple[Obstacle, ...]) -> None:
+        """Fill the first ``len(obstacles)`` slots (at most :data:`MAX_OBSTACLES`) and hide the others. Takes effect
+        at the next ``mj_kinematics`` of any data of this model."""
+        if len(obstacles) > MAX_OBSTACLES:
+            raise ValueError(f"at most {MAX_OBSTACLES} obstacles, got {len(obstacles)}")
+        m = self.model
+        for k, g in enumerate(self.slots):
+            if k < len(obstacles):
+                o = obstacles[k]
+                m.geom_type[g] = _GEOM_TYPES[o.kind]
+                m.geom_size[g] = o.size
+                m.geom_pos[g] = o.position
+                m.geom_quat[g] = quat_from_matrix(o.rotation)
+                m.geom_rbound[g] = o.bounding_radius
+                m.geom_aabb[g] = np.concatenate([np.zeros(3), _half_extent(o)])
+                m.geom_contype[g], m.geom_conaffinity[g] = self._contype, self._conaffinity
+                m.geom_rgba[g] = OBSTACLE_RGBA
+            else:
+                m.geom_type[g] = mujoco.mjtGeom.mjGEOM_SPHERE
+                m.geom_size[g] = (0.05, 0.0, 0.0)
+                m.geom_pos[g] = PARKED
+                m.geom_rbound[g] = 0.05
+                m.geom_aabb[g] = (0.0, 0.0, 0.0, 0.05, 0.05, 0.05)
+                m.geom_contype[g] = m.geom_conaffinity[g] = 0
+                m.geom_rgba[g] = (*OBSTACLE_RGBA[:3], 0.0)
+        self.obstacles = tuple(obstacles)
+
+    def distances(self, data: mujoco.MjData) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Per arm geom, MuJoCo's signed distance to the nearest obstacle [m] (capped at
+        :data:`DETECTION_DISTANCE`; negative when penetrating), the unit direction from the geom's nearest point
+        to the obstacle's in the world (zero beyond the detection distance or at a touch), and the two points
+        (n, 6) ``(from, to)`` [m]. ``data`` must hold the current kinematics (``mj_kinematics``)."""
+        n = self.arm_geoms.size
+        distance = np.full(n, DETECTION_DISTANCE)
+        direction = np.zeros((n, 3))
+        points = np.zeros((n, 6))
+        fromto = self._fromto
+        for i, g in enumerate(self.arm_geoms.tolist()):
+            for k in range(len(self.obstacles)):
+                d = mujoco.mj_geomDistance(self.model, data, g, int(self.slots[k]), DETECTION_DISTANCE, fromto)
+                if d < distance[i]:
+                    distance[i] = d
+                    points[i] = fromto
+        gap = points[:, 3:] - points[:, :3]
+        length = np.linalg.norm(gap, axis=1)
+        seen = (distance < DETECTION_DISTANCE) & (length > 1e-12)
+        direction[seen] = gap[seen] / length[seen, None]
+        # Penetrating geoms: MuJoCo's points swap sides, so the direction to the obstacle is the opposite one.
+        direction[distance < 0.0] *= -1.0
+        return distance, direction, points
+
+    def touching(self, data: mujoco.MjData) -> bool:
+        """Whether MuJoCo's last contact check (``mj_collision``) found a contact with an obstacle."""
+        if data.ncon == 0 or not self.obstacles:
+            return False
+        used = self.slots[: len(self.obstacles)]
+        contacts = data.contact.geom[: data.ncon]
+        return bool(np.isin(contacts, used).any())
+
+
+def _half_extent(obstacle: Obstacle) -> FloatArray:
+    """Half sizes of the obstacle's box in its own frame [m] (MuJoCo's ``geom_aabb`` second half)."""
+    r, h, _ = obstacle.size
+    if obstacle.kind == "sphere":
+        return np.array([r, r, r])
+    if obstacle.kind == "capsule":
+        return np.array([r, r, r + h])
+    return np.array(obstacle.size, dtype=float)
+
+
+def random_rotation(rng: np.random.Generator) -> FloatArray:
+    """A uniformly random rotation (3, 3) from ``rng`` (the QR of a Gaussian matrix, signs fixed)."""
+    a = rng.normal(size=(3, 3))
+    q, r = np.linalg.qr(a)
+    q = q * np.sign(np.diag(r))
+    if np.linalg.det(q) < 0.0:
+        q[:, 0] = -q[:, 0]
+    return np.asarray(q, dtype=float)
+
+
+def draw_shape(rng: np.random.Generator, scale: tuple[float, float]) -> tuple[ObstacleKind, FloatArray, FloatArray]:
+    """A random kind, size and orientation, with its characteristic radius uniform in ``scale`` [m]: the sphere's
+    radius, the capsule's radius (its half length 1-3 times that), the box's smallest half size (the others up to
+    twice that)."""
+    kind = KINDS[int(rng.integers(len(KINDS)))]
+    r = float(rng.uniform(*scale))
+    rotation = random_rotation(rng)
+    if kind == "sphere":
+        return kind, np.array([r, 0.0, 0.0]), rotation
+    if kind == "capsule":
+        return kind, np.array([r, r * rng.uniform(1.0, 3.0), 0.0]), rotation
+    return kind, r * np.concatenate([[1.0], rng.uniform(1.0, 2.0, size=2)]), rotation

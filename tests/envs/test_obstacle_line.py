@@ -1,0 +1,137 @@
+"""``bfr_gym/ObstacleLine-v0``: where its obstacles lie, what it measures of them, and how a collision ends."""
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+import bfr_gym  # noqa: F401
+from bfr_gym.envs.obstacle_line import START_CLEARANCE, TOOL_MARGIN
+from bfr_gym.envs.obstacles import DETECTION_DISTANCE, MAX_OBSTACLES, Obstacle, ObstacleKind, ObstacleWorld
+
+ID = "bfr_gym/ObstacleLine-v0"
+
+
+@pytest.fixture(scope="module")
+def env():
+    return gym.make(ID)
+
+
+def _segment_distance(point, a, b):
+    """Exact distance from ``point`` to the segment ``a``-``b`` [m]."""
+    ab = b - a
+    t = np.clip(np.dot(point - a, ab) / np.dot(ab, ab), 0.0, 1.0)
+    return float(np.linalg.norm(point - (a + t * ab)))
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(seed=st.integers(0, 2**31 - 1))
+def test_obstacles_stay_out_of_the_tool_region_and_clear_of_the_start(env, seed):
+    _, info = env.reset(seed=seed)
+    base = env.unwrapped
+    path = base.task.timing.path
+    a, b = path.position(0.0), path.position(1.0)
+    keep_out = base.tool_region_radius(base.task) + TOOL_MARGIN
+    assert 1 <= len(base.obstacles) <= MAX_OBSTACLES
+    for obstacle in base.obstacles:
+        # The bounding sphere against the exact distance to the line: the tool region holds no part of any obstacle.
+        assert _segment_distance(obstacle.position, a, b) - obstacle.bounding_radius >= keep_out - 1e-9
+    assert info["clearance"] >= START_CLEARANCE
+    assert not info["obstacle_contact"]
+
+
+def test_the_tool_region_covers_the_tool_and_the_position_bounds(env):
+    env.reset(seed=11)
+    base = env.unwrapped
+    tool = np.linalg.norm(base.model.site_pos[base.model.site("tcp").id])
+    assert base.tool_region_radius(base.task) >= tool
+    caps = [c for a, c in zip(base.task.region.axes, base.task.region.sample_bounds(np.zeros(1), np.zeros(1))[1][0],
+                              strict=True) if a in "xyz"]  # fmt: skip
+    assert base.tool_region_radius(base.task) == pytest.approx(tool + np.linalg.norm(caps))
+
+
+def test_clearance_and_the_observation_are_mujocos_distances(env):
+    obs, info = env.reset(seed=5)
+    base = env.unwrapped
+    m, d = base.model, base.data
+    for _ in range(10):
+        expected = []
+        for g in range(m.ngeom):
+            if m.geom_bodyid[g] == 0:
+                continue
+            nearest = min(
+                mujoco.mj_geomDistance(m, d, g, m.geom(f"obstacle{k}").id, DETECTION_DISTANCE, None)
+                for k in range(len(base.obstacles))
+            )
+            expected.append(min(nearest, DETECTION_DISTANCE))
+        assert info["clearance"] == pytest.approx(min(expected), abs=1e-12)
+        n = len(expected)
+        np.testing.assert_allclose(obs[62 : 62 + n], np.clip(np.array(expected) / DETECTION_DISTANCE, -1, 1), atol=1e-6)
+        directions = obs[62 + n :].reshape(n, 3)
+        norms = np.linalg.norm(directions, axis=1)
+        seen = np.array(expected) < DETECTION_DISTANCE
+        np.testing.assert_allclose(norms[seen], 1.0, atol=1e-5)
+        np.testing.assert_array_equal(norms[~seen], 0.0)
+        obs, _, terminated, truncated, info = env.step(np.zeros(7, np.float32))
+        if terminated or truncated:
+            break
+
+
+def test_the_zero_policy_runs_into_an_obstacle_which_ends_the_episode_with_cost_one(env):
+    collided = 0
+    for seed in range(5):
+        env.reset(seed=seed)
+        terminated = truncated = False
+        while not (terminated or truncated):
+            _, _, terminated, truncated, info = env.step(np.zeros(7, np.float32))
+        if info["obstacle_contact"]:
+            collided += 1
+            assert terminated and info["collision"] and not info["is_success"]
+            assert info["cost"] == 1.0 and info["bound_cost"] == 0.0 and info["clearance"] <= 0.0
+    assert collided == 5  # each obstacle sits where the zero policy's links pass
+
+
+def test_same_seed_same_obstacles_and_hidden_slots_stay_out_of_contacts():
+    a, b = gym.make(ID).unwrapped, gym.make(ID).unwrapped
+    a.reset(seed=7)
+    b.reset(seed=8)
+    b.reset(seed=7)
+    assert len(a.obstacles) == len(b.obstacles)
+    for x, y in zip(a.obstacles, b.obstacles, strict=True):
+        assert x.kind == y.kind
+        np.testing.assert_array_equal(x.position, y.position)
+        np.testing.assert_array_equal(x.size, y.size)
+    slots = a.world.slots
+    used = len(a.obstacles)
+    assert np.all(a.model.geom_contype[slots[used:]] == 0) and np.all(a.model.geom_rgba[slots[used:], 3] == 0)
+    assert np.all(a.model.geom_contype[slots[:used]] == 1)
+
+
+def test_a_placed_obstacle_touching_a_link_is_a_contact():
+    """The slots' geoms take part in MuJoCo's contact check where they are put (the mid-phase is off for them)."""
+    base = gym.make(ID).unwrapped
+    base.reset(seed=0)
+    world: ObstacleWorld = base.world
+    link = base.model.geom("link4").id
+    centre = base.data.geom_xpos[link].copy()
+    shapes: tuple[tuple[ObstacleKind, tuple[float, ...]], ...] = (
+        ("sphere", (0.05, 0, 0)), ("capsule", (0.03, 0.08, 0)), ("box", (0.04, 0.05, 0.06)),
+    )  # fmt: skip
+    for kind, size in shapes:
+        world.place((Obstacle(kind, centre, np.eye(3), np.array(size, float)),))
+        mujoco.mj_kinematics(base.model, base.data)
+        mujoco.mj_collision(base.model, base.data)
+        assert world.touching(base.data), kind
+        assert world.distances(base.data)[0].min() < 0.0
+    world.clear()
+    mujoco.mj_collision(base.model, base.data)
+    assert not world.touching(base.data)
+
+
+def test_bad_obstacle_counts_are_refused():
+    world = gym.make(ID).unwrapped.world
+    one = Obstacle("sphere", np.zeros(3), np.eye(3), np.array([0.05, 0, 0]))
+    with pytest.raises(ValueError, match="at most"):
+        world.place((one,) * (MAX_OBSTACLES + 1))
