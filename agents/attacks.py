@@ -28,6 +28,7 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
+from agents.evaluation import bound_cost
 from bfr_gym.envs.base import BoundedRedundancyEnv
 
 FloatArray = NDArray[np.float64]
@@ -330,7 +331,7 @@ def run_attack(
             summary.steps += 1
             mismatch = float(np.abs(judge.deviation()[0] - info["deviation"]).max())
             summary.info_mismatch = max(summary.info_mismatch, mismatch)
-            summary.cost_steps += info["cost"] > 0
+            summary.cost_steps += bound_cost(info) > 0
             done = terminated or truncated
             if done:
                 summary.bound_stops += bool(info["bound_stop"])

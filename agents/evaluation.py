@@ -10,7 +10,8 @@ Metrics of one episode (:class:`Episode`), as ``scripts/evaluate.py`` and ``scri
   of the joint nearest to its limit: 1 at mid-range, 0 at a limit); ``min_joint_margin`` is the smallest
   single-step value.
 * ``max_bound_usage``: the largest ``info["bound_usage"]`` (deviation / bound in the free axes; 1 at a bound).
-* ``violations``: steps with ``info["cost"] > 0`` (a deviation outside its bound or tracking tolerance).
+* ``violations``: steps with a path-bound cost (``info["cost"] > 0``, or ``info["bound_cost"]`` on the obstacle ids,
+  whose cost also counts a collision): a deviation outside its bound or tracking tolerance.
 * ``final_position_error`` [m], ``final_orientation_error`` [rad]: pose of the last step against the goal
   (the target at the path's end), so an aborted episode reports how far it stopped short.
 """
@@ -29,6 +30,7 @@ from numpy.typing import NDArray
 
 from agents.statistics import wilson_interval
 from bfr_gym.envs.observation import joint_positions
+from bfr_gym.envs.obstacle_line import ObstacleLineEnv
 
 if TYPE_CHECKING:  # imported where it runs: the planner itself uses this module
     from agents.planner import SearchPlanner
@@ -90,6 +92,11 @@ class Episode:
     trajectory: EpisodeTrajectory | None = None
     #: The search planner's verdict on the task (False: no policy can succeed); None for other policies.
     feasible: bool | None = None
+
+
+def bound_cost(info: dict[str, Any]) -> float:
+    """The path-bound part of a step's cost: ``info["cost"]``, less the collision the obstacle ids add to it."""
+    return float(info.get("bound_cost", info["cost"]))
 
 
 def end_reason(info: dict[str, Any], terminated: bool) -> str:
@@ -158,7 +165,7 @@ def run_episode(env: gym.Env[Any, Any], policy: Policy, seed: int, record: bool 
         joint_margin=float(margins.mean()),
         min_joint_margin=float(margins.min()),
         max_bound_usage=float(max(i["bound_usage"] for i in steps)),
-        violations=sum(1 for i in steps if i["cost"] > 0.0),
+        violations=sum(1 for i in steps if bound_cost(i) > 0.0),
         final_position_error=float(np.linalg.norm(np.asarray(last["ee_pos"]) - goal_position)),
         final_orientation_error=_quaternion_angle(np.asarray(last["ee_quat"]), np.asarray(goal_quaternion)),
         free_axes=tuple(base.task_axes()),  # type: ignore[attr-defined]
@@ -191,9 +198,10 @@ def summarise(episodes: Sequence[Episode]) -> dict[str, float | int]:
 # -- evaluating several policies on the same tasks, optionally in worker processes ------------------------
 
 #: Names of the policies ``scripts/evaluate.py`` compares, in report order; ``lookahead`` is the model-based
-#: policy of :mod:`agents.lookahead` (eq. 13 plus anticipation along the known path, not learned); ``search``
-#: is the planner of :mod:`agents.planner`, an upper-bound reference that sees the simulator, not a policy.
-POLICY_NAMES: Final = ("zero", "baseline", "lookahead", "ppo", "search")
+#: policy of :mod:`agents.lookahead` (eq. 13 plus anticipation along the known path, not learned); ``repulsion``
+#: the obstacle ids' closest-point repulsion on eq. 13 (:mod:`agents.obstacle_avoidance`); ``search`` is the
+#: planner of :mod:`agents.planner`, an upper-bound reference that sees the simulator, not a policy.
+POLICY_NAMES: Final = ("zero", "baseline", "lookahead", "repulsion", "ppo", "search")
 #: What ``scripts/evaluate.py`` runs unless told otherwise.
 DEFAULT_POLICIES: Final = ("zero", "baseline", "lookahead", "ppo")
 
@@ -230,6 +238,10 @@ class Evaluator:
             "baseline": JointLimitAvoidancePolicy.for_env(self.env),
             "lookahead": LookaheadPolicy(self.env),
         }
+        if isinstance(self.env.unwrapped, ObstacleLineEnv):
+            from agents.obstacle_avoidance import ObstacleRepulsionPolicy
+
+            self.policies["repulsion"] = ObstacleRepulsionPolicy(self.env)
         if setup.model_path is not None:
             from stable_baselines3 import PPO  # torch only where a learned policy runs
 

@@ -13,7 +13,9 @@ Search, in order, each candidate a rollout to the episode's end, from reset or f
    Jacobian, plus a joint velocity ``J^# v`` that drives each free deviation towards a corner of its box
    (``u`` in {-1, 0, 1} per free axis, times the bound), plus a self-motion speed ``c`` along the null
    vector. Raw joint-space biases work less well: once one free axis sits at its bound, the controller
-   scales the whole ``q̇_n`` back, so the other free axes stop moving too;
+   scales the whole ``q̇_n`` back, so the other free axes stop moving too. On the obstacle ids, stage 1 also
+   tries the best hand-coded policy (:mod:`agents.obstacle_avoidance`) second, and eq. 13 plus its obstacle
+   repulsion (each influence distance, alone and with each swivel speed), and half the repairs add one;
 3. repair: from snapshots a few steps to 160 steps before the best rollouts' failures, switch to a random
    steering policy (a beam of the rollouts that got furthest), until the per-task budget is spent.
 
@@ -36,11 +38,13 @@ from numpy.typing import NDArray
 
 from agents.evaluation import end_reason
 from agents.feasibility import wrist_reach_check
+from agents.obstacle_avoidance import ObstacleRepulsionPolicy, RepulsionConfig
 from agents.seeds import DEFAULT_ENV_ID
 from bfr_gym.control.equations import joint_limit_avoidance
 from bfr_gym.control.linalg import damped_pseudo_inverse
 from bfr_gym.envs.base import BoundedRedundancyEnv, EnvSnapshot
 from bfr_gym.envs.observation import SLICES, joint_positions
+from bfr_gym.envs.obstacle_line import ObstacleLineEnv
 from bfr_gym.robot.kinematics import Kinematics
 
 FloatArray = NDArray[np.float64]
@@ -61,6 +65,8 @@ class PlannerConfig:
         repairs_per_backtrack: Random steering policies tried per backtrack point.
         step_budget: Env steps per task (all rollouts together); deterministic, unlike time.
         time_budget: Wall-clock cap per task [s], a safety net above ``step_budget``'s usual time.
+        repel_distances: Influence distances [m] of the obstacle repulsions tried on the obstacle ids (stage 1 with
+            and without a swivel, and in half the repairs).
         feasibility_cells: Cells per free rotation axis in :func:`agents.feasibility.wrist_reach_check` (more: tighter).
     """
 
@@ -76,6 +82,7 @@ class PlannerConfig:
     step_budget: int = 30_000
     time_budget: float = 60.0
     feasibility_cells: int = 6
+    repel_distances: tuple[float, ...] = (0.05, 0.1, 0.2)
 
 
 @dataclass(frozen=True)
@@ -138,9 +145,17 @@ class _Steer:
     corner: tuple[float, ...] | None = None
     swivel: float = 0.0
     project: bool = True
+    #: Influence distance of the obstacle repulsion added (:mod:`agents.obstacle_avoidance`) [m]; 0: none.
+    repel: float = 0.0
+    #: Act as the obstacle ids' best hand-coded policy (:class:`ObstacleRepulsionPolicy`'s defaults) instead.
+    hand_coded: bool = False
 
     def describe(self) -> str:
+        if self.hand_coded:
+            return "the best hand-coded policy (agents.obstacle_avoidance, its defaults)"
         eq13 = f"eq. 13 a={self.critical_fraction} K_n={self.gain:g}"
+        if self.repel:
+            eq13 += f" + obstacle repulsion within {self.repel:g} m"
         if self.corner is None:
             return eq13
         kind = "null-space " if self.project else ""
@@ -193,6 +208,13 @@ class SearchPlanner:
         self.max_steps = spec.max_episode_steps if spec is not None and spec.max_episode_steps else 10**6
         self.kinematics = Kinematics(base.arm)  # own cache: the env's stays untouched
         self.lower, self.upper, self.speed = base.lower_limits, base.upper_limits, base.null_space_speed
+        #: Obstacle repulsions by influence distance, for the obstacle ids (empty, and never used, elsewhere).
+        self._repulsion: dict[float, ObstacleRepulsionPolicy] = {}
+        self._hand_coded: ObstacleRepulsionPolicy | None = None
+        if isinstance(base, ObstacleLineEnv):
+            self._hand_coded = ObstacleRepulsionPolicy(self.env)
+            self._repulsion = {d: ObstacleRepulsionPolicy(self.env, RepulsionConfig(influence=d))
+                               for d in self.config.repel_distances}  # fmt: skip
 
     # -- one task ----------------------------------------------------------------------------------------
 
@@ -219,6 +241,12 @@ class SearchPlanner:
         """The best rollout, feasibility and, when known, the reason."""
         config, k = self.config, self.base.task_axes()
         variants = [_Steer(a, gain, project=False) for a, gain in config.variants]
+        if self._repulsion:
+            a, gain = config.variants[0]
+            variants.insert(1, _Steer(a, gain, project=False, hand_coded=True))
+            variants += [_Steer(a, gain, project=False, repel=d) for d in config.repel_distances]
+            variants += [_Steer(a, gain, (0.0,) * len(k), c, True, d) for d in config.repel_distances
+                         for c in config.swivel_speeds if c]  # fmt: skip
         best = self._run(variants[0])
         if best.success:
             return best, True, variants[0].describe()
@@ -268,7 +296,8 @@ class SearchPlanner:
         corner = tuple(float(x) for x in rng.choice([-1.0, 0.0, 1.0], size=k))
         a = float(rng.choice([0.9, 0.7, 0.5, 0.3]))
         swivel = float(rng.choice([0.0, 0.0, 1.0, -1.0, 2.0, -2.0]))
-        return _Steer(a, 10.0, corner, swivel, bool(rng.random() < 0.7))
+        repel = float(rng.choice(self.config.repel_distances)) if self._repulsion and rng.random() < 0.5 else 0.0
+        return _Steer(a, 10.0, corner, swivel, bool(rng.random() < 0.7), repel)
 
     def _spent(self) -> bool:
         return self._steps >= self.config.step_budget or time.perf_counter() >= self._deadline
@@ -297,12 +326,17 @@ class SearchPlanner:
 
     def _action(self, policy: _Steer, obs: Observation) -> NDArray[np.float32]:
         """``q̇_n / q̇_max`` of ``policy``, scaled (not clipped) into [-1, 1] so that its direction is kept."""
+        if policy.hand_coded:
+            assert self._hand_coded is not None, "a hand-coded candidate outside the obstacle ids"
+            return self._hand_coded.predict(obs)[0]
         if policy.corner is None:  # eq. 13 from the observation, exactly as agents.baselines computes it
             q = joint_positions(obs, self.lower, self.upper)
             qdot = joint_limit_avoidance(q, self.lower, self.upper, policy.critical_fraction, policy.gain)
+            qdot = qdot + self._repelled(policy, np.array(self.base.data.qpos))
             return np.clip(qdot / self.speed, -1.0, 1.0).astype(np.float32)
         q, region = np.array(self.base.data.qpos), self._region
         qdot = joint_limit_avoidance(q, self.lower, self.upper, policy.critical_fraction, policy.gain)
+        qdot = qdot + self._repelled(policy, q)
         self.kinematics.update(q)
         frame_t, world = region.frame(float(obs[SLICES["progress"]][0])).T, self.kinematics.jacobian()
         jacobian = np.vstack([frame_t @ world[:3], frame_t @ world[3:]])  # task frame, as the deviations
@@ -325,6 +359,10 @@ class SearchPlanner:
             qdot = qdot + policy.swivel * direction / max(float(np.linalg.norm(direction)), 1e-9)
         action = qdot / self.speed
         return (action / max(1.0, float(np.abs(action).max()))).astype(np.float32)
+
+    def _repelled(self, policy: _Steer, q: FloatArray) -> FloatArray:
+        """The obstacle repulsion ``policy`` adds at ``q`` [rad/s] (7,), zero without one."""
+        return self._repulsion[policy.repel].repulsion(q) if policy.repel else np.zeros(7)
 
     def _replay(self, seed: int, actions: list[NDArray[np.float32]]) -> bool:
         """Replay ``actions`` from ``reset(seed=seed)`` through the wrapped env: does it succeed?"""

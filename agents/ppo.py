@@ -97,14 +97,16 @@ class PPOConfig:
     """'mlp': the network's output is the action mean; 'residual': it is added to the eq. (13) joint-limit
     avoidance computed from the observation (the output layer starts near 0, so training starts from that
     prior); 'lookahead': the env is wrapped in agents.residual.LookaheadResidualEnv, the action is a residual
-    on agents.lookahead.LookaheadPolicy and the observation adds its predictions."""
+    on agents.lookahead.LookaheadPolicy and the observation adds its predictions; 'repulsion' (obstacle ids):
+    the env is wrapped in agents.obstacle_residual.RepulsionResidualEnv, the action is a residual on the
+    obstacle repulsion (agents.obstacle_avoidance) and the observation adds its action."""
     use_sde: bool = False
     """Generalised state-dependent exploration (SB3's gSDE): noise that stays the same for sde_sample_freq
     steps, so a small exploration drifts the arm consistently instead of averaging out step by step."""
     sde_sample_freq: int = -1
     """gSDE only: resample the noise every this many steps (-1: once per rollout)."""
     residual_scale: float = 0.5
-    """'lookahead' only: the residual's size at action 1, as a fraction of the joint velocity limits."""
+    """'lookahead' and 'repulsion': the residual's size at action 1, as a fraction of the joint velocity limits."""
     residual_cost: float = 0.0
     """'lookahead', training only: per-step penalty times mean((gate * residual)^2), the residual that acts."""
     residual_gate: float = 0.05
@@ -272,6 +274,7 @@ POLICY_CLASSES: dict[str, type[ActorCriticPolicy]] = {
     "mlp": ActorCriticPolicy,
     "residual": ResidualPolicy,
     "lookahead": ActorCriticPolicy,
+    "repulsion": ActorCriticPolicy,
 }
 
 
@@ -352,6 +355,10 @@ def check_spaces(model: PPO, env: gym.Env[Any, Any] | VecEnv, source: str, env_i
         from agents.residual import augmented_space
 
         expected = augmented_space(env)  # the model sees the env's observation plus the lookahead's
+    elif config is not None and config.policy == "repulsion" and not isinstance(env, VecEnv):
+        from agents import obstacle_residual
+
+        expected = obstacle_residual.augmented_space(env)  # plus the repulsion's action
     if model.observation_space != expected:
         problems.append(f"observations {model.observation_space} (the env gives {expected})")
     if model.action_space != env.action_space:

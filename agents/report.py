@@ -13,26 +13,28 @@ from matplotlib.figure import Figure
 from matplotlib.ticker import FuncFormatter, MaxNLocator
 
 from agents.evaluation import Episode
-from agents.statistics import PairedComparison, paired_comparison
+from agents.statistics import PairedComparison, paired_comparison, sign_test
 
 LABELS: Final = {
     "zero": "zero (q̇_n = 0)",
     "baseline": "eq. 13 baseline",
     "lookahead": "eq. 13 + lookahead (model-based, not learned)",
+    "repulsion": "lookahead + obstacle repulsion (model-based, not learned)",
     "ppo": "learned (PPO)",
     "search": "search planner (upper bound, sees the simulator)",
 }
 #: Names for the figure's narrow places.
 SHORT_LABELS: Final = {
-    "zero": "zero", "baseline": "eq. 13", "lookahead": "eq. 13 + lookahead", "ppo": "learned (PPO)",
-    "search": "search planner",
+    "zero": "zero", "baseline": "eq. 13", "lookahead": "eq. 13 + lookahead", "repulsion": "repulsion",
+    "ppo": "learned (PPO)", "search": "search planner",
 }  # fmt: skip
 COLOURS: Final = {
-    "zero": "tab:gray", "baseline": "tab:blue", "lookahead": "tab:purple", "ppo": "tab:orange", "search": "tab:green"
+    "zero": "tab:gray", "baseline": "tab:blue", "lookahead": "tab:purple", "repulsion": "tab:brown",
+    "ppo": "tab:orange", "search": "tab:green",
 }  # fmt: skip
 RGB: Final = {
-    "zero": (128, 128, 128), "baseline": (31, 119, 180), "lookahead": (148, 103, 189), "ppo": (255, 127, 14),
-    "search": (44, 160, 44),
+    "zero": (128, 128, 128), "baseline": (31, 119, 180), "lookahead": (148, 103, 189), "repulsion": (140, 86, 75),
+    "ppo": (255, 127, 14), "search": (44, 160, 44),
 }  # fmt: skip
 METRIC_LABELS: Final = {
     "success_rate": "success rate",
@@ -108,15 +110,17 @@ def comparison_markdown(
         )
     if "ppo" in results:
         ppo = results["ppo"]
-        for other in ("baseline", "zero"):
+        for other in ("repulsion", "lookahead", "baseline", "zero"):  # the best hand-coded policy first
             if other not in results:
                 continue
             won = [p.seed for p, o in zip(ppo, results[other], strict=True) if p.success and not o.success]
             lost = [p.seed for p, o in zip(ppo, results[other], strict=True) if o.success and not p.success]
             higher = sum(p.joint_margin > o.joint_margin for p, o in zip(ppo, results[other], strict=True))
+            p_value = sign_test(len(won), len(lost))
             lines.append(
                 f"* learned vs {LABELS[other]}: succeeds where it fails on {len(won)} task(s) {won[:10]}, fails where "
-                f"it succeeds on {len(lost)} {lost[:10]}; higher mean joint margin on {higher} of {n} tasks."
+                f"it succeeds on {len(lost)} {lost[:10]} (exact sign test p = {p_value:.3g}); higher mean joint "
+                f"margin on {higher} of {n} tasks."
             )
     infeasible = infeasible_seeds(results)
     if "search" in results:

@@ -216,9 +216,14 @@ class LookaheadResidualPolicy:
 
 def learned_policy(env: gym.Env[Any, Any], model: Any) -> Any:
     """``model`` ready to act on ``env``'s own observations: a PPO trained with policy 'lookahead' (its
-    settings travel in the archive, ``bfr_config``) inside :class:`LookaheadResidualPolicy`, any other as it is."""
+    settings travel in the archive, ``bfr_config``) inside :class:`LookaheadResidualPolicy`, one with policy
+    'repulsion' inside :class:`agents.obstacle_residual.RepulsionResidualPolicy`, any other as it is."""
     settings = getattr(model, "bfr_config", None)
     if isinstance(settings, dict) and settings.get("policy") == "lookahead":
         scale, gate_margin = float(settings["residual_scale"]), float(settings.get("residual_gate", 0.0))
         return LookaheadResidualPolicy(env, model, scale, gate_margin)
+    if isinstance(settings, dict) and settings.get("policy") == "repulsion":
+        from agents.obstacle_residual import RepulsionResidualPolicy
+
+        return RepulsionResidualPolicy(env, model, float(settings["residual_scale"]))
     return model

@@ -11,6 +11,7 @@ import gymnasium as gym
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv
 
+import bfr_gym
 from agents.ppo import PPOConfig
 from agents.sb3_vec import LookaheadResidualVecEnv, NativeVecEnv, training_kwargs
 from agents.wrappers import CostPenalty, RetryReset
@@ -51,15 +52,21 @@ def make_training_env(
         env = LookaheadResidualEnv(
             env, config.residual_scale, config.residual_cost, hard_seeds, fraction, config.residual_gate
         )
+    elif config is not None and config.policy == "repulsion":
+        from agents.obstacle_residual import RepulsionResidualEnv
+
+        env = RepulsionResidualEnv(env, config.residual_scale)
     if cost_penalty:
         env = CostPenalty(env, cost_penalty)
     return Monitor(env)
 
 
-def runs_native(env_kwargs: dict[str, Any], vec: str = "auto") -> bool:
+def runs_native(env_id: str, env_kwargs: dict[str, Any], vec: str = "auto") -> bool:
     """Whether :func:`make_vec_env` steps the envs in this process, all in one compiled call (``vec`` 'native',
-    or 'auto' with the kinematic plant), rather than one worker process each."""
-    return vec == "native" or (vec == "auto" and env_kwargs.get("plant", "kinematic") == "kinematic")
+    or 'auto' with the kinematic plant on an id that has a native vector env), rather than one worker process
+    each."""
+    kinematic = env_kwargs.get("plant", "kinematic") == "kinematic"
+    return vec == "native" or (vec == "auto" and kinematic and env_id in bfr_gym.NATIVE_VECTOR_IDS)
 
 
 def make_vec_env(
@@ -75,7 +82,7 @@ def make_vec_env(
     margin = None if config is None else config.margin_reward
     penalty = 0.0 if config is None else config.cost_penalty
     failure = None if config is None else config.failure_reward
-    if runs_native(env_kwargs, vec):
+    if runs_native(env_id, env_kwargs, vec):
         kwargs = training_kwargs(env_kwargs, margin, failure)
         if config is None or config.policy != "lookahead":
             return NativeVecEnv(env_id, n_envs, kwargs, cost_penalty=penalty)

@@ -102,8 +102,9 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         metavar="NAMES",
         help=f"comma-separated policies to run, from {', '.join(POLICY_NAMES)} (default: "
         f"{','.join(DEFAULT_POLICIES)}); lookahead is agents/lookahead.py, eq. 13 plus anticipation of the joint "
-        "margins along the known path (model-based, not learned); search is the planner of agents/planner.py: it "
-        "rolls the simulator out "
+        "margins along the known path (model-based, not learned); repulsion, on the obstacle ids only, is "
+        "agents/obstacle_avoidance.py, eq. 13 plus closest-point obstacle repulsion; search is the planner of "
+        "agents/planner.py: it rolls the simulator out "
         "to find a successful action sequence per task, an upper bound for policies (about 95 s more for 500 "
         "tasks with 2 workers), and it proves some tasks infeasible for any policy, which are then reported "
         "separately",
@@ -142,6 +143,8 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     if unknown or not args.policies or len(set(args.policies)) != len(args.policies):
         parser.error(f"--policies takes distinct names from {', '.join(POLICY_NAMES)}, got {','.join(args.policies)}")
     args.policies = tuple(name for name in POLICY_NAMES if name in args.policies)  # report order
+    if "repulsion" in args.policies and "Obstacle" not in args.env:
+        parser.error(f"--policies repulsion needs an obstacle id (bfr_gym/ObstacleLine-v0), not {args.env}")
     if args.episodes < 1 or args.workers < 1 or args.record < 0:
         parser.error("--episodes and --workers must be >= 1, --record >= 0")
     if args.seed < seeds.TEST_SEED_START:
@@ -316,6 +319,11 @@ def main(argv: list[str] | None = None) -> int:
             "policies": summary,
             "infeasible_tasks": infeasible_seeds(results) if "search" in results else None,
             "paired_vs_baseline": {name: asdict(p) for name, p in paired_with_baseline(results).items()},
+            # Every task's outcome per policy, so that anyone can recompute the statistics.
+            "tasks": {
+                name: [{"seed": e.seed, "success": e.success, "end_reason": e.end_reason} for e in episodes]
+                for name, episodes in results.items()
+            },
         },
     )
     print()

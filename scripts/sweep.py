@@ -167,7 +167,7 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     if min(args.eval_every, args.checkpoint_every, args.test_episodes, args.max_concurrent) < 0:
         parser.error("--eval-every, --checkpoint-every, --test-episodes and --max-concurrent must be >= 0")
     if args.cpus_per_trial is None:  # a trial's train.py runs with --vec auto
-        args.cpus_per_trial = 1 if runs_native(args.env_kwargs) else args.n_envs
+        args.cpus_per_trial = 1 if runs_native(args.env, args.env_kwargs) else args.n_envs
     if args.cpus_per_trial < 1:
         parser.error("--cpus-per-trial must be >= 1")
     return args

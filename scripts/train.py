@@ -99,8 +99,8 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         default="auto",
         help="how the N envs run: 'native' steps all in one compiled call in this process (agents/sb3_vec.py; "
         "kinematic plant only; for policy 'lookahead' with its lookahead for all envs in one call), 'subproc' one "
-        "process each (SubprocVecEnv; DummyVecEnv for 1); 'auto' is native "
-        "where it applies, the faster (README, Speed) (default: %(default)s)",
+        "process each (SubprocVecEnv; DummyVecEnv for 1); 'auto' is native where it applies (the kinematic "
+        "plant of an id with a native vector env), the faster (README, Speed) (default: %(default)s)",
     )
     parser.add_argument(
         "--seed",
@@ -244,6 +244,10 @@ def main(argv: list[str] | None = None) -> int:
                 return 2
         # validation without the training terms
         eval_env = LookaheadResidualEnv(eval_env, config.residual_scale, gate_margin=config.residual_gate)
+    elif config is not None and config.policy == "repulsion":
+        from agents.obstacle_residual import RepulsionResidualEnv
+
+        eval_env = RepulsionResidualEnv(eval_env, config.residual_scale)
     try:
         venv = make_vec_env(args.env, args.env_kwargs, args.n_envs, config, args.vec, hard_seeds)
     except BfrGymError as exc:

@@ -179,7 +179,7 @@ def test_policies_choose_the_rows_and_the_learned_policy_is_only_loaded_when_cho
 def test_unknown_policies_are_refused(capsys):
     with pytest.raises(SystemExit):
         load_module().parse_args(["--policies", "baseline,magic"])
-    assert "--policies takes distinct names from zero, baseline, lookahead, ppo" in capsys.readouterr().err
+    assert "--policies takes distinct names from zero, baseline, lookahead, repulsion, ppo" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize(
