@@ -17,6 +17,7 @@ import gymnasium as gym
 import numpy as np
 import pinocchio as pin
 
+import bfr_gym
 from agents.seeds import DEFAULT_ENV_ID
 from bfr_gym import case_study
 
@@ -147,11 +148,12 @@ def env_steps_per_s(
     """Steps per second through ``gym.make`` with random actions, resets included, for each of ``env_ids``:
     the median over ``rounds`` rounds in which the ids take turns, so that a change of the machine's speed
     during the run affects them alike (this machine is shared). With ``vector_n``, the native vector env of
-    ``vector_n`` envs of each bfr_gym id takes its turns too, under the key ``"<id> xN"``."""
+    ``vector_n`` envs of each bfr_gym id that has one (``bfr_gym.NATIVE_VECTOR_IDS``) takes its turns too, under
+    the key ``"<id> xN"``."""
     steppers: dict[str, _RandomStepper | _VectorStepper] = {env_id: _RandomStepper(env_id) for env_id in env_ids}
     if vector_n is not None:
         for env_id in env_ids:
-            if env_id.startswith("bfr_gym/"):
+            if env_id in bfr_gym.NATIVE_VECTOR_IDS:
                 steppers[f"{env_id} x{vector_n}"] = _VectorStepper(env_id, vector_n)
     samples: dict[str, list[float]] = {name: [] for name in steppers}
     for _ in range(rounds):

@@ -81,7 +81,7 @@ def main(argv: list[str] | None = None) -> int:
         [*bfr_gym.ENV_IDS, speed.PUSHER_ID], 2 * (len(bfr_gym.ENV_IDS) + 1) * budget, 5, vector_n
     )
     pusher = env_rates.pop(speed.PUSHER_ID)
-    vector_rates = {env_id: env_rates.pop(f"{env_id} x{vector_n}") for env_id in bfr_gym.ENV_IDS}
+    vector_rates = {env_id: env_rates.pop(f"{env_id} x{vector_n}") for env_id in bfr_gym.NATIVE_VECTOR_IDS}
     ratios = {env_id: rate / pusher for env_id, rate in env_rates.items()}
     vector_ratios = {env_id: rate / pusher for env_id, rate in vector_rates.items()}
     progress("the parts of one step (the compiled call and the rest), in turns with Pusher-v5")
@@ -90,7 +90,7 @@ def main(argv: list[str] | None = None) -> int:
     for part in parts.values():
         part["ceiling_vs_pusher"] = (pusher_step_us + sample_us) / (part["compiled_us"] + sample_us)
     best_n = {}
-    for env_id in bfr_gym.ENV_IDS:
+    for env_id in bfr_gym.NATIVE_VECTOR_IDS:
         progress(f"{env_id} native vector env sizes {args.scan}")
         best_n[env_id] = speed.best_vector_n(env_id, budget, args.scan)
     resets = {}

@@ -10,7 +10,10 @@ the tool's direction as a white ray); see ``bfr_gym/envs/overlay.py``.
 * ``render_random_line.png``: the RandomLine task drawn by ``--seed`` at ``--progress`` of its line;
 * ``robots.png``: the shipped robots (``bfr_gym.robot.catalog``) side by side in one pose each;
 * ``robot_paths.png``: each shipped robot on RandomPath, at ``--progress`` of the first arc or spline task
-  (seeds 0, 1, ...) with free axes that the eq. (13) baseline finishes inside its bounds.
+  (seeds 0, 1, ...) with free axes that the eq. (13) baseline finishes inside its bounds;
+* ``obstacle_line.png``: ObstacleLine, the first validation task (seeds 5,000,000, ...) that eq. (13) ends on an
+  obstacle and the hand-coded repulsion (``agents/obstacle_avoidance.py``) finishes: eq. (13) at its collision,
+  the repulsion at the same step (obstacles purple, the clearance an orange or red line).
 
 The PNGs are reduced to 256 colours, which keeps a 480 x 640 frame near 35 kB.
 
@@ -112,6 +115,42 @@ def robot_paths_frame(progress: float, size: tuple[int, int]) -> NDArray[np.uint
     return np.concatenate(panels, axis=1)
 
 
+def _frames(make_id: str, policy: Any, seed: int, size: tuple[int, int]) -> tuple[list[NDArray[np.uint8]], bool]:
+    """Every step's frame of ``policy``'s episode from ``reset(seed=seed)`` and whether it succeeded."""
+    env = gym.make(make_id, render_mode="rgb_array", render_size=size)
+    obs, info = env.reset(seed=seed)
+    frames, done = [], False
+    while not done:
+        obs, _, terminated, truncated, info = env.step(policy(env).predict(obs)[0])
+        frames.append(env.render())
+        done = terminated or truncated
+    env.close()
+    return frames, bool(info["is_success"])
+
+
+def obstacle_frame(size: tuple[int, int], first_seed: int = 5_000_000, tries: int = 40) -> NDArray[np.uint8]:
+    """Eq. (13) at its collision beside the repulsion policy at the same step, on the first validation task where
+    eq. (13) collides and the repulsion succeeds, captioned."""
+    from agents.obstacle_avoidance import ObstacleRepulsionPolicy
+
+    make_id = env_id("ObstacleLine")
+    for seed in range(first_seed, first_seed + tries):
+        baseline, baseline_ok = _frames(make_id, JointLimitAvoidancePolicy.for_env, seed, size)
+        if baseline_ok:
+            continue
+        avoiding, avoiding_ok = _frames(make_id, ObstacleRepulsionPolicy, seed, size)
+        if not avoiding_ok or len(avoiding) < len(baseline):
+            continue
+        panels = []
+        for frame, caption in ((baseline[-1], "eq. 13: hits the obstacle"), (avoiding[len(baseline) - 1],
+                               "repulsion (hand-coded): swings the arm past it")):  # fmt: skip
+            image = Image.fromarray(frame)
+            ImageDraw.Draw(image).text((8, 8), f"ObstacleLine seed {seed}, step {len(baseline)}: {caption}")
+            panels.append(np.asarray(image))
+        return np.concatenate(panels, axis=1)
+    raise RuntimeError(f"no task in seeds {first_seed}-{first_seed + tries - 1} that eq. 13 hits and repulsion passes")
+
+
 def save_png(frame: NDArray[np.uint8], path: Path) -> int:
     """Write ``frame`` as a 256-colour PNG; returns its size [bytes]."""
     image = Image.fromarray(frame).quantize(colors=256, method=Image.Quantize.MEDIANCUT)
@@ -135,6 +174,7 @@ def main(argv: Sequence[str] | None = None) -> None:
         "render_random_line.png": frame_at(env_id("RandomLine"), args.progress, args.seed, size),
         "robots.png": robots_frame((size[0], size[1] * 2)),
         "robot_paths.png": robot_paths_frame(max(args.progress, 0.7), (size[0] * 3 // 4, size[1] * 3 // 4)),
+        "obstacle_line.png": obstacle_frame(size),
     }
     for name, frame in frames.items():
         print(f"{args.out / name}: {save_png(frame, args.out / name) / 1000:.0f} kB")

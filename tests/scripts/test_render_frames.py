@@ -18,7 +18,9 @@ def test_render_frames_writes_the_pictures(tmp_path):
         timeout=300,
     )
     assert result.returncode == 0, result.stderr
-    for name, width in (("render_line_tracking.png", 128), ("render_random_line.png", 128), ("robots.png", 255)):
+    pictures = (("render_line_tracking.png", 128), ("render_random_line.png", 128), ("robots.png", 255),
+                ("obstacle_line.png", 256))  # fmt: skip
+    for name, width in pictures:
         image = np.asarray(Image.open(tmp_path / name).convert("RGB"))
         assert image.shape == (96, width, 3) and image.std() > 5
         assert name in result.stdout
