@@ -39,11 +39,11 @@ EARLIEST: Final = 0.2
 PLACEMENT_TRIES: Final = 60
 #: An obstacle is kept only where self-motion can clear it: from the configuration it was placed at, a walk along
 #: the null vector of the TCP Jacobian (steps of SWIVEL_STEP [rad], at most SWIVEL_REACH in each direction, within
-#: the joint limits less START_MARGIN) must reach a configuration at least AVOID_CLEARANCE [m] from it.
+#: the joint limits less WALK_MARGIN) must reach a configuration at least AVOID_CLEARANCE [m] from it.
 SWIVEL_STEP: Final = 0.05
 SWIVEL_REACH: Final = 1.0
 AVOID_CLEARANCE: Final = 0.03
-START_MARGIN: Final = 0.05
+WALK_MARGIN: Final = 0.05
 #: Path points at which the tool region is tested (their spacing is added to the margin).
 PATH_SAMPLES: Final = 129
 MAX_TASK_DRAWS: Final = 200
@@ -58,12 +58,15 @@ class ObstacleLineEnv(RandomLineEnv):
     Each ``reset`` draws a ``RandomLine-v2`` task, rolls the zero policy (``qdot_n = 0``) out on it, and places
     1-4 obstacles (uniformly many; sphere, capsule or box, equally likely, radius 3-7 cm, random orientation)
     where its links pass: each on a point of a link geom at a configuration of that rollout from 20 % of its
-    length on, offset by up to its radius, so that the zero policy's link runs into it. Rejected (up to 20 tries
-    each): obstacles within 5 cm of the arm at the start, on link points nearer than 0.2 m to the shoulder or
-    0.25 m to the TCP, and any nearer than 3 cm (plus the sampling step) to the *tool region*, the balls about
-    the path's points whose radius is the TCP's distance from the last body's origin (the tool and flange in any
-    orientation) plus the norm of the free position bounds. So the path task stays feasible for the tool, and
-    avoiding the obstacles takes self-motion. A task where no obstacle could be placed is drawn again.
+    length on, offset by up to its radius, so that the zero policy's link runs into it. Rejected (up to 60 tries
+    each): obstacles on link points nearer than 0.2 m to the shoulder or 0.25 m to the TCP; any nearer than
+    3 cm (plus the sampling step) to the *tool region*, the balls about the path's points whose radius is the
+    TCP's distance from the last body's origin (the tool and flange in any orientation) plus the norm of the free
+    position bounds (tested with the obstacle's bounding sphere); obstacles within 5 cm of the arm at the start;
+    and obstacles that self-motion cannot clear where they were placed: a walk along the null vector of the TCP
+    Jacobian from that configuration (0.05 rad steps, up to 1 rad either way, within the joint limits less 5 %
+    of each half range) must come 3 cm clear of it. So the path task stays feasible for the tool, and avoiding
+    the obstacles takes self-motion. A task where no obstacle could be placed is drawn again.
 
     The obstacles are MuJoCo geoms (``obstacle0``-``obstacle3``; unused slots are hidden): rendered (purple), in
     the contact check, and measured by ``mj_geomDistance``. The pictures also draw the clearance: a line between
@@ -191,7 +194,7 @@ class ObstacleLineEnv(RandomLineEnv):
         """Whether a walk along the self-motion from ``q`` [rad] (7,) clears the placed obstacles by
         :data:`AVOID_CLEARANCE` within the joint limits (see :data:`SWIVEL_STEP`)."""
         probe = self._probe_data
-        margin = START_MARGIN * 0.5 * (self.upper_limits - self.lower_limits)
+        margin = WALK_MARGIN * 0.5 * (self.upper_limits - self.lower_limits)
         low, high = self.lower_limits + margin, self.upper_limits - margin
         for sign in (1.0, -1.0):
             x, previous = q.copy(), None
