@@ -124,16 +124,18 @@ def test_info_has_every_documented_key(env_id):
 @pytest.mark.parametrize("env_id", bfr_gym.ENV_IDS)
 @pytest.mark.parametrize("vectorization_mode", ["sync", "async"])
 def test_make_vec_runs_through_many_episodes(env_id, vectorization_mode):
-    """2,000 steps of 4 envs: dozens of episodes end, at different times, with different outcomes (the info
-    of an ended episode once had None where the others had ints, which broke Gymnasium's stacking)."""
+    """4 envs until 20 episodes have ended (at most 2,000 steps), at different times, with different outcomes (the
+    info of an ended episode once had None where the others had ints, which broke Gymnasium's stacking). Stopping
+    there keeps the obstacle id, whose random-action episodes are short and whose resets are slow, cheap."""
     envs = gym.make_vec(env_id, num_envs=4, vectorization_mode=vectorization_mode)
     obs, _ = envs.reset(seed=1)
     envs.action_space.seed(1)
     assert obs.shape[0] == 4 and obs.shape[1:] == gym.make(env_id).observation_space.shape
-    episodes = 0
-    for _ in range(2000):
+    episodes = steps = 0
+    while episodes < 20 and steps < 2000:
         obs, rewards, terminated, truncated, info = envs.step(envs.action_space.sample())
         episodes += int((terminated | truncated).sum())
+        steps += 1
     assert rewards.shape == (4,) and info["joint_limit_reached"].dtype.kind == "i"
     assert info["tracking_error"].shape == (4, 2)
     assert episodes >= 20
