@@ -48,7 +48,7 @@ def add_env_arguments(parser: argparse.ArgumentParser, default: str = DEFAULT_EN
         "--robot",
         default=None,
         metavar="NAME|FILE",
-        help=f"the env's robot: one of {', '.join(ROBOT_NAMES)} or the path of an MJCF file (README, 'Robots'); "
+        help=f"the env's robot: one of {', '.join(ROBOT_NAMES)} or the path of an MJCF file (docs/robots.md); "
         "the same as --env-kwargs '{\"robot\": ...}' (default: lwr4plus)",
     )
 

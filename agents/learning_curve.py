@@ -1,5 +1,5 @@
-"""The learning-curve figure of the README: validation success against training steps, one line per
-training seed, with the hand-coded references as horizontal lines.
+"""The learning-curve figure of the docs (docs/learning_curve.png): validation success against training steps, one
+line per training seed, with the hand-coded references as horizontal lines.
 
 It reads the ``evaluations`` list that ``scripts/train.py`` writes into each run's ``summary.json`` (every
 periodic evaluation on the same validation tasks), so the figure is redrawn from the runs themselves:

@@ -237,16 +237,16 @@ def vec_steps_per_s(
 
 
 def ppo_steps_per_s(budget_s: float, rounds: int = 2) -> tuple[float, float]:
-    """stable-baselines3 PPO (the residual policy on eq. 13 as trained by default until session 14, so that the
-    figure stays comparable across sessions; rollouts of 256 steps, minibatches of 64) learning steps per second
-    on RandomLine-v2: ``(one env in DummyVecEnv, PPO_NATIVE_ENVS envs in the native vector env)``, medians over
-    ``rounds`` rounds in which the two take turns."""
+    """stable-baselines3 PPO (the residual policy on eq. 13 as trained by default before commit 7069f25 of
+    2026-12-22, so that the figure stays comparable across versions; rollouts of 256 steps, minibatches of 64)
+    learning steps per second on RandomLine-v2: ``(one env in DummyVecEnv, PPO_NATIVE_ENVS envs in the native
+    vector env)``, medians over ``rounds`` rounds in which the two take turns."""
     from stable_baselines3.common.vec_env import DummyVecEnv
 
     from agents.ppo import PPOConfig, make_model
     from agents.sb3_vec import NativeVecEnv
 
-    # The defaults of PPOConfig before session 14, but minibatches of 64.
+    # The defaults of PPOConfig before commit 7069f25, but minibatches of 64.
     config = PPOConfig(policy="residual", batch_size=64, gamma=0.99, gae_lambda=0.95, target_kl=0.05)
     models = [
         make_model(DummyVecEnv([_make_random_line]), config.with_overrides({"n_steps": 256}), seed=0, device="cpu"),

@@ -1,4 +1,4 @@
-"""Render the README's pictures of the two environments (``render_mode="rgb_array"``).
+"""Render the docs' pictures of the environments (``render_mode="rgb_array"``).
 
 Each picture shows one moment of an episode driven by the eq. (13) baseline (``agents/baselines.py``): the
 robot, the path (green tube, goal ball), the target (red ball), the TCP trace (yellow), the position bounds

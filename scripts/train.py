@@ -100,7 +100,7 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         help="how the N envs run: 'native' steps all in one compiled call in this process (agents/sb3_vec.py; "
         "kinematic plant only; for policy 'lookahead' with its lookahead for all envs in one call), 'subproc' one "
         "process each (SubprocVecEnv; DummyVecEnv for 1); 'auto' is native where it applies (the kinematic "
-        "plant of an id with a native vector env), the faster (README, Speed) (default: %(default)s)",
+        "plant of an id with a native vector env), the faster (docs/results/speed.md) (default: %(default)s)",
     )
     parser.add_argument(
         "--seed",

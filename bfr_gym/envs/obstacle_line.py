@@ -72,6 +72,9 @@ class ObstacleLineEnv(RandomLineEnv):
     the contact check, and measured by ``mj_geomDistance``. The pictures also draw the clearance: a line between
     the nearest points of the arm and an obstacle within the detection distance (red within 5 cm).
 
+    ## Action Space
+    As ``RandomLine-v2``: ``Box(-1, 1, (7,), float32)``, ``qdot_n = clip(action, -1, 1) * null_space_speed``.
+
     ## Observation Space
     ``Box(-1, 1, (62 + 4 n,), float32)`` for a robot with ``n`` geoms on moving bodies (8 for the LWR4+: 94):
     RandomLine-v2's 62 entries, then per arm geom, in model order, ``obstacle_distance`` (``n``: the signed
@@ -80,6 +83,10 @@ class ObstacleLineEnv(RandomLineEnv):
 
     ## Rewards
     As ``RandomLine-v2``: a collision is a failure.
+
+    ## Starting State
+    ``RandomLine-v2``'s start configuration (collision-free, every normalised joint margin above 0.05), at least
+    5 cm from every obstacle; the same seed gives the same task and obstacles.
 
     ## Episode End
     As ``RandomLine-v2``; touching an obstacle is a collision, which ends the episode as a failure with

@@ -90,6 +90,10 @@ class RandomPathEnv(BoundedRedundancyEnv):
     ## Action Space, Observation Space, Rewards
     As ``RandomLine-v2``.
 
+    ## Starting State
+    One of the distinct inverse-kinematics solutions at P1 described above, drawn uniformly; the same seed gives
+    the same task.
+
     ## Episode End
     As ``RandomLine-v2``; ``max_episode_steps`` is 450 at 25 Hz (the longest path lasts about 16 s).
 
