@@ -25,6 +25,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any, Final
 
+import ray
 from ray import tune
 from ray.tune.experiment import Trial
 
@@ -119,7 +120,9 @@ class Child:
 class TrainTrial(tune.Trainable):  # type: ignore[misc]
     """Tune's trainable: ``config["trial"]`` is the trial (config index, seed, hyperparams), ``settings`` what
     every trial shares (scripts/sweep.py, through ``tune.with_parameters``). Each :meth:`step` waits up to
-    :data:`POLL_S` for train.py; the last reports the run's summary. Raises if train.py failed."""
+    :data:`POLL_S` for train.py; the last reports the run's summary and ``node_id``, the Ray node the trial ran on
+    (Tune's own ``node_ip`` and ``hostname`` are the same for every node of one machine). Raises if train.py
+    failed."""
 
     def setup(self, config: dict[str, Any], settings: dict[str, Any]) -> None:  # type: ignore[override]  # with_parameters
         self.spec = config["trial"]
@@ -142,7 +145,7 @@ class TrainTrial(tune.Trainable):  # type: ignore[misc]
             tail = "\n".join(self.child.tail)
             raise RuntimeError(f"scripts/train.py for {self.name} exited with status {status}; its last lines:\n{tail}")
         result = read_trial(self.out, self.spec["config"], self.spec["seed"])
-        return dict(result.__dict__, trial=self.name, done=True)
+        return dict(result.__dict__, trial=self.name, node_id=ray.get_runtime_context().get_node_id(), done=True)
 
     def cleanup(self) -> None:
         self.child.stop()

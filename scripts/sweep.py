@@ -9,7 +9,8 @@ joins a running Ray cluster. Outputs in ``--out``:
 * ``sweep.md``: per configuration the validation success mean with its 95 % interval over seeds (Student's
   t), the best configuration, and its held-out evaluation (``held_out/seed<s>/``: scripts/evaluate.py).
 * ``summary.json``: the same, machine-readable; ``sweep.json``: the space and settings, checked on ``--resume``.
-* ``tune/``: Ray Tune's experiment state (``--resume`` restores it: finished trials are not run again).
+* ``tune/``: Ray Tune's experiment state (``--resume`` restores it: finished trials are not run again); each
+  trial's ``result.json`` also names the Ray node it ran on (``node_id``).
 
 Ctrl-C (or SIGTERM) stops the sweep: finished trials are kept, running ones save their checkpoint and stop;
 ``sweep.md`` shows what finished; the same command with ``--resume`` continues (exit status 130 until then).
@@ -30,6 +31,9 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, Final
+
+# Ray reads this once, on import: set here, before it, or Ray folds the trials' similar progress lines into one.
+os.environ.setdefault("RAY_DEDUP_LOGS", "0")
 
 import gymnasium as gym
 import ray
@@ -85,7 +89,9 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
             'A space file (--space) is JSON or YAML: {"grid": {"learning_rate": [0.0001, 0.0003]}, "seeds": [0, 10]}.\n'
             "On a cluster: `ray start --head` on one machine, `ray start --address HEAD:6379` on the others, every "
             "machine with this checkout installed at the same path and --out on a file system they share; then run "
-            "this with --address HEAD:6379.\n"
+            "this with --address HEAD:6379. A head that finds a token (~/.ray/auth_token, which any local Ray run "
+            "writes) turns Ray's token authentication on: then the other machines' `ray start` and this script need "
+            "RAY_AUTH_MODE=token and the same token (that file, or RAY_AUTH_TOKEN).\n"
             "Exit status: 0 when every trial finished, 130 after Ctrl-C/SIGTERM (--resume continues), 1 when a "
             "trial failed, 2 for bad arguments."
         ),
@@ -329,7 +335,6 @@ def main(argv: list[str] | None = None) -> int:
         f"{args.out}",
         flush=True,
     )
-    os.environ.setdefault("RAY_DEDUP_LOGS", "0")  # Ray would fold the trials' similar progress lines into one
     interrupted, errors = False, 0
     try:
         ray.init(
