@@ -116,13 +116,18 @@ def robot_paths_frame(progress: float, size: tuple[int, int]) -> NDArray[np.uint
 
 
 def _frames(make_id: str, policy: Any, seed: int, size: tuple[int, int]) -> tuple[list[NDArray[np.uint8]], bool]:
-    """Every step's frame of ``policy``'s episode from ``reset(seed=seed)`` and whether it succeeded."""
+    """Every step's frame of the episode from ``reset(seed=seed)`` of the policy ``policy(env)`` makes, and whether
+    it succeeded."""
     env = gym.make(make_id, render_mode="rgb_array", render_size=size)
+    acting = policy(env)
     obs, info = env.reset(seed=seed)
-    frames, done = [], False
+    frames: list[NDArray[np.uint8]] = []
+    done = False
     while not done:
-        obs, _, terminated, truncated, info = env.step(policy(env).predict(obs)[0])
-        frames.append(env.render())
+        obs, _, terminated, truncated, info = env.step(acting.predict(obs)[0])
+        frame = env.render()
+        assert isinstance(frame, np.ndarray)
+        frames.append(frame)
         done = terminated or truncated
     env.close()
     return frames, bool(info["is_success"])

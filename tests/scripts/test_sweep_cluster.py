@@ -1,6 +1,7 @@
 """scripts/sweep.py --address on a real two-node Ray cluster started for these tests: `ray start --head` and
-`ray start --address` on this machine, one CPU each, so the sweep's two one-CPU trials run side by side, one on
-each node. Each trial's Tune result (``tune/<trial>/result.json``) names the node it ran on."""
+`ray start --address` on this machine (``--node-ip-address 127.0.0.1``), one CPU each, so the sweep's two
+one-CPU trials run side by side, one on each node. Each trial's Tune result (``tune/<trial>/result.json``) names
+the node it ran on."""
 
 import contextlib
 import json
@@ -70,7 +71,8 @@ def start_node(arguments: list[str], log: Path, env: dict[str, str]) -> subproce
     it says the node is up; fails with its output if it does not."""
     with log.open("wb") as sink:
         process = subprocess.Popen(
-            [str(RAY), "start", "--block", "--num-cpus", "1", "--num-gpus", "0", "--disable-usage-stats", *arguments],
+            [str(RAY), "start", "--block", "--node-ip-address", "127.0.0.1", "--num-cpus", "1", "--num-gpus", "0",
+             "--disable-usage-stats", *arguments],
             stdout=sink, stderr=subprocess.STDOUT, env=env, start_new_session=True,
         )  # fmt: skip
     deadline = time.monotonic() + START_S
