@@ -71,14 +71,19 @@ def test_mismatched_spaces_are_refused(tmp_path):
     env.close()
 
 
-def test_shipped_policy_fits_every_env():
-    """A lookahead residual: it sees each env's observation plus the lookahead's predictions."""
+def test_shipped_policy_fits_every_env_of_its_observation_and_is_refused_by_the_others():
+    """A lookahead residual: it sees each env's observation plus the lookahead's predictions; the obstacle id's
+    observation is longer, so loading it there fails with a clear message instead of acting on the wrong inputs."""
     from agents.residual import augmented_space
 
     for env_id in bfr_gym.ENV_IDS:
         env = gym.make(env_id)
-        model = load_policy(SHIPPED_POLICIES["bfr_gym/RandomLine-v2"], env, env_id)
-        assert model.observation_space == augmented_space(env) != env.observation_space
+        if env.observation_space.shape == (62,):
+            model = load_policy(SHIPPED_POLICIES["bfr_gym/RandomLine-v2"], env, env_id)
+            assert model.observation_space == augmented_space(env) != env.observation_space
+        else:
+            with pytest.raises(PolicyMismatchError, match=f"does not fit {env_id}"):
+                load_policy(SHIPPED_POLICIES["bfr_gym/RandomLine-v2"], env, env_id)
         env.close()
 
 

@@ -267,6 +267,7 @@ from bfr_gym.control import step
 from bfr_gym.envs import agent_step, batch_kernel
 for env_id in bfr_gym.ENV_IDS:
     env = gym.make(env_id); env.reset(seed=0); env.step(np.zeros(7, np.float32))
+for env_id in bfr_gym.NATIVE_VECTOR_IDS:
     envs = gym.make_vec(env_id, num_envs=3, vectorization_mode="vector_entry_point"); envs.reset(seed=0)
     envs.step(np.zeros((3, 7), np.float32))
 print(len(agent_step.advance_measured.signatures), len(step.step.signatures), len(batch_kernel._advance_one.signatures))
