@@ -12,6 +12,7 @@ from numpy.typing import NDArray
 from bfr_gym.control.controller import BoundedRedundancyController
 from bfr_gym.control.loop import advance_kinematic
 from bfr_gym.envs import measurement, observation, overlay
+from bfr_gym.envs.base import BOUND_TOLERANCE
 from bfr_gym.envs.obstacles import DETECTION_DISTANCE, MAX_OBSTACLES, Obstacle, ObstacleWorld, draw_shape
 from bfr_gym.envs.obstacles import with_obstacle_slots as _with_obstacle_slots
 from bfr_gym.envs.random_line import RandomLineEnv
@@ -138,9 +139,7 @@ class ObstacleLineEnv(RandomLineEnv):
         for _ in range(MAX_TASK_DRAWS):
             self.world.clear()  # the start configuration is drawn collision-free without the last episode's
             task = super()._make_task()
-            obstacles = self._place_obstacles(task)
-            if obstacles:
-                self.world.place(obstacles)
+            if self._place_obstacles(task):  # placed in the model already
                 return task
         raise ConfigurationError(f"no task with an obstacle found in {MAX_TASK_DRAWS} draws")
 
@@ -156,7 +155,7 @@ class ObstacleLineEnv(RandomLineEnv):
         for first in range(0, total, chunk):
             steps = min(chunk, total - first)
             inputs = controller.inputs_for(first, steps + 1)
-            q, _, done, joint, _, stop, _, _ = advance_kinematic(q, first, zero, steps, 1e-5, inputs)
+            q, _, done, joint, _, stop, _, _ = advance_kinematic(q, first, zero, steps, BOUND_TOLERANCE, inputs)
             if done > 0:
                 rows.append(q.copy())
             if joint != 0 or stop:
@@ -164,7 +163,8 @@ class ObstacleLineEnv(RandomLineEnv):
         return np.array(rows)
 
     def _place_obstacles(self, task: Task) -> tuple[Obstacle, ...]:
-        """The obstacles for ``task``, each tested from the cheapest rejection to the dearest; () if none fits."""
+        """Place the obstacles for ``task`` in the model, each tested from the cheapest rejection to the dearest;
+        returns them, () if none fits."""
         rng, world = self.np_random, self.world
         configurations = self._zero_policy_configurations(task)
         first = max(1, int(np.ceil(EARLIEST * (len(configurations) - 1))))
