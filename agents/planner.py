@@ -213,7 +213,8 @@ class SearchPlanner:
         self._hand_coded: ObstacleRepulsionPolicy | None = None
         if isinstance(base, ObstacleLineEnv):
             self._hand_coded = ObstacleRepulsionPolicy(self.env)
-            self._repulsion = {d: ObstacleRepulsionPolicy(self.env, RepulsionConfig(influence=d))
+            # Only their repulsion term is used (added to the candidate's own eq. 13): the cheap prior will do.
+            self._repulsion = {d: ObstacleRepulsionPolicy(self.env, RepulsionConfig(influence=d, prior="eq13"))
                                for d in self.config.repel_distances}  # fmt: skip
 
     # -- one task ----------------------------------------------------------------------------------------
