@@ -1,5 +1,5 @@
 """Policies for the bfr_gym environments, all with stable-baselines3's ``predict`` signature."""
 
-from agents.baselines import JointLimitAvoidancePolicy, ZeroPolicy
+from agents.policies.baselines import JointLimitAvoidancePolicy, ZeroPolicy
 
 __all__ = ["JointLimitAvoidancePolicy", "ZeroPolicy"]

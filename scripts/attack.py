@@ -1,6 +1,6 @@
 """Attack the environments' guarantee with adversarial null-space actions and judge every step independently.
 
-For each env id and attacker (:mod:`agents.attacks`): ``--episodes`` episodes on the kinematic plant and
+For each env id and attacker (:mod:`agents.evaluation.attacks`): ``--episodes`` episodes on the kinematic plant and
 ``--dynamic-episodes`` on the dynamic plant. The judge checks after the reset and after every agent step that
 
 * every free-axis deviation lies within its bounds and every non-free one within ``tracking_tolerance``
@@ -36,9 +36,9 @@ import gymnasium as gym
 from tqdm import tqdm  # type: ignore[import-untyped]
 
 import bfr_gym
-from agents import seeds
-from agents.attacks import ATTACKER_NAMES, Summary, run_attack
-from agents.files import remove_stale_temporaries, write_json, write_text
+from agents.common import seeds
+from agents.common.files import remove_stale_temporaries, write_json, write_text
+from agents.evaluation.attacks import ATTACKER_NAMES, Summary, run_attack
 from bfr_gym.errors import BfrGymError
 
 LINE_TRACKING = "bfr_gym/LineTracking-v1"
@@ -50,10 +50,10 @@ class Config:
 
     out: Path = Path("runs/attack")  # folder for summary.json and attack.md
     ids: tuple[str, ...] = bfr_gym.ENV_IDS  # env ids to attack
-    attackers: tuple[str, ...] = ATTACKER_NAMES  # attackers to run (agents/attacks.py)
+    attackers: tuple[str, ...] = ATTACKER_NAMES  # attackers to run (agents/evaluation/attacks.py)
     episodes: int = 32  # kinematic-plant episodes per (id, attacker); 0 skips the kinematic plant
     dynamic_episodes: int = 3  # dynamic-plant episodes per (id, attacker); 0 skips it (it steps ~20x slower)
-    seed: int = 0  # kinematic episode k resets with seed + k (training range of agents/seeds.py)
+    seed: int = 0  # kinematic episode k resets with seed + k (training range of agents/common/seeds.py)
     dynamic_seed: int | None = None  # dynamic episode k resets with this + k; default seed + episodes
     candidates: int = 6  # greedy: actions tried per step (the previous one and random corners of [-1, 1]^7)
     line_free_axes: tuple[str, ...] = ("ry", "full", "none")  # LineTracking's free_axes, seed % len picks one

@@ -12,11 +12,12 @@ pusher_v5_steps_per_s, vec_scaling_2, ppo_steps_per_s and ratio_vs_pusher ({id: 
 vector env (``gymnasium.make_vec(..., vectorization_mode="vector_entry_point")``) vector_steps_per_s ({id: total
 steps per second of N = 64 envs (``--vector-n``)}, in the same rounds as the single envs and Pusher),
 vector_ratio_vs_pusher ({id: value}), best_vector_n ({id: [N, steps per second]}, from a scan of N, ``--scan``),
-reset_ms ({id: median}) and ppo_native_steps_per_s (SB3 PPO on agents/sb3_vec.py's NativeVecEnv, in turns with
+reset_ms ({id: median}) and ppo_native_steps_per_s (SB3 PPO on agents/training/sb3_vec.py's NativeVecEnv, in turns with
 ppo_steps_per_s). What bounds the single env and SubprocVecEnv: step_parts_us ({id: {step_us, compiled_us,
 ceiling_vs_pusher}}: one env.step and the compiled call in it, and the ratio to Pusher if nothing else cost),
 pusher_v5_step_us, action_sample_us, and subproc_ceiling_2 (vec_scaling_2 of a stand-in env as costly as a
-RandomLine step that computes and sends nothing). The measurements are agents/speed.py's.
+RandomLine step that computes and sends nothing). The measurements are agents/bench/speed.py's and
+agents/bench/parallel.py's.
 """
 
 from __future__ import annotations
@@ -28,9 +29,9 @@ import sys
 from pathlib import Path
 
 import bfr_gym
-from agents import speed
-from agents.files import remove_stale_temporaries, write_json
-from agents.seeds import DEFAULT_ENV_ID
+from agents.bench import parallel, speed
+from agents.common.files import remove_stale_temporaries, write_json
+from agents.common.seeds import DEFAULT_ENV_ID
 
 #: Sub-envs of the native vector env in the rounds with the single envs.
 VECTOR_N = 64
@@ -98,12 +99,12 @@ def main(argv: list[str] | None = None) -> int:
         progress(f"{env_id} reset")
         resets[env_id] = speed.reset_ms(env_id, budget / 4)
     progress("1 and 2 worker processes")
-    one, two = speed.vec_steps_per_s(2 * budget)
-    ceiling = speed.parallel_ceiling_2(budget / 4)
+    one, two = parallel.vec_steps_per_s(2 * budget)
+    ceiling = parallel.parallel_ceiling_2(budget / 4)
     progress("1 and 2 worker processes of a stand-in env as costly as a RandomLine step")
-    stand_in = speed.subproc_ceiling_2(parts[DEFAULT_ENV_ID]["step_us"], 2 * budget)
+    stand_in = parallel.subproc_ceiling_2(parts[DEFAULT_ENV_ID]["step_us"], 2 * budget)
     progress("PPO training, 1 env and the native vector env in turns")
-    ppo, ppo_native = speed.ppo_steps_per_s(4 * budget)
+    ppo, ppo_native = parallel.ppo_steps_per_s(4 * budget)
 
     summary = {
         "controller_step_us": step_us,
@@ -169,7 +170,7 @@ def main(argv: list[str] | None = None) -> int:
         (
             "ppo_native_steps_per_s",
             f"{ppo_native:.0f}",
-            f"the same on the native vector env of {speed.PPO_NATIVE_ENVS}: {ppo_native / ppo:.2f} x 1 env",
+            f"the same on the native vector env of {parallel.PPO_NATIVE_ENVS}: {ppo_native / ppo:.2f} x 1 env",
         ),
     ]
     width = max(len(r[0]) for r in rows)

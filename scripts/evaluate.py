@@ -1,15 +1,15 @@
 """Compare the zero policy, the eq. (13) joint-limit avoidance baseline, eq. 13 with lookahead (model-based,
-agents/lookahead.py), a learned PPO policy and, on request, the search planner (an upper bound that sees the
+agents/policies/lookahead.py), a learned PPO policy and, on request, the search planner (an upper bound that sees the
 simulator, not a policy) on the same held-out tasks.
 
 Tasks: ``--episodes`` (500) consecutive seeds from ``--seed`` (default the first held-out seed, 10,000,000;
-the training and validation seeds lie below it: :mod:`agents.seeds`). ``--policies`` chooses the rows.
+the training and validation seeds lie below it: :mod:`agents.common.seeds`). ``--policies`` chooses the rows.
 Outputs in ``--out``:
 
 * ``summary.json``: ``env_id``, ``episodes``, ``seed``, ``model``, per policy ``success_rate`` with its 95 %
   Wilson interval (``success_ci_low``, ``success_ci_high``), ``mean_joint_margin``, ``min_joint_margin``,
   ``max_bound_usage``, ``violations``, ``mean_final_position_error``, ``mean_final_orientation_error``,
-  ``mean_return`` (definitions: :mod:`agents.evaluation`); ``paired_vs_baseline`` (per policy the tasks won,
+  ``mean_return`` (definitions: :mod:`agents.evaluation.rollouts`); ``paired_vs_baseline`` (per policy the tasks won,
   lost and tied against eq. 13, and the exact sign test's p); ``infeasible_tasks`` (with the planner: the
   tasks it proved infeasible for any policy).
 * ``comparison.md``: the same as a table, and where the policies' outcomes differ.
@@ -39,11 +39,26 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-from agents import cli, seeds
-from agents.evaluation import DEFAULT_POLICIES, POLICY_NAMES, Episode, EvaluationSetup, Job, run_jobs, summarise
-from agents.files import remove_stale_temporaries, write_atomically, write_json, write_text
-from agents.ppo import SHIPPED_POLICIES, load_policy
-from agents.report import LABELS, RGB, comparison_markdown, infeasible_seeds, make_figure, paired_with_baseline
+from agents.common import cli, seeds
+from agents.common.files import remove_stale_temporaries, write_atomically, write_json, write_text
+from agents.evaluation.report import (
+    LABELS,
+    RGB,
+    comparison_markdown,
+    infeasible_seeds,
+    make_figure,
+    paired_with_baseline,
+)
+from agents.evaluation.rollouts import (
+    DEFAULT_POLICIES,
+    POLICY_NAMES,
+    Episode,
+    EvaluationSetup,
+    Job,
+    run_jobs,
+    summarise,
+)
+from agents.training.ppo import SHIPPED_POLICIES, load_policy
 from bfr_gym import recording
 from bfr_gym.errors import BfrGymError
 
@@ -80,7 +95,8 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
             "violations (steps with info['cost'] > 0); mean_final_position_error [m] and "
             "mean_final_orientation_error [rad] (last step against the goal, the end of the path); mean_return.\n"
             f"Held-out seeds start at {seeds.TEST_SEED_START:,}; training uses seeds below "
-            f"{seeds.TRAIN_SEED_END:,} and validation seeds from {seeds.VALIDATION_SEED_START:,} (agents/seeds.py).\n"
+            f"{seeds.TRAIN_SEED_END:,} and validation seeds from {seeds.VALIDATION_SEED_START:,} "
+            "(agents/common/seeds.py).\n"
             "Exit status: 0 on success, 2 for bad arguments or a policy that does not fit the environment."
         ),
     )
@@ -101,10 +117,11 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         default=DEFAULT_POLICIES,
         metavar="NAMES",
         help=f"comma-separated policies to run, from {', '.join(POLICY_NAMES)} (default: "
-        f"{','.join(DEFAULT_POLICIES)}); lookahead is agents/lookahead.py, eq. 13 plus anticipation of the joint "
+        f"{','.join(DEFAULT_POLICIES)}); lookahead is agents/policies/lookahead.py, eq. 13 plus anticipation of "
+        "the joint "
         "margins along the known path (model-based, not learned); repulsion, on the obstacle ids only, is "
-        "agents/obstacle_avoidance.py, eq. 13 plus closest-point obstacle repulsion; search is the planner of "
-        "agents/planner.py: it rolls the simulator out "
+        "agents/policies/obstacle_avoidance.py, eq. 13 plus closest-point obstacle repulsion; search is the planner of "
+        "agents/policies/planner.py: it rolls the simulator out "
         "to find a successful action sequence per task, an upper bound for policies (about 95 s more for 500 "
         "tasks with 2 workers), and it proves some tasks infeasible for any policy, which are then reported "
         "separately",

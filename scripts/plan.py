@@ -1,4 +1,4 @@
-"""Run the search planner (agents/planner.py) on many RandomLine tasks in worker processes.
+"""Run the search planner (agents/policies/planner.py) on many RandomLine tasks in worker processes.
 
 The planner sees the simulator: its success rate is an upper-bound reference for policies, not a policy's.
 
@@ -19,9 +19,10 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
-from agents.files import remove_stale_temporaries, write_json
-from agents.planner import Plan, PlannerConfig, SearchPlanner
-from agents.seeds import DEFAULT_ENV_ID, TEST_SEED_START, TRAIN_SEED_END, VALIDATION_SEED_START
+from agents.common.files import remove_stale_temporaries, write_json
+from agents.common.seeds import DEFAULT_ENV_ID, TEST_SEED_START, TRAIN_SEED_END, VALIDATION_SEED_START
+from agents.policies.planner import SearchPlanner
+from agents.policies.plans import Plan, PlannerConfig
 
 SPLITS = {"train": 0, "validation": VALIDATION_SEED_START, "test": TEST_SEED_START}
 _PLANNER: SearchPlanner | None = None
@@ -61,7 +62,7 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
         "--split",
         choices=tuple(SPLITS),
         default="validation",
-        help="seed range (agents/seeds.py): train from 0, validation from 5,000,000, test (held-out) from "
+        help="seed range (agents/common/seeds.py): train from 0, validation from 5,000,000, test (held-out) from "
         "10,000,000 (default: %(default)s)",
     )
     parser.add_argument("--offset", type=int, default=0, help="first seed's offset into the split (default: 0)")

@@ -1,6 +1,6 @@
 """Render the docs' pictures of the environments (``render_mode="rgb_array"``).
 
-Each picture shows one moment of an episode driven by the eq. (13) baseline (``agents/baselines.py``): the
+Each picture shows one moment of an episode driven by the eq. (13) baseline (``agents/policies/baselines.py``): the
 robot, the path (green tube, goal ball), the target (red ball), the TCP trace (yellow), the position bounds
 (blue box at the target, blue lines along the path) and the rotation bounds (magenta sectors at the TCP,
 the tool's direction as a white ray); see ``bfr_gym/envs/overlay.py``.
@@ -12,7 +12,7 @@ the tool's direction as a white ray); see ``bfr_gym/envs/overlay.py``.
 * ``robot_paths.png``: each shipped robot on RandomPath, at ``--progress`` of the first arc or spline task
   (seeds 0, 1, ...) with free axes that the eq. (13) baseline finishes inside its bounds;
 * ``obstacle_line.png``: ObstacleLine, the first validation task (seeds 5,000,000, ...) that eq. (13) ends on an
-  obstacle and the hand-coded repulsion (``agents/obstacle_avoidance.py``) finishes: eq. (13) at its collision,
+  obstacle and the hand-coded repulsion (``agents/policies/obstacle_avoidance.py``) finishes: eq. (13) at its collision,
   the repulsion at the same step (obstacles purple, the clearance an orange or red line).
 
 The PNGs are reduced to 256 colours, which keeps a 480 x 640 frame near 35 kB.
@@ -33,8 +33,8 @@ from numpy.typing import NDArray
 from PIL import Image, ImageDraw
 
 import bfr_gym
-from agents.baselines import JointLimitAvoidancePolicy
-from agents.evaluation import run_episode
+from agents.evaluation.rollouts import run_episode
+from agents.policies.baselines import JointLimitAvoidancePolicy
 from bfr_gym.curves import ArcPath, SplinePath
 from bfr_gym.robot.catalog import ROBOT_NAMES, robot_mjcf
 
@@ -136,7 +136,7 @@ def _frames(make_id: str, policy: Any, seed: int, size: tuple[int, int]) -> tupl
 def obstacle_frame(size: tuple[int, int], first_seed: int = 5_000_000, tries: int = 40) -> NDArray[np.uint8]:
     """Eq. (13) at its collision beside the repulsion policy at the same step, on the first validation task where
     eq. (13) collides and the repulsion succeeds, captioned."""
-    from agents.obstacle_avoidance import ObstacleRepulsionPolicy
+    from agents.policies.obstacle_avoidance import ObstacleRepulsionPolicy
 
     make_id = env_id("ObstacleLine")
     for seed in range(first_seed, first_seed + tries):

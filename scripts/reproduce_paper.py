@@ -34,7 +34,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.gridspec import SubplotSpec
 
-from agents.files import remove_stale_temporaries, write_atomically, write_json
+from agents.common.files import remove_stale_temporaries, write_atomically, write_json
 from bfr_gym import case_study, recording
 from bfr_gym.control.region import AXIS_NAMES
 from bfr_gym.control.rollout import Rollout, run_kinematic

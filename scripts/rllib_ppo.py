@@ -33,8 +33,8 @@ from ray.rllib.utils.metrics import (
     NUM_ENV_STEPS_SAMPLED_LIFETIME,
 )
 
-from agents import cli
-from agents.ray_workers import SETUP_HOOK
+from agents.common import cli
+from agents.sweep.ray_workers import SETUP_HOOK
 
 INTERRUPTED_STATUS: Final = 130
 

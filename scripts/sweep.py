@@ -39,12 +39,11 @@ import gymnasium as gym
 import ray
 from ray import tune
 
-from agents import cli
-from agents import seeds as seed_ranges
-from agents.files import write_json, write_text
-from agents.ppo import PPOConfig, describe_config
-from agents.ray_workers import SETUP_HOOK
-from agents.sweep import (
+from agents.common import cli
+from agents.common import seeds as seed_ranges
+from agents.common.files import write_json, write_text
+from agents.sweep.ray_workers import SETUP_HOOK
+from agents.sweep.search import (
     ConfigResult,
     Space,
     TrialResult,
@@ -58,8 +57,9 @@ from agents.sweep import (
     sweep_markdown,
     trial_name,
 )
-from agents.sweep_trial import Progress, TrainTrial, directory_name, result_of, thread_limits
-from agents.training_envs import runs_native
+from agents.sweep.trial import Progress, TrainTrial, directory_name, result_of, thread_limits
+from agents.training.envs import runs_native
+from agents.training.ppo_config import PPOConfig, describe_config
 from bfr_gym.errors import BfrGymError
 
 SCRIPTS: Final = Path(__file__).resolve().parent
@@ -80,7 +80,7 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         ),
         formatter_class=argparse.RawDescriptionHelpFormatter,
         epilog=(
-            "PPOConfig fields for --grid (agents/ppo.py; defaults shown):\n"
+            "PPOConfig fields for --grid (agents/training/ppo.py; defaults shown):\n"
             + describe_config(PPOConfig())
             + "\n\nSeeds: training seeds below "
             f"{seed_ranges.TRAIN_SEED_END:,} (env i of seed s gets s + i, so seeds must lie --n-envs apart); the "

@@ -8,7 +8,7 @@ path deviations inside their bounds whatever it does. Outputs in ``--out``:
   ``interrupted``, and the settings (``n_envs``, ``env_kwargs``, ``hyperparameters``, ``resumed_from``,
   ``validation``).
 * ``train.rrd``: rerun recording of the training curves and of the periodic evaluation rollouts in 3-D
-  (entities: :mod:`agents.training_log`). ``rerun train.rrd`` to look at it.
+  (entities: :mod:`agents.training.log`). ``rerun train.rrd`` to look at it.
 * ``best_model.zip``: the policy at the periodic evaluation with the highest validation success rate (ties:
   the higher mean joint margin); ``summary.json`` says which step (``best_eval``), ``best_model.json`` also on
   which validation tasks. A ``--resume`` run into the same folder replaces it only with a better evaluation on
@@ -44,18 +44,21 @@ from typing import Any, Final
 import gymnasium as gym
 from stable_baselines3 import PPO
 
-from agents import best_model, cli, seeds
-from agents.best_model import Score, Validation
-from agents.files import remove_stale_temporaries, write_atomically, write_json
-from agents.ppo import TRAINING_REWARD_FIELDS, PPOConfig, config_of, describe_config, load_policy, make_model
-from agents.sb3_vec import NativeVecEnv
-from agents.stop_request import StopRequest
-from agents.training_envs import close_vec_env, make_vec_env
-from agents.training_log import TrainingCallback, TrainingRecorder, about_text
+from agents.common import cli, seeds
+from agents.common.files import remove_stale_temporaries, write_atomically, write_json
+from agents.training import best_model
+from agents.training.best_model import Score, Validation
+from agents.training.callback import TrainingCallback
+from agents.training.envs import close_vec_env, make_vec_env
+from agents.training.log import TrainingRecorder, about_text
+from agents.training.ppo import config_of, load_policy, make_model
+from agents.training.ppo_config import TRAINING_REWARD_FIELDS, PPOConfig, describe_config
+from agents.training.sb3_vec import NativeVecEnv
+from agents.training.stop_request import StopRequest
 from bfr_gym.errors import BfrGymError
 
 APP_ID: Final = "bfr_gym_train"
-#: Training tasks the lookahead policy fails (agents.screening), replayed by the 'lookahead' residual policy.
+#: Training tasks the lookahead policy fails (agents.training.screening), replayed by the 'lookahead' residual policy.
 HARD_SEEDS: Final = Path(__file__).resolve().parents[1] / "agents" / "policies" / "lookahead_failures.json"
 #: Exit status after Ctrl-C (128 + SIGINT), as shells report it.
 INTERRUPTED_STATUS: Final = 130
@@ -75,11 +78,11 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         ),
         formatter_class=argparse.RawDescriptionHelpFormatter,
         epilog=(
-            "PPO hyper-parameters (agents/ppo.py: PPOConfig; override with --hyperparams):\n"
+            "PPO hyper-parameters (agents/training/ppo_config.py: PPOConfig; override with --hyperparams):\n"
             + describe_config(PPOConfig())
             + f"\n\nSeeds: training envs use --seed + i (below {seeds.TRAIN_SEED_END:,}); the periodic evaluation "
             f"uses the fixed validation seeds from {seeds.VALIDATION_SEED_START:,}; scripts/evaluate.py's held-out "
-            f"tasks start at {seeds.TEST_SEED_START:,} (agents/seeds.py).\n"
+            f"tasks start at {seeds.TEST_SEED_START:,} (agents/common/seeds.py).\n"
             "Evaluation metrics: success rate (info['is_success'] at the episode's end) and mean joint margin (per "
             "episode, the mean over its steps of info['joint_margin']: 1 at mid-range, 0 at a limit).\n"
             "Exit status: 0 on completion, 130 after Ctrl-C, 2 for bad arguments."
@@ -97,7 +100,7 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         "--vec",
         choices=VEC_KINDS,
         default="auto",
-        help="how the N envs run: 'native' steps all in one compiled call in this process (agents/sb3_vec.py; "
+        help="how the N envs run: 'native' steps all in one compiled call in this process (agents/training/sb3_vec.py; "
         "kinematic plant only; for policy 'lookahead' with its lookahead for all envs in one call), 'subproc' one "
         "process each (SubprocVecEnv; DummyVecEnv for 1); 'auto' is native where it applies (the kinematic "
         "plant of an id with a native vector env), the faster (docs/results/speed.md) (default: %(default)s)",
@@ -172,7 +175,7 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         default=None,
         metavar="FILE.json",
         help="policy 'lookahead' with hard_fraction > 0: the training tasks to replay, as written by "
-        "python -m agents.screening for --env and --env-kwargs (default: "
+        "python -m agents.training.screening for --env and --env-kwargs (default: "
         f"{HARD_SEEDS.relative_to(HARD_SEEDS.parents[2])}, the lookahead's 665 failures among training seeds "
         "0-17,999 of RandomLine-v2 with default kwargs)",
     )
@@ -232,8 +235,8 @@ def main(argv: list[str] | None = None) -> int:
     start = time.perf_counter()
     hard_seeds: list[int] | None = None
     if config is not None and config.policy == "lookahead":
-        from agents.residual import LookaheadResidualEnv
-        from agents.screening import load_seed_pool
+        from agents.policies.residual import LookaheadResidualEnv
+        from agents.training.screening import load_seed_pool
 
         if config.hard_fraction > 0.0:
             try:
@@ -245,7 +248,7 @@ def main(argv: list[str] | None = None) -> int:
         # validation without the training terms
         eval_env = LookaheadResidualEnv(eval_env, config.residual_scale, gate_margin=config.residual_gate)
     elif config is not None and config.policy == "repulsion":
-        from agents.obstacle_residual import RepulsionResidualEnv
+        from agents.policies.obstacle_residual import RepulsionResidualEnv
 
         eval_env = RepulsionResidualEnv(eval_env, config.residual_scale)
     try:

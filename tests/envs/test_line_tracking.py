@@ -69,7 +69,7 @@ def test_unknown_render_mode_is_refused():
 def test_a_path_too_fast_for_the_joints_stops_at_the_bound_instead_of_leaving_it(implementation):
     """At 0.5 m/s the shrinking bounds of the 'full' case outrun the joints near the goal: the motion stops
     (a failure, ``bound_stop``) before any step would leave a bound by more than the tolerance."""
-    from agents.baselines import JointLimitAvoidancePolicy
+    from agents.policies.baselines import JointLimitAvoidancePolicy
 
     env = gym.make("bfr_gym/LineTracking-v1", free_axes="full", speed=0.5, controller_implementation=implementation)
     obs, _ = env.reset(seed=0)

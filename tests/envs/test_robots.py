@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 import bfr_gym
-from agents.baselines import JointLimitAvoidancePolicy, ZeroPolicy
-from agents.evaluation import run_episode
+from agents.evaluation.rollouts import run_episode
+from agents.policies.baselines import JointLimitAvoidancePolicy, ZeroPolicy
 from bfr_gym.errors import ConfigurationError
 from bfr_gym.robot import ROBOT_NAMES
 from bfr_gym.robot.catalog import asset_path, robot_mjcf

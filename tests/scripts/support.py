@@ -14,7 +14,7 @@ def ended_pid() -> int:
 
 
 def leave_temporary(folder: Path, name: str, pid: int, content: bytes = b"") -> Path:
-    """What ``agents.files.temporary_path(folder / name)`` names in process ``pid``, with ``content``."""
+    """What ``agents.common.files.temporary_path(folder / name)`` names in process ``pid``, with ``content``."""
     target = folder / name
     path = target.with_name(f".{target.stem}.{pid}.tmp{target.suffix}")
     path.write_bytes(content)

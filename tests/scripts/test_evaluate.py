@@ -11,8 +11,8 @@ from pathlib import Path
 import pytest
 from rerun.chunk import RrdReader
 
-from agents import seeds
-from agents.ppo import SHIPPED_POLICIES
+from agents.common import seeds
+from agents.training.ppo import SHIPPED_POLICIES
 from tests.scripts.support import ended_pid, leave_temporary
 
 REPO = Path(__file__).resolve().parents[2]

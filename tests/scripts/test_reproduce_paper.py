@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from rerun.chunk import RrdReader
 
-from agents.files import write_atomically
+from agents.common.files import write_atomically
 from tests.scripts.support import ended_pid, leave_temporary
 
 REPO = Path(__file__).resolve().parents[2]

@@ -137,7 +137,7 @@ def test_bad_input_is_refused_before_ray_starts(tmp_path, capsys, args, message)
     out = tmp_path / "sweep"
     try:
         status = load_module().main(["--out", str(out), *args])
-    except SystemExit as exc:  # argparse's own exit, for the env options (agents.cli)
+    except SystemExit as exc:  # argparse's own exit, for the env options (agents.common.cli)
         status = exc.code
     assert status == 2
     assert message in capsys.readouterr().err

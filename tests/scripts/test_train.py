@@ -104,7 +104,7 @@ def test_outputs_and_summary(run):
 
 def test_best_model_is_the_best_validation_evaluation():
     """Higher success wins; at equal success the higher margin; a worse later evaluation keeps the earlier."""
-    from agents.training_log import TrainingCallback
+    from agents.training.callback import TrainingCallback
 
     saved = []
     callback = TrainingCallback.__new__(TrainingCallback)
@@ -316,14 +316,15 @@ LOOKAHEAD = '{"policy": "lookahead", "hard_fraction": 1.0, "n_steps": 32, "batch
 
 def test_the_lookahead_residual_trains_on_replayed_tasks_and_acts_on_the_plain_env(tmp_path):
     """policy 'lookahead' with --hard-seeds: a run that records its evaluations, whose model starts near the
-    lookahead policy and acts on the env's own observations through agents.residual.learned_policy."""
+    lookahead policy and acts on the env's own observations through agents.policies.learned.learned_policy."""
     import gymnasium as gym
     import numpy as np
     from stable_baselines3 import PPO
 
     import bfr_gym  # noqa: F401
-    from agents.lookahead import LookaheadPolicy
-    from agents.residual import LookaheadResidualPolicy, learned_policy
+    from agents.policies.learned import learned_policy
+    from agents.policies.lookahead import LookaheadPolicy
+    from agents.policies.residual import LookaheadResidualPolicy
 
     pool = tmp_path / "pool.json"
     pool.write_text(json.dumps({"env_id": "bfr_gym/RandomLine-v2", "failures": [244]}))
@@ -403,7 +404,7 @@ def test_a_crash_leaves_a_checkpoint_and_a_readable_recording(tmp_path, monkeypa
 def test_the_defaults_are_the_shipped_policys_run():
     """agents/policies/random_line_ppo.json records the run that made the shipped policy: its command with
     today's defaults gives every setting of that run, so the command reproduces it."""
-    from agents.ppo import PPOConfig
+    from agents.training.ppo_config import PPOConfig
 
     note = json.loads((REPO / "agents" / "policies" / "random_line_ppo.json").read_text())
     script, *argv = note["command"].split()

@@ -1,0 +1,1 @@
+"""Speed measurements of the controller, the environments and PPO training, for scripts/bench.py."""

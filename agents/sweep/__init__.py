@@ -1,0 +1,1 @@
+"""Hyper-parameter sweeps: the search space and results, one trial's process and the Ray workers' setup."""

@@ -1,0 +1,1 @@
+"""PPO training: its configuration, training and vector envs, logging, the best model, task screening."""
