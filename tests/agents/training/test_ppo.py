@@ -168,3 +168,37 @@ def test_retry_reset_draws_again_only_without_a_seed():
     with pytest.raises(ConfigurationError):
         RetryReset(Flaky()).reset(seed=1)
 
+
+def test_the_config_names_the_policies_and_activations_that_exist():
+    """PPOConfig checks its names without torch (agents.training.ppo_config); the classes are in ppo.py."""
+    from agents.training.ppo import ACTIVATIONS, POLICY_CLASSES
+    from agents.training.ppo_config import ACTIVATION_NAMES, POLICIES
+
+    assert tuple(POLICY_CLASSES) == POLICIES and tuple(ACTIVATIONS) == ACTIVATION_NAMES
+
+
+def test_a_residual_archive_naming_the_former_module_still_loads(tmp_path, monkeypatch):
+    """Archives saved while ResidualPolicy lived in agents/ppo.py store ``agents.ppo.ResidualPolicy``."""
+    import base64
+    import json
+    import zipfile
+
+    import agents.ppo  # noqa: F401  (importable, so the class is pickled by reference to it)
+    from agents.training.ppo import ResidualPolicy
+
+    venv = DummyVecEnv([lambda: make_training_env("bfr_gym/RandomLine-v2", {})])
+    model = make_model(venv, PPOConfig(policy="residual", n_steps=16, batch_size=16), seed=0, device="cpu")
+    monkeypatch.setattr(ResidualPolicy, "__module__", "agents.ppo")  # pickled by reference to the former path
+    model.save(tmp_path / "former.zip")
+    monkeypatch.undo()
+    with zipfile.ZipFile(tmp_path / "former.zip") as archive:
+        stored = json.loads(archive.read("data"))["policy_class"]
+    pickled = base64.b64decode(stored[":serialized:"])
+    assert stored["__module__"] == "agents.ppo" and b"agents.ppo" in pickled and len(pickled) < 200
+    loaded = load_policy(tmp_path / "former.zip", venv, "bfr_gym/RandomLine-v2")
+    assert type(loaded.policy) is ResidualPolicy
+    observations = np.random.default_rng(0).uniform(-1.0, 1.0, size=(8, 62)).astype(np.float32)
+    np.testing.assert_array_equal(
+        loaded.predict(observations, deterministic=True)[0], model.predict(observations, deterministic=True)[0]
+    )
+    venv.close()
