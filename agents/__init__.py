@@ -1,4 +1,4 @@
-"""Policies for the bfr_gym environments, all with stable-baselines3's ``predict`` signature."""
+"""Policies, training, evaluation and tooling around the bfr_gym environments, one subpackage per concern."""
 
 from agents.policies.baselines import JointLimitAvoidancePolicy, ZeroPolicy
 
