@@ -17,21 +17,17 @@ from bfr_gym.errors import BfrGymError, ConfigurationError, InputError
 
 __version__ = "0.1.0"
 
-_REGISTRATIONS = (  # id, module:class in bfr_gym.envs, max_episode_steps (at the default 25 Hz)
-    ("bfr_gym/LineTracking-v1", "line_tracking:LineTrackingEnv", 250),
-    ("bfr_gym/RandomLine-v2", "random_line:RandomLineEnv", 300),
-    ("bfr_gym/RandomPath-v0", "random_path:RandomPathEnv", 450),
-    ("bfr_gym/ObstacleLine-v0", "obstacle_line:ObstacleLineEnv", 300),
+_REGISTRATIONS = (  # id, module:class in bfr_gym.envs, its native vector env's module:function, max_episode_steps
+    ("bfr_gym/LineTracking-v1", "line_tracking:LineTrackingEnv", "vector:line_tracking", 250),
+    ("bfr_gym/RandomLine-v2", "random_line:RandomLineEnv", "vector:random_line", 300),
+    ("bfr_gym/RandomPath-v0", "random_path:RandomPathEnv", "vector:random_path", 450),
+    ("bfr_gym/ObstacleLine-v1", "obstacle_line:ObstacleLineEnv", "obstacle_vector:obstacle_line", 300),
 )
-#: Ids without a native vector env (``gymnasium.make_vec`` steps their single envs).
-_NO_NATIVE_VECTOR = ("bfr_gym/ObstacleLine-v0",)
-for _id, _entry_point, _max_steps in _REGISTRATIONS:
+for _id, _entry_point, _vector_entry_point, _max_steps in _REGISTRATIONS:
     gymnasium.register(
         id=_id,
         entry_point=f"bfr_gym.envs.{_entry_point}",
-        vector_entry_point=None
-        if _id in _NO_NATIVE_VECTOR
-        else f"bfr_gym.envs.vector:{_entry_point.split(':')[0]}",  # the native vector env
+        vector_entry_point=f"bfr_gym.envs.{_vector_entry_point}",  # the native vector env
         max_episode_steps=_max_steps,
     )
 

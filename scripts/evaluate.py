@@ -51,6 +51,7 @@ from agents.evaluation.report import (
 )
 from agents.evaluation.rollouts import (
     DEFAULT_POLICIES,
+    OBSTACLE_POLICIES,
     POLICY_NAMES,
     Episode,
     EvaluationSetup,
@@ -120,8 +121,9 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         f"{','.join(DEFAULT_POLICIES)}); lookahead is agents/policies/lookahead.py, eq. 13 plus anticipation of "
         "the joint "
         "margins along the known path (model-based, not learned); repulsion, on the obstacle ids only, is "
-        "agents/policies/obstacle_avoidance.py, eq. 13 plus closest-point obstacle repulsion; search is the planner of "
-        "agents/policies/planner.py: it rolls the simulator out "
+        "agents/policies/obstacle_avoidance.py, eq. 13 plus closest-point obstacle repulsion; witness, on the "
+        "obstacle ids only, tracks the obstacle sampler's evidence of a solution (agents/policies/witness.py; "
+        "privileged, not a policy); search is the planner of agents/policies/planner.py: it rolls the simulator out "
         "to find a successful action sequence per task, an upper bound for policies (about 95 s more for 500 "
         "tasks with 2 workers), and it proves some tasks infeasible for any policy, which are then reported "
         "separately",
@@ -160,8 +162,11 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     if unknown or not args.policies or len(set(args.policies)) != len(args.policies):
         parser.error(f"--policies takes distinct names from {', '.join(POLICY_NAMES)}, got {','.join(args.policies)}")
     args.policies = tuple(name for name in POLICY_NAMES if name in args.policies)  # report order
-    if "repulsion" in args.policies and "Obstacle" not in args.env:
-        parser.error(f"--policies repulsion needs an obstacle id (bfr_gym/ObstacleLine-v0), not {args.env}")
+    obstacle_only = [name for name in OBSTACLE_POLICIES if name in args.policies]
+    if obstacle_only and "Obstacle" not in args.env:
+        parser.error(
+            f"--policies {','.join(obstacle_only)} needs an obstacle id (bfr_gym/ObstacleLine-v1), not {args.env}"
+        )
     if args.episodes < 1 or args.workers < 1 or args.record < 0:
         parser.error("--episodes and --workers must be >= 1, --record >= 0")
     if args.seed < seeds.TEST_SEED_START:

@@ -21,20 +21,21 @@ LABELS: Final = {
     "lookahead": "eq. 13 + lookahead (model-based, not learned)",
     "repulsion": "lookahead + obstacle repulsion (model-based, not learned)",
     "ppo": "learned (PPO)",
+    "witness": "witness tracking (reads the sampler's certificate; not a policy)",
     "search": "search planner (upper bound, sees the simulator)",
 }
 #: Names for the figure's narrow places.
 SHORT_LABELS: Final = {
     "zero": "zero", "baseline": "eq. 13", "lookahead": "eq. 13 + lookahead", "repulsion": "repulsion",
-    "ppo": "learned (PPO)", "search": "search planner",
+    "ppo": "learned (PPO)", "witness": "witness tracking", "search": "search planner",
 }  # fmt: skip
 COLOURS: Final = {
     "zero": "tab:gray", "baseline": "tab:blue", "lookahead": "tab:purple", "repulsion": "tab:brown",
-    "ppo": "tab:orange", "search": "tab:green",
+    "ppo": "tab:orange", "witness": "tab:olive", "search": "tab:green",
 }  # fmt: skip
 RGB: Final = {
     "zero": (128, 128, 128), "baseline": (31, 119, 180), "lookahead": (148, 103, 189), "repulsion": (140, 86, 75),
-    "ppo": (255, 127, 14), "search": (44, 160, 44),
+    "ppo": (255, 127, 14), "witness": (188, 189, 34), "search": (44, 160, 44),
 }  # fmt: skip
 METRIC_LABELS: Final = {
     "success_rate": "success rate",

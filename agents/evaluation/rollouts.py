@@ -183,9 +183,12 @@ def summarise(episodes: Sequence[Episode]) -> dict[str, float | int]:
 #: Names of the policies ``scripts/evaluate.py`` compares, in report order; ``lookahead`` is the model-based
 #: policy of :mod:`agents.policies.lookahead` (eq. 13 plus anticipation along the known path, not learned);
 #: ``repulsion`` the obstacle ids' closest-point repulsion on eq. 13 (:mod:`agents.policies.obstacle_avoidance`);
+#: ``witness`` follows the obstacle sampler's certificate (:mod:`agents.policies.witness`, privileged, not a policy);
 #: ``search`` is the planner of :mod:`agents.policies.planner`, an upper-bound reference that sees the simulator,
 #: not a policy.
-POLICY_NAMES: Final = ("zero", "baseline", "lookahead", "repulsion", "ppo", "search")
+POLICY_NAMES: Final = ("zero", "baseline", "lookahead", "repulsion", "ppo", "witness", "search")
+#: The policies that exist only on the obstacle ids.
+OBSTACLE_POLICIES: Final = ("repulsion", "witness")
 #: What ``scripts/evaluate.py`` runs unless told otherwise.
 DEFAULT_POLICIES: Final = ("zero", "baseline", "lookahead", "ppo")
 
@@ -224,8 +227,10 @@ class Evaluator:
         }
         if isinstance(self.env.unwrapped, ObstacleLineEnv):
             from agents.policies.obstacle_avoidance import ObstacleRepulsionPolicy
+            from agents.policies.witness import WitnessPolicy
 
             self.policies["repulsion"] = ObstacleRepulsionPolicy(self.env)
+            self.policies["witness"] = WitnessPolicy(self.env)
         if setup.model_path is not None:
             from stable_baselines3 import PPO  # torch only where a learned policy runs
 

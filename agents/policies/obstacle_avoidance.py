@@ -55,7 +55,7 @@ class RepulsionConfig:
     """
 
     influence: float = 0.05
-    gain: float = 1.0
+    gain: float = 2.0
     damping: float = 0.1
     nearest_only: bool = False
     prior: str = "lookahead"
@@ -71,7 +71,7 @@ class ObstacleRepulsionPolicy:
     """Eq. 13 (or the lookahead) plus closest-point repulsion through the null space, with SB3's ``predict``.
 
     Args:
-        env: An obstacle env (``bfr_gym/ObstacleLine-v0``, possibly wrapped): its model holds the obstacles.
+        env: An obstacle env (``bfr_gym/ObstacleLine-v1``, possibly wrapped): its model holds the obstacles.
         config: The constants; default :class:`RepulsionConfig`.
     """
 

@@ -15,7 +15,8 @@ Search, in order, each candidate a rollout to the episode's end, from reset or f
    (``u`` in {-1, 0, 1} per free axis, times the bound), plus a self-motion speed ``c`` along the null
    vector. Raw joint-space biases work less well: once one free axis sits at its bound, the controller
    scales the whole ``q̇_n`` back, so the other free axes stop moving too. On the obstacle ids, stage 1 also
-   tries the best hand-coded policy (:mod:`agents.policies.obstacle_avoidance`) second, and eq. 13 plus its obstacle
+   tries tracking the sampler's witness (:mod:`agents.policies.witness`) second, the best hand-coded policy
+   (:mod:`agents.policies.obstacle_avoidance`) third, and eq. 13 plus its obstacle
    repulsion (each influence distance, alone and with each swivel speed), and half the repairs add one;
 3. repair: from snapshots a few steps to 160 steps before the best rollouts' failures, switch to a random
    steering policy (a beam of the rollouts that got furthest), until the per-task budget is spent.
@@ -42,6 +43,7 @@ from agents.common.seeds import DEFAULT_ENV_ID
 from agents.policies.feasibility import wrist_reach_check
 from agents.policies.obstacle_avoidance import ObstacleRepulsionPolicy, RepulsionConfig
 from agents.policies.plans import Plan, PlannerConfig
+from agents.policies.witness import WitnessPolicy
 from bfr_gym.control.equations import joint_limit_avoidance
 from bfr_gym.control.linalg import damped_pseudo_inverse
 from bfr_gym.envs.base import BoundedRedundancyEnv, EnvSnapshot
@@ -70,8 +72,12 @@ class _Steer:
     repel: float = 0.0
     #: Act as the obstacle ids' best hand-coded policy (:class:`ObstacleRepulsionPolicy`'s defaults) instead.
     hand_coded: bool = False
+    #: Track the obstacle sampler's witness (:class:`WitnessPolicy`) instead.
+    witness: bool = False
 
     def describe(self) -> str:
+        if self.witness:
+            return "tracking the obstacle sampler's witness (agents.policies.witness)"
         if self.hand_coded:
             return "the best hand-coded policy (agents.policies.obstacle_avoidance, its defaults)"
         eq13 = f"eq. 13 a={self.critical_fraction} K_n={self.gain:g}"
@@ -132,8 +138,9 @@ class SearchPlanner:
         #: Obstacle repulsions by influence distance, for the obstacle ids (empty, and never used, elsewhere).
         self._repulsion: dict[float, ObstacleRepulsionPolicy] = {}
         self._hand_coded: ObstacleRepulsionPolicy | None = None
+        self._witness: WitnessPolicy | None = None
         if isinstance(base, ObstacleLineEnv):
-            self._hand_coded = ObstacleRepulsionPolicy(self.env)
+            self._hand_coded, self._witness = ObstacleRepulsionPolicy(self.env), WitnessPolicy(self.env)
             # Only their repulsion term is used (added to the candidate's own eq. 13): the cheap prior will do.
             self._repulsion = {d: ObstacleRepulsionPolicy(self.env, RepulsionConfig(influence=d, prior="eq13"))
                                for d in self.config.repel_distances}  # fmt: skip
@@ -165,7 +172,10 @@ class SearchPlanner:
         variants = [_Steer(a, gain, project=False) for a, gain in config.variants]
         if self._repulsion:
             a, gain = config.variants[0]
-            variants.insert(1, _Steer(a, gain, project=False, hand_coded=True))
+            variants[1:1] = [
+                _Steer(a, gain, project=False, witness=True),
+                _Steer(a, gain, project=False, hand_coded=True),
+            ]
             variants += [_Steer(a, gain, project=False, repel=d) for d in config.repel_distances]
             variants += [_Steer(a, gain, (0.0,) * len(k), c, True, d) for d in config.repel_distances
                          for c in config.swivel_speeds if c]  # fmt: skip
@@ -248,6 +258,9 @@ class SearchPlanner:
 
     def _action(self, policy: _Steer, obs: Observation) -> NDArray[np.float32]:
         """``q̇_n / q̇_max`` of ``policy``, scaled (not clipped) into [-1, 1] so that its direction is kept."""
+        if policy.witness:
+            assert self._witness is not None, "a witness candidate outside the obstacle ids"
+            return self._witness.predict(obs)[0]
         if policy.hand_coded:
             assert self._hand_coded is not None, "a hand-coded candidate outside the obstacle ids"
             return self._hand_coded.predict(obs)[0]

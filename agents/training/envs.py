@@ -13,6 +13,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv
 
 import bfr_gym
 from agents.training.ppo_config import PPOConfig
+from agents.training.repulsion_vec import RepulsionResidualVecEnv
 from agents.training.sb3_vec import LookaheadResidualVecEnv, NativeVecEnv, training_kwargs
 from agents.training.wrappers import CostPenalty, RetryReset
 
@@ -84,6 +85,8 @@ def make_vec_env(
     failure = None if config is None else config.failure_reward
     if runs_native(env_id, env_kwargs, vec):
         kwargs = training_kwargs(env_kwargs, margin, failure)
+        if config is not None and config.policy == "repulsion":
+            return RepulsionResidualVecEnv(NativeVecEnv(env_id, n_envs, kwargs, penalty), config.residual_scale)
         if config is None or config.policy != "lookahead":
             return NativeVecEnv(env_id, n_envs, kwargs, cost_penalty=penalty)
         fraction = config.hard_fraction if hard_seeds else 0.0

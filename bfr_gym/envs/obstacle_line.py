@@ -1,4 +1,4 @@
-"""``bfr_gym/ObstacleLine-v0``: RandomLine's tasks with static obstacles where the arm's links would pass."""
+"""``bfr_gym/ObstacleLine-v1``: RandomLine's tasks with static obstacles where the arm's links would pass."""
 
 from __future__ import annotations
 
@@ -9,44 +9,16 @@ import numpy as np
 from gymnasium import spaces
 from numpy.typing import NDArray
 
-from bfr_gym.control.controller import BoundedRedundancyController
-from bfr_gym.control.loop import advance_kinematic
-from bfr_gym.envs import measurement, observation, overlay
-from bfr_gym.envs.base import BOUND_TOLERANCE
-from bfr_gym.envs.obstacles import DETECTION_DISTANCE, MAX_OBSTACLES, Obstacle, ObstacleWorld, draw_shape
+from bfr_gym.envs import observation, overlay
+from bfr_gym.envs.obstacle_sampler import START_CLEARANCE, ObstacleSampler, Witness
+from bfr_gym.envs.obstacles import DETECTION_DISTANCE, Obstacle, ObstacleWorld
 from bfr_gym.envs.obstacles import with_obstacle_slots as _with_obstacle_slots
 from bfr_gym.envs.random_line import RandomLineEnv
 from bfr_gym.envs.task import Task
 from bfr_gym.errors import ConfigurationError
-from bfr_gym.robot.chain import forward_kinematics, tcp_jacobian
 
 FloatArray = NDArray[np.float64]
 
-#: Obstacles per task, uniform in this range (inclusive).
-OBSTACLE_COUNT: Final = (1, MAX_OBSTACLES)
-#: Characteristic radius of an obstacle (:func:`bfr_gym.envs.obstacles.draw_shape`) [m].
-OBSTACLE_SCALE: Final = (0.03, 0.07)
-#: Smallest distance of every obstacle from every arm geom at the start configuration [m].
-START_CLEARANCE: Final = 0.05
-#: Free space kept between an obstacle and the region the tool can occupy along the path [m].
-TOOL_MARGIN: Final = 0.03
-#: An obstacle sits on a link point at least this far from the shoulder and from the TCP [m]: near the shoulder
-#: self-motion moves a link too little to dodge, and near the TCP the path pins it.
-MIN_SHOULDER_DISTANCE: Final = 0.2
-MIN_TCP_DISTANCE: Final = 0.25
-#: The zero policy's configurations are taken every this many agent steps, from this share of the path on.
-ROLLOUT_STRIDE: Final = 5
-EARLIEST: Final = 0.2
-PLACEMENT_TRIES: Final = 60
-#: An obstacle is kept only where self-motion can clear it: from the configuration it was placed at, a walk along
-#: the null vector of the TCP Jacobian (steps of SWIVEL_STEP [rad], at most SWIVEL_REACH in each direction, within
-#: the joint limits less WALK_MARGIN) must reach a configuration at least AVOID_CLEARANCE [m] from it.
-SWIVEL_STEP: Final = 0.05
-SWIVEL_REACH: Final = 1.0
-AVOID_CLEARANCE: Final = 0.03
-WALK_MARGIN: Final = 0.05
-#: Path points at which the tool region is tested (their spacing is added to the margin).
-PATH_SAMPLES: Final = 129
 MAX_TASK_DRAWS: Final = 200
 CLEARANCE_RGBA: Final = (1.0, 0.55, 0.0, 1.0)
 CLOSE_RGBA: Final = (1.0, 0.0, 0.0, 1.0)
@@ -56,18 +28,24 @@ class ObstacleLineEnv(RandomLineEnv):
     """Follow a random straight line past 1-4 static obstacles that the arm's links would hit without self-motion.
 
     ## Description
-    Each ``reset`` draws a ``RandomLine-v2`` task, rolls the zero policy (``qdot_n = 0``) out on it, and places
-    1-4 obstacles (uniformly many; sphere, capsule or box, equally likely, radius 3-7 cm, random orientation)
-    where its links pass: each on a point of a link geom at a configuration of that rollout from 20 % of its
-    length on, offset by up to its radius, so that the zero policy's link runs into it. Rejected (up to 60 tries
-    each): obstacles on link points nearer than 0.2 m to the shoulder or 0.25 m to the TCP; any nearer than
-    3 cm (plus the sampling step) to the *tool region*, the balls about the path's points whose radius is the
-    TCP's distance from the last body's origin (the tool and flange in any orientation) plus the norm of the free
-    position bounds (tested with the obstacle's bounding sphere); obstacles within 5 cm of the arm at the start;
-    and obstacles that self-motion cannot clear where they were placed: a walk along the null vector of the TCP
-    Jacobian from that configuration (0.05 rad steps, up to 1 rad either way, within the joint limits less 5 %
-    of each half range) must come 3 cm clear of it. So the path task stays feasible for the tool, and avoiding
-    the obstacles takes self-motion. A task where no obstacle could be placed is drawn again.
+    Each ``reset`` draws a ``RandomLine-v2`` task and places 1-4 obstacles (uniformly many; each a sphere,
+    capsule or box, equally likely, characteristic radius 3-7 cm, uniformly random orientation) where the zero
+    policy's (``qdot_n = 0``) links pass: the zero policy's configurations at 25 evenly spaced points of the path
+    (the minimum-norm continuation of the path by inverse kinematics, which is what ``qdot_n = 0`` integrates), an
+    obstacle on a point of a link geom's axis at one of them from 20 % of the path on, offset by up to its radius,
+    until the first configuration beyond a joint limit. Rejected (up to 30 link points per obstacle): points
+    nearer than 0.2 m to the shoulder or 0.25 m to the TCP; obstacles nearer than 3 cm (MuJoCo's
+    ``mj_geomDistance``) to the *tool region*, the capsule about the line whose radius is the TCP's distance from
+    the last body's origin (the tool and flange in any orientation) plus the norm of the widest free position
+    bounds; obstacles within 5 cm of the arm at the start; and obstacles that no *witness* clears. A witness is a
+    joint path with the TCP on the line: the start configuration walked 1 or 2 rad (joint-space arc length)
+    either way along the self-motion, continued along the path by minimum-norm inverse kinematics, blended in
+    from the zero policy's configurations over the first 15 % of the path; it must stay within the joint limits
+    less 5 % of each half range, touch nothing, and keep 3 cm from every obstacle (``mj_collision`` with a contact
+    margin) at all 25 points. Each obstacle must leave at least one witness that clears it and all placed before
+    it; the episode's :attr:`witness` is the first of them. So the path task stays feasible for the tool, avoiding
+    the obstacles takes self-motion, and a solution is known to exist on the sampled points. A task where no
+    obstacle fits, or with no witness within the limits, is drawn again.
 
     The obstacles are MuJoCo geoms (``obstacle0``-``obstacle3``; unused slots are hidden): rendered (purple), in
     the contact check, and measured by ``mj_geomDistance``. The pictures also draw the clearance: a line between
@@ -101,6 +79,14 @@ class ObstacleLineEnv(RandomLineEnv):
     As ``RandomLine-v2``, including ``robot``.
 
     ## Version History
+    * v1: obstacles are kept only where a witness clears them (v0 asked that a walk along the self-motion clear
+      each obstacle at the one configuration it was placed at, and its search planner left 6.6 % of held-out tasks
+      unsolved, most at joint limits); configurations by inverse kinematics at 25 path points instead of a rollout
+      of the zero policy; the tool region's distance is MuJoCo's to a capsule (v0 tested the obstacle's bounding
+      sphere, which rejected capsules and boxes more often); kinds are drawn per obstacle, not per try;
+      orientations are random quaternions; obstacles keep their drawn orientation in the simulation (v0's
+      capsules and boxes were simulated axis-aligned: MuJoCo's ``geom_sameframe`` ignored the rotation written);
+      ``witness`` is exposed; a reset takes about 15 ms instead of 130-320 ms.
     * v0: initial release.
     """
 
@@ -112,10 +98,12 @@ class ObstacleLineEnv(RandomLineEnv):
             spaces.Space[NDArray[np.float32]],
             spaces.Box(-1.0, 1.0, shape=(observation.SIZE + 4 * n,), dtype=np.float32),
         )
-        tcp = self.model.site("tcp")
-        # The tool region's radius about a path point: the TCP's distance from its body's origin.
-        self._tool_extent = float(np.linalg.norm(self.model.site_pos[tcp.id]))
-        self._shoulder = self.reach.shoulder
+        # The tool region's radius about the path: the TCP's distance from its body's origin, plus the bounds.
+        tool_extent = float(np.linalg.norm(self.model.site_pos[self._site]))
+        lower, upper = self.lower_limits, self.upper_limits
+        self._sampler = ObstacleSampler(self.world, self._chain, lower, upper, self.reach.shoulder, self._site,
+                                        tool_extent)  # fmt: skip
+        self._witness: Witness | None = None
 
     def _compile_model(self) -> mujoco.MjModel:
         return _with_obstacle_slots(self.arm.mjcf)
@@ -125,13 +113,11 @@ class ObstacleLineEnv(RandomLineEnv):
         """The episode's obstacles."""
         return self.world.obstacles
 
-    def tool_region_radius(self, task: Task) -> float:
-        """Radius of the tool region about each path point [m] (see the class docstring)."""
-        position_axes = [i for i, a in enumerate(task.region.axes) if a in ("x", "y", "z")]
-        s = np.linspace(0.0, 1.0, PATH_SAMPLES)
-        lower, upper = task.region.sample_bounds(s, np.zeros_like(s))
-        widest = np.maximum(np.abs(lower), np.abs(upper)).max(axis=0, initial=0.0)
-        return self._tool_extent + float(np.linalg.norm(widest[position_axes]))
+    @property
+    def witness(self) -> Witness | None:
+        """The sampler's evidence that self-motion clears the episode's obstacles (privileged: see
+        :class:`~bfr_gym.envs.obstacle_sampler.Witness`); None before the first reset."""
+        return self._witness
 
     # -- the task ------------------------------------------------------------------------------------
 
@@ -139,111 +125,11 @@ class ObstacleLineEnv(RandomLineEnv):
         for _ in range(MAX_TASK_DRAWS):
             self.world.clear()  # the start configuration is drawn collision-free without the last episode's
             task = super()._make_task()
-            if self._place_obstacles(task):  # placed in the model already
+            placed = self._sampler.sample(task, self.np_random)  # in the model already
+            if placed is not None:
+                self._witness = placed[1]
                 return task
         raise ConfigurationError(f"no task with an obstacle found in {MAX_TASK_DRAWS} draws")
-
-    def _zero_policy_configurations(self, task: Task) -> FloatArray:
-        """The zero policy's configurations every :data:`ROLLOUT_STRIDE` agent steps until the path's end or its
-        first stop (a joint limit, a bound stop), (k, 7) [rad]."""
-        controller = BoundedRedundancyController.with_gains(
-            self.kinematics, task.timing, task.region, self._gains, lookahead=measurement.RATE_HORIZON
-        )
-        chunk = ROLLOUT_STRIDE * self.control_steps_per_action
-        total = round(task.timing.duration / self.control_dt)
-        q, zero, rows = task.q0.copy(), np.zeros(7), [task.q0.copy()]
-        for first in range(0, total, chunk):
-            steps = min(chunk, total - first)
-            inputs = controller.inputs_for(first, steps + 1)
-            q, _, done, joint, _, stop, _, _ = advance_kinematic(q, first, zero, steps, BOUND_TOLERANCE, inputs)
-            if done > 0:
-                rows.append(q.copy())
-            if joint != 0 or stop:
-                break
-        return np.array(rows)
-
-    def _place_obstacles(self, task: Task) -> tuple[Obstacle, ...]:
-        """Place the obstacles for ``task`` in the model, each tested from the cheapest rejection to the dearest;
-        returns them, () if none fits."""
-        rng, world = self.np_random, self.world
-        configurations = self._zero_policy_configurations(task)
-        first = max(1, int(np.ceil(EARLIEST * (len(configurations) - 1))))
-        if first >= len(configurations):
-            return ()
-        path = task.timing.path.sample(np.linspace(0.0, 1.0, PATH_SAMPLES))[0]
-        spacing = float(np.linalg.norm(np.diff(path, axis=0), axis=1).max())
-        keep_out = self.tool_region_radius(task) + TOOL_MARGIN + 0.5 * spacing
-        start = mujoco.MjData(self.model)
-        start.qpos[:] = task.q0
-        poses: dict[int, tuple[FloatArray, FloatArray, FloatArray]] = {}  # the arm geoms' and TCP's, by row
-        count = int(rng.integers(OBSTACLE_COUNT[0], OBSTACLE_COUNT[1] + 1))
-        placed: list[Obstacle] = []
-        for _ in range(count):
-            for _ in range(PLACEMENT_TRIES):
-                row = int(rng.integers(first, len(configurations)))
-                if row not in poses:
-                    poses[row] = self._geom_poses(configurations[row])
-                candidate = self._candidate(rng, *poses[row])
-                if candidate is None:
-                    continue
-                if np.linalg.norm(path - candidate.position, axis=1).min() - candidate.bounding_radius < keep_out:
-                    continue
-                world.place((candidate,))
-                mujoco.mj_kinematics(self.model, start)
-                if world.distances(start)[0].min() < START_CLEARANCE or not self._avoidable(configurations[row]):
-                    continue
-                placed.append(candidate)
-                break
-        world.place(tuple(placed))
-        return tuple(placed)
-
-    def _avoidable(self, q: FloatArray) -> bool:
-        """Whether a walk along the self-motion from ``q`` [rad] (7,) clears the placed obstacles by
-        :data:`AVOID_CLEARANCE` within the joint limits (see :data:`SWIVEL_STEP`)."""
-        probe = self._probe_data
-        margin = WALK_MARGIN * 0.5 * (self.upper_limits - self.lower_limits)
-        low, high = self.lower_limits + margin, self.upper_limits - margin
-        for sign in (1.0, -1.0):
-            x, previous = q.copy(), None
-            for _ in range(round(SWIVEL_REACH / SWIVEL_STEP)):
-                p, _, joints, axes = forward_kinematics(x, self._chain)
-                n = np.linalg.svd(tcp_jacobian(p, joints, axes))[2][-1]
-                n = n if previous is None else n * np.sign(n @ previous)
-                previous = n
-                x = x + sign * SWIVEL_STEP * n
-                if np.any(x < low) or np.any(x > high):
-                    break
-                probe.qpos[:] = x
-                mujoco.mj_kinematics(self.model, probe)
-                if self.world.distances(probe)[0].min() >= AVOID_CLEARANCE:
-                    return True
-        return False
-
-    def _geom_poses(self, q: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
-        """The arm geoms' centres (n, 3) and axes (n, 3), and the TCP (3,), at ``q`` [rad] (7,), world [m]."""
-        probe, geoms = self._probe_data, self.world.arm_geoms
-        probe.qpos[:] = q
-        mujoco.mj_kinematics(self.model, probe)
-        axes = probe.geom_xmat[geoms].reshape(-1, 3, 3)[:, :, 2]
-        return probe.geom_xpos[geoms].copy(), axes.copy(), probe.site_xpos[self._site].copy()
-
-    def _candidate(
-        self, rng: np.random.Generator, centres: FloatArray, axes: FloatArray, tcp: FloatArray
-    ) -> Obstacle | None:
-        """An obstacle on a random point of a random arm geom's axis (:meth:`_geom_poses`), offset by up to its
-        radius; None where that point is too near the shoulder or the TCP."""
-        i = int(rng.integers(centres.shape[0]))
-        geom = int(self.world.arm_geoms[i])
-        spherical = self.model.geom_type[geom] == mujoco.mjtGeom.mjGEOM_SPHERE
-        half_length = 0.0 if spherical else float(self.model.geom_size[geom, 1])
-        point = centres[i] + rng.uniform(-1.0, 1.0) * half_length * axes[i]
-        near_shoulder = np.linalg.norm(point - self._shoulder) < MIN_SHOULDER_DISTANCE
-        if near_shoulder or np.linalg.norm(point - tcp) < MIN_TCP_DISTANCE:
-            return None
-        kind, size, rotation = draw_shape(rng, OBSTACLE_SCALE)
-        offset = rng.normal(size=3)
-        offset *= rng.uniform(0.0, size[0]) / np.linalg.norm(offset)
-        return Obstacle(kind, point + offset, rotation, size)
 
     # -- observation and info --------------------------------------------------------------------------
 
@@ -251,15 +137,18 @@ class ObstacleLineEnv(RandomLineEnv):
         self, cost: float, collision: bool, measured: tuple[NDArray[np.float32], FloatArray] | None = None
     ) -> tuple[NDArray[np.float32], dict[str, Any]]:
         obs, info = super()._measure(cost, collision, measured)
-        distance, direction, _ = self.world.distances(self.data)
-        contact = self.world.touching(self.data)
-        info["clearance"] = float(distance.min())
-        info["obstacle_contact"] = contact
+        features, info["clearance"], info["obstacle_contact"] = self.obstacle_terms()
         info["bound_cost"] = info["cost"]
-        if contact:
+        if info["obstacle_contact"]:
             info["cost"] = 1.0
+        return np.concatenate([obs, features]), info
+
+    def obstacle_terms(self) -> tuple[NDArray[np.float32], float, bool]:
+        """The observation's obstacle entries (4 n,), the clearance [m] and whether an obstacle is touched, from the
+        MuJoCo data's current kinematics and contacts (the native vector env calls this for each sub-env)."""
+        distance, direction, _ = self.world.distances(self.data)
         features = np.concatenate([np.clip(distance / DETECTION_DISTANCE, -1.0, 1.0), direction.ravel()])
-        return np.concatenate([obs, features.astype(np.float32)]), info
+        return features.astype(np.float32), float(distance.min()), self.world.touching(self.data)
 
     def _draw_path(self) -> list[overlay.Shape]:
         """RandomLine's drawing, and the clearance: a line between the nearest points of the arm and an obstacle

@@ -16,8 +16,6 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from bfr_gym.core.rotations import quat_from_matrix
-
 FloatArray = NDArray[np.float64]
 ObstacleKind = Literal["sphere", "capsule", "box"]
 
@@ -30,6 +28,9 @@ DETECTION_DISTANCE: Final = 0.3
 PARKED: Final = (0.0, 0.0, -100.0)
 OBSTACLE_RGBA: Final = (0.55, 0.2, 0.75, 0.85)
 SLOT_PREFIX: Final = "obstacle"
+#: A hidden capsule (never in contacts, never drawn) that the sampler sets to the tool region about the path, so
+#: that MuJoCo measures an obstacle's distance from it.
+REGION_GEOM: Final = "tool_region"
 _GEOM_TYPES: Final = {
     "sphere": mujoco.mjtGeom.mjGEOM_SPHERE,
     "capsule": mujoco.mjtGeom.mjGEOM_CAPSULE,
@@ -44,13 +45,13 @@ class Obstacle:
     Attributes:
         kind: ``"sphere"``, ``"capsule"`` (axis along its local z) or ``"box"``.
         position: Centre in the world [m] (3,).
-        rotation: World from obstacle frame (3, 3).
+        quat: World from obstacle frame, unit quaternion (w, x, y, z) (4,).
         size: MuJoCo's ``geom_size`` [m] (3,): sphere ``(r, 0, 0)``, capsule ``(r, half length, 0)``, box half sizes.
     """
 
     kind: ObstacleKind
     position: FloatArray
-    rotation: FloatArray
+    quat: FloatArray
     size: FloatArray
 
     @property
@@ -65,9 +66,9 @@ class Obstacle:
 
 
 def with_obstacle_slots(mjcf: str) -> mujoco.MjModel:
-    """The robot file's model with :data:`MAX_OBSTACLES` hidden obstacle slots (geoms ``obstacle0``...) on the world
-    body; contact filtering as the file's first moving geom, so that the slots meet the arm as its links meet the
-    floor (geoms of one body, the world's, never meet each other)."""
+    """The robot file's model with :data:`MAX_OBSTACLES` hidden obstacle slots (geoms ``obstacle0``...) and the
+    hidden :data:`REGION_GEOM` capsule on the world body; contact filtering as the file's first moving geom, so that
+    the slots meet the arm as its links meet the floor (geoms of one body, the world's, never meet each other)."""
     spec = mujoco.MjSpec.from_string(mjcf)
     for k in range(MAX_OBSTACLES):
         geom = spec.worldbody.add_geom()
@@ -76,10 +77,18 @@ def with_obstacle_slots(mjcf: str) -> mujoco.MjModel:
         geom.size = [0.05, 0.0, 0.0]
         geom.pos = list(PARKED)
         geom.rgba = [*OBSTACLE_RGBA[:3], 0.0]
+    region = spec.worldbody.add_geom()
+    region.name, region.type, region.size = REGION_GEOM, mujoco.mjtGeom.mjGEOM_CAPSULE, [0.05, 0.05, 0.0]
+    region.pos, region.rgba, region.group = list(PARKED), [0.0, 0.0, 0.0, 0.0], 5
+    region.contype = region.conaffinity = 0
     # The mid-phase culls geom pairs by bounding volumes computed once, at compile time, for the slots' parked
     # sizes and places; the broad phase alone reads the bounds that :meth:`ObstacleWorld.place` writes.
     spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_MIDPHASE
     model: mujoco.MjModel = spec.compile()
+    # The compiler marks geoms created without a rotation as sharing their body's (``geom_sameframe``), and
+    # ``mj_kinematics`` then ignores the ``geom_quat`` written later: the slots would stay axis-aligned.
+    moved = [model.geom(f"{SLOT_PREFIX}{k}").id for k in range(MAX_OBSTACLES)] + [model.geom(REGION_GEOM).id]
+    model.geom_sameframe[moved] = mujoco.mjtSameFrame.mjSAMEFRAME_NONE
     return model
 
 
@@ -93,6 +102,7 @@ class ObstacleWorld:
     def __init__(self, model: mujoco.MjModel) -> None:
         self.model = model
         self.slots = np.array([model.geom(f"{SLOT_PREFIX}{k}").id for k in range(MAX_OBSTACLES)])
+        self.region = int(model.geom(REGION_GEOM).id)
         #: Geoms of the moving bodies (the arm's links and tool), in model order: one observation row each.
         self.arm_geoms = np.array([g for g in range(model.ngeom) if model.geom_bodyid[g] != 0])
         first = int(self.arm_geoms[0])
@@ -110,27 +120,41 @@ class ObstacleWorld:
         at the next ``mj_kinematics`` of any data of this model."""
         if len(obstacles) > MAX_OBSTACLES:
             raise ValueError(f"at most {MAX_OBSTACLES} obstacles, got {len(obstacles)}")
-        m = self.model
-        for k, g in enumerate(self.slots):
-            if k < len(obstacles):
-                o = obstacles[k]
-                m.geom_type[g] = _GEOM_TYPES[o.kind]
-                m.geom_size[g] = o.size
-                m.geom_pos[g] = o.position
-                m.geom_quat[g] = quat_from_matrix(o.rotation)
-                m.geom_rbound[g] = o.bounding_radius
-                m.geom_aabb[g] = np.concatenate([np.zeros(3), _half_extent(o)])
-                m.geom_contype[g], m.geom_conaffinity[g] = self._contype, self._conaffinity
-                m.geom_rgba[g] = OBSTACLE_RGBA
-            else:
-                m.geom_type[g] = mujoco.mjtGeom.mjGEOM_SPHERE
-                m.geom_size[g] = (0.05, 0.0, 0.0)
-                m.geom_pos[g] = PARKED
-                m.geom_rbound[g] = 0.05
-                m.geom_aabb[g] = (0.0, 0.0, 0.0, 0.05, 0.05, 0.05)
-                m.geom_contype[g] = m.geom_conaffinity[g] = 0
-                m.geom_rgba[g] = (*OBSTACLE_RGBA[:3], 0.0)
+        for k in range(MAX_OBSTACLES):
+            self.put(k, obstacles[k] if k < len(obstacles) else None)
         self.obstacles = tuple(obstacles)
+
+    def put(self, slot: int, obstacle: Obstacle | None) -> None:
+        """Write ``obstacle`` into slot ``slot``, or hide the slot (None); :attr:`obstacles` is left as it is (the
+        sampler tries candidates this way before :meth:`place` records the result)."""
+        m, g = self.model, int(self.slots[slot])
+        if obstacle is None:
+            m.geom_type[g] = mujoco.mjtGeom.mjGEOM_SPHERE
+            m.geom_size[g] = (0.05, 0.0, 0.0)
+            m.geom_pos[g] = PARKED
+            m.geom_rbound[g] = 0.05
+            m.geom_aabb[g] = (0.0, 0.0, 0.0, 0.05, 0.05, 0.05)
+            m.geom_contype[g] = m.geom_conaffinity[g] = 0
+            m.geom_rgba[g] = (*OBSTACLE_RGBA[:3], 0.0)
+            return
+        m.geom_type[g] = _GEOM_TYPES[obstacle.kind]
+        m.geom_size[g] = obstacle.size
+        m.geom_pos[g] = obstacle.position
+        m.geom_quat[g] = obstacle.quat
+        m.geom_rbound[g] = obstacle.bounding_radius
+        m.geom_aabb[g, 3:] = _half_extent(obstacle)
+        m.geom_aabb[g, :3] = 0.0
+        m.geom_contype[g], m.geom_conaffinity[g] = self._contype, self._conaffinity
+        m.geom_rgba[g] = OBSTACLE_RGBA
+
+    def set_region(self, centre: FloatArray, quat: FloatArray, radius: float, half_length: float) -> None:
+        """Write the hidden capsule :data:`REGION_GEOM`: centre [m] (3,), orientation (w, x, y, z) (4,; its axis is
+        the local z), radius and half length [m]. Takes effect at the next ``mj_kinematics``."""
+        m, g = self.model, self.region
+        m.geom_pos[g], m.geom_quat[g] = centre, quat
+        m.geom_size[g] = (radius, half_length, 0.0)
+        m.geom_rbound[g] = radius + half_length
+        m.geom_aabb[g] = (0.0, 0.0, 0.0, radius, radius, radius + half_length)
 
     def distances(self, data: mujoco.MjData) -> tuple[FloatArray, FloatArray, FloatArray]:
         """Per arm geom, MuJoCo's signed distance to the nearest obstacle [m] (capped at
@@ -175,25 +199,23 @@ def _half_extent(obstacle: Obstacle) -> FloatArray:
     return np.array(obstacle.size, dtype=float)
 
 
-def random_rotation(rng: np.random.Generator) -> FloatArray:
-    """A uniformly random rotation (3, 3) from ``rng`` (the QR of a Gaussian matrix, signs fixed)."""
-    a = rng.normal(size=(3, 3))
-    q, r = np.linalg.qr(a)
-    q = q * np.sign(np.diag(r))
-    if np.linalg.det(q) < 0.0:
-        q[:, 0] = -q[:, 0]
-    return np.asarray(q, dtype=float)
+def random_quat(rng: np.random.Generator) -> FloatArray:
+    """A uniformly random rotation as a unit quaternion (w, x, y, z) (4,) from ``rng``: a normalised 4-D Gaussian
+    (uniform on the unit sphere, so on the rotations, which it covers twice)."""
+    q = rng.normal(size=4)
+    return np.asarray(q / np.linalg.norm(q), dtype=float)
 
 
-def draw_shape(rng: np.random.Generator, scale: tuple[float, float]) -> tuple[ObstacleKind, FloatArray, FloatArray]:
-    """A random kind, size and orientation, with its characteristic radius uniform in ``scale`` [m]: the sphere's
-    radius, the capsule's radius (its half length 1-3 times that), the box's smallest half size (the others up to
-    twice that)."""
-    kind = KINDS[int(rng.integers(len(KINDS)))]
+def draw_shape(
+    rng: np.random.Generator, kind: ObstacleKind, scale: tuple[float, float]
+) -> tuple[FloatArray, FloatArray]:
+    """A random size and orientation (a quaternion, :func:`random_quat`) of ``kind``, with its characteristic radius
+    uniform in ``scale`` [m]: the sphere's radius, the capsule's radius (its half length 1-3 times that), the box's
+    smallest half size (the others up to twice that)."""
     r = float(rng.uniform(*scale))
-    rotation = random_rotation(rng)
+    quat = random_quat(rng)
     if kind == "sphere":
-        return kind, np.array([r, 0.0, 0.0]), rotation
+        return np.array([r, 0.0, 0.0]), quat
     if kind == "capsule":
-        return kind, np.array([r, r * rng.uniform(1.0, 3.0), 0.0]), rotation
-    return kind, r * np.concatenate([[1.0], rng.uniform(1.0, 2.0, size=2)]), rotation
+        return np.array([r, r * rng.uniform(1.0, 3.0), 0.0]), quat
+    return r * np.concatenate([[1.0], rng.uniform(1.0, 2.0, size=2)]), quat

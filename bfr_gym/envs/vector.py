@@ -215,7 +215,7 @@ class NativeVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
         self._elapsed += 1
         limit = self.max_episode_steps
         truncated = np.zeros(n, dtype=np.bool_) if limit is None else self._elapsed >= limit
-        self._obs[active] = out.obs[active]
+        self._obs[active] = self._observe(active, out.obs, infos)
         for k in np.flatnonzero(resetting):  # NEXT_STEP: this step is their reset
             self._reset_one(int(k), None, infos)
         rewards[resetting], terminated[resetting], truncated[resetting] = 0.0, False, False
@@ -280,6 +280,13 @@ class NativeVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
         for k in np.flatnonzero(active).tolist():
             collision[k] = self._write_back(k)
         return collision
+
+    def _observe(
+        self, active: BoolArray, kernel_obs: NDArray[np.float32], infos: dict[str, Any]
+    ) -> NDArray[np.float32]:
+        """The active sub-envs' observations from the kernel's (n, 62); subclasses append their own entries and
+        info keys here (after :meth:`_collide`, so the sub-envs' MuJoCo data hold the new state where they need it)."""
+        return kernel_obs[active]
 
     def _write_back(self, k: int) -> bool:
         """Sub-env ``k``'s joint state, time and control step into it, with its kinematics and contacts evaluated;

@@ -1,4 +1,4 @@
-"""``bfr_gym/ObstacleLine-v0``: where its obstacles lie, what it measures of them, and how a collision ends."""
+"""``bfr_gym/ObstacleLine-v1``: where its obstacles lie, what it measures of them, and how a collision ends."""
 
 import gymnasium as gym
 import mujoco
@@ -8,10 +8,12 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import bfr_gym  # noqa: F401
-from bfr_gym.envs.obstacle_line import START_CLEARANCE, TOOL_MARGIN
+from bfr_gym.core.rotations import matrix_from_quat
+from bfr_gym.envs.obstacle_sampler import RAMP, START_CLEARANCE, TOOL_MARGIN, WITNESS_CLEARANCE, WITNESS_MARGIN
 from bfr_gym.envs.obstacles import DETECTION_DISTANCE, MAX_OBSTACLES, Obstacle, ObstacleKind, ObstacleWorld
+from bfr_gym.robot.kinematics import Kinematics
 
-ID = "bfr_gym/ObstacleLine-v0"
+ID = "bfr_gym/ObstacleLine-v1"
 
 
 @pytest.fixture(scope="module")
@@ -19,11 +21,26 @@ def env():
     return gym.make(ID)
 
 
-def _segment_distance(point, a, b):
-    """Exact distance from ``point`` to the segment ``a``-``b`` [m]."""
+def _segment_distance(points, a, b):
+    """Exact distances from ``points`` (n, 3) to the segment ``a``-``b`` [m]."""
     ab = b - a
-    t = np.clip(np.dot(point - a, ab) / np.dot(ab, ab), 0.0, 1.0)
-    return float(np.linalg.norm(point - (a + t * ab)))
+    t = np.clip((points - a) @ ab / np.dot(ab, ab), 0.0, 1.0)
+    return np.linalg.norm(points - (a + t[:, None] * ab), axis=1)
+
+
+def _surface_points(obstacle, rng, n=4000):
+    """``n`` points on the obstacle's surface, world frame [m], from its own definition (not MuJoCo's)."""
+    r, h, _ = obstacle.size
+    u = rng.normal(size=(n, 3))
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    if obstacle.kind == "sphere":
+        local = r * u
+    elif obstacle.kind == "capsule":
+        local = r * u + np.outer(rng.uniform(-h, h, n), [0.0, 0.0, 1.0])
+    else:  # a point of the cube's surface, scaled to the box
+        face = np.argmax(np.abs(u), axis=1)
+        local = u / np.abs(u[np.arange(n), face])[:, None] * obstacle.size
+    return local @ matrix_from_quat(obstacle.quat).T + obstacle.position
 
 
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
@@ -31,25 +48,41 @@ def _segment_distance(point, a, b):
 def test_obstacles_stay_out_of_the_tool_region_and_clear_of_the_start(env, seed):
     _, info = env.reset(seed=seed)
     base = env.unwrapped
-    path = base.task.timing.path
-    a, b = path.position(0.0), path.position(1.0)
-    keep_out = base.tool_region_radius(base.task) + TOOL_MARGIN
+    task = base.task
+    a, b = task.timing.path.position(0.0), task.timing.path.position(1.0)
+    tool = np.linalg.norm(base.model.site_pos[base.model.site("tcp").id])
+    s = np.linspace(0.0, 1.0, 101)
+    lower, upper = task.region.sample_bounds(s, np.zeros_like(s))
+    position = [i for i, axis in enumerate(task.region.axes) if axis in "xyz"]
+    widest = np.maximum(np.abs(lower), np.abs(upper)).max(axis=0, initial=0.0)[position]
+    keep_out = tool + np.linalg.norm(widest) + TOOL_MARGIN  # the tool in any orientation, the free position bounds
     assert 1 <= len(base.obstacles) <= MAX_OBSTACLES
+    rng = np.random.default_rng(seed)
     for obstacle in base.obstacles:
-        # The bounding sphere against the exact distance to the line: the tool region holds no part of any obstacle.
-        assert _segment_distance(obstacle.position, a, b) - obstacle.bounding_radius >= keep_out - 1e-9
-    assert info["clearance"] >= START_CLEARANCE
+        assert _segment_distance(_surface_points(obstacle, rng), a, b).min() >= keep_out - 1e-6
+    assert info["clearance"] >= START_CLEARANCE - 1e-9
     assert not info["obstacle_contact"]
 
 
-def test_the_tool_region_covers_the_tool_and_the_position_bounds(env):
-    env.reset(seed=11)
+@settings(max_examples=20, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(seed=st.integers(0, 2**31 - 1))
+def test_the_witness_clears_every_obstacle_on_the_path_within_the_limits(env, seed):
+    env.reset(seed=seed)
     base = env.unwrapped
-    tool = np.linalg.norm(base.model.site_pos[base.model.site("tcp").id])
-    assert base.tool_region_radius(base.task) >= tool
-    caps = [c for a, c in zip(base.task.region.axes, base.task.region.sample_bounds(np.zeros(1), np.zeros(1))[1][0],
-                              strict=True) if a in "xyz"]  # fmt: skip
-    assert base.tool_region_radius(base.task) == pytest.approx(tool + np.linalg.norm(caps))
+    witness = base.witness
+    task, probe = base.task, mujoco.MjData(base.model)
+    margin = WITNESS_MARGIN * 0.5 * (base.upper_limits - base.lower_limits)
+    kinematics = Kinematics(base.arm)
+    for s, q in zip(witness.progress, witness.configurations, strict=True):
+        assert np.all(q > base.lower_limits + margin) and np.all(q < base.upper_limits - margin)
+        probe.qpos[:] = q
+        mujoco.mj_kinematics(base.model, probe)
+        mujoco.mj_collision(base.model, probe)
+        assert probe.ncon == 0
+        assert base.world.distances(probe)[0].min() >= WITNESS_CLEARANCE - 1e-9
+        if s >= RAMP:  # swung: the TCP on the path
+            kinematics.update(q)
+            np.testing.assert_allclose(kinematics.position(), task.timing.path.position(s), atol=1e-7)
 
 
 def test_clearance_and_the_observation_are_mujocos_distances(env):
@@ -120,7 +153,7 @@ def test_a_placed_obstacle_touching_a_link_is_a_contact():
         ("sphere", (0.05, 0, 0)), ("capsule", (0.03, 0.08, 0)), ("box", (0.04, 0.05, 0.06)),
     )  # fmt: skip
     for kind, size in shapes:
-        world.place((Obstacle(kind, centre, np.eye(3), np.array(size, float)),))
+        world.place((Obstacle(kind, centre, np.array([1.0, 0, 0, 0]), np.array(size, float)),))
         mujoco.mj_kinematics(base.model, base.data)
         mujoco.mj_collision(base.model, base.data)
         assert world.touching(base.data), kind
@@ -132,6 +165,6 @@ def test_a_placed_obstacle_touching_a_link_is_a_contact():
 
 def test_bad_obstacle_counts_are_refused():
     world = gym.make(ID).unwrapped.world
-    one = Obstacle("sphere", np.zeros(3), np.eye(3), np.array([0.05, 0, 0]))
+    one = Obstacle("sphere", np.zeros(3), np.array([1.0, 0, 0, 0]), np.array([0.05, 0, 0]))
     with pytest.raises(ValueError, match="at most"):
         world.place((one,) * (MAX_OBSTACLES + 1))

@@ -208,7 +208,8 @@ def test_spaces_seeding_and_the_sub_envs_pass_gymnasiums_checker(env_id):
     """gymnasium.utils.env_checker checks single envs: it runs on a sub-env; the vector env's own contract
     (batched spaces, observations inside them, one seed giving one result) is checked here."""
     envs = native(env_id, 2)
-    assert envs.observation_space.shape == (2, 62) and envs.action_space.shape == (2, 7)
+    (width,) = gym.make(env_id).observation_space.shape or (0,)
+    assert envs.observation_space.shape == (2, width) and envs.action_space.shape == (2, 7)
     assert envs.single_observation_space == gym.make(env_id).observation_space
     first = envs.reset(seed=11)[0]
     assert envs.observation_space.contains(first)
