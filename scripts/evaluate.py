@@ -60,7 +60,7 @@ from agents.evaluation.rollouts import (
     summarise,
 )
 from agents.training.ppo import SHIPPED_POLICIES, load_policy
-from bfr_gym import recording
+from bfr_gym import obstacle_recording, recording
 from bfr_gym.errors import BfrGymError
 
 APP_ID: Final = "bfr_gym_evaluate"
@@ -282,6 +282,11 @@ def write_recording(path: Path, results: dict[str, list[Episode]], kinematics: A
                         critical_fraction=0.9,
                         recording=stream,
                     )
+                    if episode.trajectory.clearance is not None:
+                        obstacle_recording.log_obstacles(
+                            prefix(k, name), episode.obstacles, episode.trajectory.time,
+                            episode.trajectory.clearance, recording=stream,
+                        )  # fmt: skip
 
     write_atomically(path, write)
 

@@ -32,6 +32,7 @@ from agents.common.outcomes import bound_cost, end_reason
 from agents.evaluation.statistics import wilson_interval
 from bfr_gym.envs.observation import joint_positions
 from bfr_gym.envs.obstacle_line import ObstacleLineEnv
+from bfr_gym.envs.obstacles import DETECTION_DISTANCE, Obstacle
 
 if TYPE_CHECKING:  # imported where it runs: the planner itself uses this module
     from agents.policies.planner import SearchPlanner
@@ -66,6 +67,9 @@ class EpisodeTrajectory:
     bound_upper: FloatArray
     tcp_position: FloatArray
     target_position: FloatArray
+    #: On the obstacle ids: the arm's and the nearest obstacle's nearest points ``(from, to)`` [m] (N, 6), NaN
+    #: beyond the detection distance (:func:`bfr_gym.obstacle_recording.log_obstacles` draws them); else None.
+    clearance: FloatArray | None = None
 
 
 @dataclass(frozen=True)
@@ -93,6 +97,8 @@ class Episode:
     trajectory: EpisodeTrajectory | None = None
     #: The search planner's verdict on the task (False: no policy can succeed); None for other policies.
     feasible: bool | None = None
+    #: The episode's obstacles (the obstacle ids; empty elsewhere).
+    obstacles: tuple[Obstacle, ...] = ()
 
 
 def _quaternion_angle(a: FloatArray, b: FloatArray) -> float:
@@ -118,12 +124,16 @@ def run_episode(env: gym.Env[Any, Any], policy: Policy, seed: int, record: bool 
     path_points = np.array([timing.path.position(0.0), timing.path.position(1.0)])
     _, goal_position, goal_quaternion, _ = timing.target(timing.duration)
     rows: list[tuple[NDArray[np.float32], dict[str, Any]]] = [(obs, info)]
+    world = base.world if isinstance(base, ObstacleLineEnv) else None
+    clearance = [_clearance_segment(world, base.data)] if record and world is not None else []  # type: ignore[attr-defined]
     total, terminated, truncated = 0.0, False, False
     while not (terminated or truncated):
         action, _ = policy.predict(obs, deterministic=True)
         obs, reward, terminated, truncated, info = env.step(np.asarray(action, dtype=np.float32))
         total += float(reward)
         rows.append((obs, info))
+        if clearance:
+            clearance.append(_clearance_segment(world, base.data))  # type: ignore[attr-defined]
     steps = [i for _, i in rows[1:]]
     margins = np.array([i["joint_margin"] for i in steps], dtype=float)
     last = steps[-1]
@@ -138,6 +148,7 @@ def run_episode(env: gym.Env[Any, Any], policy: Policy, seed: int, record: bool 
             bound_upper=np.array([i["bound_upper"] for i in infos], dtype=float),
             tcp_position=np.array([i["ee_pos"] for i in infos], dtype=float),
             target_position=np.array([i["target_pos"] for i in infos], dtype=float),
+            clearance=np.array(clearance) if clearance else None,
         )
     return Episode(
         seed=seed,
@@ -156,7 +167,15 @@ def run_episode(env: gym.Env[Any, Any], policy: Policy, seed: int, record: bool 
         task_frame=np.array(task.region.frame(0.0), dtype=float),
         margins=margins,
         trajectory=trajectory,
+        obstacles=world.obstacles if world is not None else (),
     )
+
+
+def _clearance_segment(world: Any, data: Any) -> FloatArray:
+    """The arm's and the nearest obstacle's nearest points (6,) [m] from ``world.distances``, NaN beyond detection."""
+    distance, _, points = world.distances(data)
+    nearest = int(np.argmin(distance))
+    return points[nearest] if distance[nearest] < DETECTION_DISTANCE else np.full(6, np.nan)
 
 
 def summarise(episodes: Sequence[Episode]) -> dict[str, float | int]:

@@ -33,7 +33,7 @@ import rerun.blueprint as rrb
 from agents.common.cli import rerun_sinks
 from agents.common.files import temporary_path, unused_path
 from agents.evaluation.rollouts import Episode
-from bfr_gym import recording
+from bfr_gym import obstacle_recording, recording
 
 #: Timeline of the training curves: environment steps so far.
 STEPS: Final = "timesteps"
@@ -151,6 +151,14 @@ class TrainingRecorder:
             critical_fraction=CRITICAL_FRACTION,
             recording=self.stream,
         )
+        if shown.trajectory.clearance is not None:
+            obstacle_recording.log_obstacles(
+                eval_prefix(step),
+                shown.obstacles,
+                shown.trajectory.time,
+                shown.trajectory.clearance,
+                recording=self.stream,
+            )
         self.eval_steps.append(step)
         self.stream.send_blueprint(self.blueprint())
 

@@ -179,7 +179,8 @@ def test_policies_choose_the_rows_and_the_learned_policy_is_only_loaded_when_cho
 def test_unknown_policies_are_refused(capsys):
     with pytest.raises(SystemExit):
         load_module().parse_args(["--policies", "baseline,magic"])
-    assert "--policies takes distinct names from zero, baseline, lookahead, repulsion, ppo" in capsys.readouterr().err
+    names = "zero, baseline, lookahead, repulsion, ppo, witness, search"
+    assert f"--policies takes distinct names from {names}" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize(
@@ -199,3 +200,22 @@ def test_the_search_planner_row_and_infeasible_tasks(tmp_path, env_args, seed, i
     assert summary["policies"]["search"]["success_rate"] == (0.0 if infeasible else 1.0)
     assert summary["infeasible_tasks"] == infeasible
     assert "proven infeasible for any policy" in (out / "comparison.md").read_text()
+
+
+def test_obstacle_policies_and_the_obstacles_in_the_recording(tmp_path, capsys):
+    """On ObstacleLine: the repulsion and witness rows, every task's outcome, the obstacles and the clearance in 3-D."""
+    module = load_module()
+    out = tmp_path / "out"
+    assert module.main(["--env", "bfr_gym/ObstacleLine-v1", "--policies", "baseline,repulsion,witness", "--episodes",
+                        "2", "--workers", "1", "--record", "1", "--out", str(out)]) == 0  # fmt: skip
+    summary = json.loads((out / "summary.json").read_text())
+    assert set(summary["tasks"]) == {"baseline", "repulsion", "witness"}
+    assert [t["seed"] for t in summary["tasks"]["witness"]] == [seeds.TEST_SEED_START, seeds.TEST_SEED_START + 1]
+    paths = {chunk.entity_path for chunk in RrdReader(out / "eval.rrd").stream()}
+    first = f"/rollouts/task_{seeds.TEST_SEED_START}"
+    for name in ("baseline", "repulsion", "witness"):
+        assert any(p.startswith(f"{first}/{name}/world/obstacles/") for p in paths), name
+        assert f"{first}/{name}/world/clearance" in paths
+    with pytest.raises(SystemExit):
+        module.parse_args(["--policies", "baseline,witness"])
+    assert "needs an obstacle id" in capsys.readouterr().err
