@@ -32,7 +32,7 @@ from agents.common.outcomes import bound_cost, end_reason
 from agents.evaluation.statistics import wilson_interval
 from bfr_gym.envs.observation import joint_positions
 from bfr_gym.envs.obstacle_line import ObstacleLineEnv
-from bfr_gym.envs.obstacles import DETECTION_DISTANCE, Obstacle
+from bfr_gym.envs.obstacles import Obstacle
 
 if TYPE_CHECKING:  # imported where it runs: the planner itself uses this module
     from agents.policies.planner import SearchPlanner
@@ -172,10 +172,9 @@ def run_episode(env: gym.Env[Any, Any], policy: Policy, seed: int, record: bool 
 
 
 def _clearance_segment(world: Any, data: Any) -> FloatArray:
-    """The arm's and the nearest obstacle's nearest points (6,) [m] from ``world.distances``, NaN beyond detection."""
-    distance, _, points = world.distances(data)
-    nearest = int(np.argmin(distance))
-    return points[nearest] if distance[nearest] < DETECTION_DISTANCE else np.full(6, np.nan)
+    """The arm's and the nearest obstacle's nearest points (6,) [m] (``world.nearest``), NaN beyond detection."""
+    segment = world.nearest(data)[1]
+    return np.full(6, np.nan) if segment is None else segment
 
 
 def summarise(episodes: Sequence[Episode]) -> dict[str, float | int]:

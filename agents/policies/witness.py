@@ -55,7 +55,7 @@ class WitnessPolicy:
         q = joint_positions(obs, base.lower_limits, base.upper_limits)
         rate = 1.0 / base.task.timing.duration if s < 1.0 else 0.0  # ds/dt [1/s]
         ds = 1.0 / (witness.progress.size - 1)
-        slope = (witness.at(min(1.0, s + ds)) - witness.at(s)) / ds
-        qdot_n = self.gain * (witness.at(s) - q) + slope * rate
+        here = witness.at(s)
+        qdot_n = self.gain * (here - q) + (witness.at(min(1.0, s + ds)) - here) / ds * rate
         action = qdot_n / base.null_space_speed
         return (action / max(1.0, float(np.abs(action).max()))).astype(np.float32), state

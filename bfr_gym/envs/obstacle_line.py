@@ -98,11 +98,8 @@ class ObstacleLineEnv(RandomLineEnv):
             spaces.Space[NDArray[np.float32]],
             spaces.Box(-1.0, 1.0, shape=(observation.SIZE + 4 * n,), dtype=np.float32),
         )
-        # The tool region's radius about the path: the TCP's distance from its body's origin, plus the bounds.
-        tool_extent = float(np.linalg.norm(self.model.site_pos[self._site]))
         lower, upper = self.lower_limits, self.upper_limits
-        self._sampler = ObstacleSampler(self.world, self._chain, lower, upper, self.reach.shoulder, self._site,
-                                        tool_extent)  # fmt: skip
+        self._sampler = ObstacleSampler(self.world, self._chain, lower, upper, self.reach.shoulder, self._site)
         self._witness: Witness | None = None
 
     def _compile_model(self) -> mujoco.MjModel:
@@ -154,9 +151,8 @@ class ObstacleLineEnv(RandomLineEnv):
         """RandomLine's drawing, and the clearance: a line between the nearest points of the arm and an obstacle
         (orange; red within :data:`START_CLEARANCE`), when one is within the detection distance."""
         shapes = super()._draw_path()
-        distance, _, points = self.world.distances(self.data)
-        nearest = int(np.argmin(distance))
-        if self.task is not None and distance[nearest] < DETECTION_DISTANCE:
-            rgba = CLOSE_RGBA if distance[nearest] < START_CLEARANCE else CLEARANCE_RGBA
-            shapes.append(overlay.line(points[nearest, :3], points[nearest, 3:], 4.0, rgba))
+        distance, segment = self.world.nearest(self.data)
+        if self.task is not None and segment is not None:
+            rgba = CLOSE_RGBA if distance < START_CLEARANCE else CLEARANCE_RGBA
+            shapes.append(overlay.line(segment[:3], segment[3:], 4.0, rgba))
         return shapes

@@ -29,6 +29,9 @@ OBSTACLE_COUNT: Final = (1, MAX_OBSTACLES)
 OBSTACLE_SCALE: Final = (0.03, 0.07)
 #: Path samples at which configurations are computed and tested, evenly spaced in ``s``.
 ROWS: Final = 25
+#: The path parameter ``s`` of each row.
+PROGRESS: Final = np.linspace(0.0, 1.0, ROWS)
+PROGRESS.setflags(write=False)
 #: Obstacles sit on the zero policy's links from this share of the path on.
 EARLIEST: Final = 0.2
 #: An obstacle sits on a link point at least this far from the shoulder and from the TCP [m]: near the shoulder
@@ -88,9 +91,8 @@ class ObstacleSampler:
         chain: The compiled TCP chain (:func:`bfr_gym.robot.chain.compiled_robot`).
         lower, upper: Joint limits [rad] (7,).
         shoulder: The shoulder centre [m] (3,).
-        tcp_site: The TCP site's id in the model.
-        tool_extent: The TCP's distance from the last body's origin [m]: the tool region's radius about the path
-            without the free position bounds.
+        tcp_site: The TCP site's id in the model; its distance from its body's origin (the tool and flange in any
+            orientation) is the tool region's radius about the path without the free position bounds.
     """
 
     def __init__(
@@ -101,13 +103,13 @@ class ObstacleSampler:
         upper: FloatArray,
         shoulder: FloatArray,
         tcp_site: int,
-        tool_extent: float,
     ) -> None:
         self.world, self.model, self.chain = world, world.model, chain
         self.lower, self.upper = lower, upper
         margin = WITNESS_MARGIN * 0.5 * (upper - lower)
         self._inner = (lower + margin, upper - margin)
-        self.shoulder, self.tcp_site, self.tool_extent = shoulder, tcp_site, tool_extent
+        self.shoulder, self.tcp_site = shoulder, tcp_site
+        self.tool_extent = float(np.linalg.norm(self.model.site_pos[tcp_site]))
         self.data = mujoco.MjData(self.model)
         geoms = world.arm_geoms
         spherical = self.model.geom_type[geoms] == mujoco.mjtGeom.mjGEOM_SPHERE
@@ -119,8 +121,7 @@ class ObstacleSampler:
         (the caller draws another task). The slots hold the obstacles afterwards."""
         path = task.timing.path
         assert isinstance(path, LinePath), "ObstacleSampler places obstacles about straight lines"
-        s = np.linspace(0.0, 1.0, ROWS)
-        positions, quats, _ = path.sample(s)
+        positions, quats, _ = path.sample(PROGRESS)
         zero = follow_poses_kernel(self.chain, positions, quats, task.q0, NEWTON_STEPS)
         inside = np.all((zero > self.lower) & (zero < self.upper), axis=1)
         last = ROWS - 1 if inside.all() else int(np.argmin(inside)) - 1  # the zero policy stops at a joint limit
@@ -187,8 +188,8 @@ class ObstacleSampler:
     def _witnesses(self, q0: FloatArray, zero: FloatArray, positions: FloatArray, quats: FloatArray) -> list[Witness]:
         """The candidate witnesses (see :class:`Witness`) in :data:`SWIVELS`' order that stay within the joint
         limits' inner band."""
-        s, low, high = np.linspace(0.0, 1.0, ROWS), *self._inner
-        weight = np.minimum(1.0, s / RAMP)[:, None]
+        low, high = self._inner
+        weight = np.minimum(1.0, PROGRESS / RAMP)[:, None]
         count = round(max(SWIVELS) / SWIVEL_STEP)
         walks = {sign: walk_self_motion(q0, self.chain, sign * SWIVEL_STEP, count) for sign in (1.0, -1.0)}
         witnesses = []
@@ -198,7 +199,7 @@ class ObstacleSampler:
                 swung = follow_poses_kernel(self.chain, positions, quats, start, NEWTON_STEPS)
                 rows = (1.0 - weight) * zero + weight * swung
                 if np.all(rows > low) and np.all(rows < high):
-                    witnesses.append(Witness(s, rows, sign * swivel))
+                    witnesses.append(Witness(PROGRESS, rows, sign * swivel))
         return witnesses
 
     # -- MuJoCo's tests --------------------------------------------------------------------------------
@@ -232,8 +233,7 @@ class ObstacleSampler:
         """Write the tool region into its hidden capsule: the line, and about it the tool's reach in any
         orientation plus the widest free position bound."""
         position_axes = [i for i, a in enumerate(task.region.axes) if a in ("x", "y", "z")]
-        s = np.linspace(0.0, 1.0, ROWS)
-        lower, upper = task.region.sample_bounds(s, np.zeros_like(s))
+        lower, upper = task.region.sample_bounds(PROGRESS, np.zeros(ROWS))
         widest = np.maximum(np.abs(lower), np.abs(upper)).max(axis=0, initial=0.0)
         radius = self.tool_extent + float(np.linalg.norm(widest[position_axes]))
         delta = path.end - path.start

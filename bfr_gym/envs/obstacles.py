@@ -180,6 +180,13 @@ class ObstacleWorld:
         direction[distance < 0.0] *= -1.0
         return distance, direction, points
 
+    def nearest(self, data: mujoco.MjData) -> tuple[float, FloatArray | None]:
+        """The smallest arm-obstacle distance [m] (:meth:`distances`' cap included) and, when it is within the
+        detection distance, its two nearest points ``(from, to)`` [m] (6,); None beyond it."""
+        distance, _, points = self.distances(data)
+        k = int(np.argmin(distance))
+        return float(distance[k]), (points[k] if distance[k] < DETECTION_DISTANCE else None)
+
     def touching(self, data: mujoco.MjData) -> bool:
         """Whether MuJoCo's last contact check (``mj_collision``) found a contact with an obstacle."""
         if data.ncon == 0 or not self.obstacles:
