@@ -44,10 +44,10 @@ nav:
   - Getting started: getting-started.md
   - Environments:
       - environments/index.md
-      - LineTracking-v1: environments/line-tracking.md
-      - RandomLine-v2: environments/random-line.md
-      - RandomPath-v0: environments/random-path.md
-      - ObstacleLine-v1: environments/obstacle-line.md
+      - LineTracking-v2: environments/line-tracking.md
+      - RandomLine-v3: environments/random-line.md
+      - RandomPath-v1: environments/random-path.md
+      - ObstacleLine-v2: environments/obstacle-line.md
   - Robots: robots.md
   - Controller and guarantee: controller.md
   - The paper's case study: paper.md
@@ -56,7 +56,7 @@ nav:
   - Results:
       - results/index.md
       - Every configuration tried: results/policies.md
-      - ObstacleLine-v1: obstacles.md
+      - ObstacleLine-v2: obstacles.md
       - Speed: results/speed.md
       - Earlier speed measurements: speed_history.md
   - Facts relied on: facts.md

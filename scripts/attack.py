@@ -15,7 +15,7 @@ Writes ``--out``/summary.json and ``--out``/attack.md; exit status 1 if any viol
 printed with the command that replays its episode), 0 otherwise, 2 for bad arguments.
 
     .venv/bin/python scripts/attack.py --out runs/attack
-    .venv/bin/python scripts/attack.py --ids bfr_gym/RandomLine-v2 --attackers greedy --episodes 100
+    .venv/bin/python scripts/attack.py --ids bfr_gym/RandomLine-v3 --attackers greedy --episodes 100
 """
 
 from __future__ import annotations
@@ -41,7 +41,7 @@ from agents.common.files import remove_stale_temporaries, write_json, write_text
 from agents.evaluation.attacks import ATTACKER_NAMES, Summary, run_attack
 from bfr_gym.errors import BfrGymError
 
-LINE_TRACKING = "bfr_gym/LineTracking-v1"
+LINE_TRACKING = "bfr_gym/LineTracking-v2"
 
 
 @dataclass(frozen=True)
@@ -73,7 +73,7 @@ HELP = {
     "seed": f"kinematic episode k resets with seed + k; must lie in the training range [0, {seeds.TRAIN_SEED_END:,})",
     "dynamic_seed": "dynamic episode k resets with this + k (default: seed + episodes); training range too",
     "candidates": "greedy: actions tried per step (the previous action and random corners of [-1, 1]^7)",
-    "line_free_axes": "LineTracking-v1's free_axes kwarg; the episode with seed s uses entry s %% len",
+    "line_free_axes": "LineTracking-v2's free_axes kwarg; the episode with seed s uses entry s %% len",
     "action_rate": "agent rate [Hz], a divisor of 500 (the control rate); max_episode_steps scales with it; 500 lets "
     "the judge see every control step",
     "env_kwargs": "further gymnasium.make kwargs for every env as a JSON object, e.g. '{\"tracking_tolerance\": 1e-4}'",

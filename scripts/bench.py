@@ -166,7 +166,7 @@ def main(argv: list[str] | None = None) -> int:
             )
             for i, r in vector_rates.items()
         ],
-        ("ppo_steps_per_s", f"{ppo:.0f}", "SB3 PPO on RandomLine-v2, 1 env"),
+        ("ppo_steps_per_s", f"{ppo:.0f}", "SB3 PPO on RandomLine-v3, 1 env"),
         (
             "ppo_native_steps_per_s",
             f"{ppo_native:.0f}",

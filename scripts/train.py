@@ -177,7 +177,7 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         help="policy 'lookahead' with hard_fraction > 0: the training tasks to replay, as written by "
         "python -m agents.training.screening for --env and --env-kwargs (default: "
         f"{HARD_SEEDS.relative_to(HARD_SEEDS.parents[2])}, the lookahead's 665 failures among training seeds "
-        "0-17,999 of RandomLine-v2 with default kwargs)",
+        "0-17,999 of RandomLine-v3 with default kwargs)",
     )
     parser.add_argument(
         "--device",

@@ -1,4 +1,5 @@
-"""Golden rollouts: what the envs and the case study produced before the #13 refactor, to 1e-9.
+"""Golden rollouts: what the envs and the case study produce, to 1e-9 (the dynamic-plant runs re-recorded with
+LineTracking-v2 and RandomLine-v3, the others unchanged since the #13 refactor).
 
 ``python -m tests.golden`` (re)records ``tests/data/golden_rollouts.npz``; ``tests/test_golden.py`` replays it.
 Record only from a commit whose rollouts are the reference (a change of what a seed and an action sequence
@@ -25,18 +26,18 @@ PATH: Final = Path(__file__).parent / "data" / "golden_rollouts.npz"
 #: (name, env id, kwargs, seed, action kind, agent steps at most). ``eq13``: eq. (13) from the joint state, as
 #: the case study's policy; ``random``: uniform actions from a generator seeded by the run's index.
 RUNS: Final[tuple[tuple[str, str, dict[str, Any], int, str, int], ...]] = (
-    ("line_ry_eq13", "bfr_gym/LineTracking-v1", {}, 0, "eq13", 250),
-    ("line_ry_random", "bfr_gym/LineTracking-v1", {}, 0, "random", 60),
-    ("line_full_random", "bfr_gym/LineTracking-v1", {"free_axes": "full"}, 0, "random", 60),
-    ("line_none_eq13", "bfr_gym/LineTracking-v1", {"free_axes": "none"}, 0, "eq13", 100),
-    ("line_ry_dynamic", "bfr_gym/LineTracking-v1", {"plant": "dynamic"}, 0, "random", 25),
-    ("random0_random", "bfr_gym/RandomLine-v2", {}, 0, "random", 40),
-    ("random1_eq13", "bfr_gym/RandomLine-v2", {}, 1, "eq13", 60),
-    ("random2_random", "bfr_gym/RandomLine-v2", {}, 2, "random", 40),
-    ("random5_random", "bfr_gym/RandomLine-v2", {}, 5, "random", 40),
-    ("random3_dynamic", "bfr_gym/RandomLine-v2", {"plant": "dynamic"}, 3, "eq13", 20),
-    ("path0_arc_eq13", "bfr_gym/RandomPath-v0", {}, 0, "eq13", 60),  # past a task-window re-sample (25 steps)
-    ("path3_spline_random", "bfr_gym/RandomPath-v0", {}, 3, "random", 60),
+    ("line_ry_eq13", "bfr_gym/LineTracking-v2", {}, 0, "eq13", 250),
+    ("line_ry_random", "bfr_gym/LineTracking-v2", {}, 0, "random", 60),
+    ("line_full_random", "bfr_gym/LineTracking-v2", {"free_axes": "full"}, 0, "random", 60),
+    ("line_none_eq13", "bfr_gym/LineTracking-v2", {"free_axes": "none"}, 0, "eq13", 100),
+    ("line_ry_dynamic", "bfr_gym/LineTracking-v2", {"plant": "dynamic"}, 0, "random", 25),
+    ("random0_random", "bfr_gym/RandomLine-v3", {}, 0, "random", 40),
+    ("random1_eq13", "bfr_gym/RandomLine-v3", {}, 1, "eq13", 60),
+    ("random2_random", "bfr_gym/RandomLine-v3", {}, 2, "random", 40),
+    ("random5_random", "bfr_gym/RandomLine-v3", {}, 5, "random", 40),
+    ("random3_dynamic", "bfr_gym/RandomLine-v3", {"plant": "dynamic"}, 3, "eq13", 20),
+    ("path0_arc_eq13", "bfr_gym/RandomPath-v1", {}, 0, "eq13", 60),  # past a task-window re-sample (25 steps)
+    ("path3_spline_random", "bfr_gym/RandomPath-v1", {}, 3, "random", 60),
 )
 #: Numeric info entries recorded per step.
 INFO_KEYS: Final = (

@@ -31,7 +31,7 @@ def task_row(env: gym.Env[Any, Any]) -> NDArray[np.float64]:
 
 def record() -> dict[str, NDArray[np.float64]]:
     """Tasks of :data:`SEEDS` from fresh resets, and of the consecutive resets after seed 0 (the stream carries on)."""
-    env = gym.make("bfr_gym/RandomLine-v2")
+    env = gym.make("bfr_gym/RandomLine-v3")
     seeded, following = [], []
     for seed in SEEDS:
         env.reset(seed=seed)

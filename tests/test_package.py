@@ -43,7 +43,7 @@ def test_env_docstrings_have_gymnasium_sections(env_class):
 def test_the_ray_worker_hook_registers_the_ids_without_ray_or_torch():
     code = (
         "import sys, gymnasium; from agents.sweep.ray_workers import register_envs; register_envs(); "
-        "print('bfr_gym/RandomLine-v2' in gymnasium.registry, sorted(m for m in ('torch', 'ray') if m in sys.modules))"
+        "print('bfr_gym/RandomLine-v3' in gymnasium.registry, sorted(m for m in ('torch', 'ray') if m in sys.modules))"
     )
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert result.stdout.strip() == "True []"

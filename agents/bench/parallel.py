@@ -51,7 +51,7 @@ def parallel_ceiling_2(budget_s: float) -> float:
 def vec_steps_per_s(
     budget_s: float, rounds: int = 5, factory: Callable[[], gym.Env[Any, Any]] | None = None
 ) -> tuple[float, float]:
-    """Total steps per second of 1 and of 2 SubprocVecEnv worker processes on RandomLine-v2 (or the envs of
+    """Total steps per second of 1 and of 2 SubprocVecEnv worker processes on RandomLine-v3 (or the envs of
     ``factory``; random actions, resets included): medians over ``rounds`` rounds in which the two take turns."""
     from stable_baselines3.common.vec_env import SubprocVecEnv
 
@@ -82,7 +82,7 @@ def vec_steps_per_s(
 def ppo_steps_per_s(budget_s: float, rounds: int = 2) -> tuple[float, float]:
     """stable-baselines3 PPO (the residual policy on eq. 13 as trained by default before commit 7069f25 of
     2026-12-22, so that the figure stays comparable across versions; rollouts of 256 steps, minibatches of 64)
-    learning steps per second on RandomLine-v2: ``(one env in DummyVecEnv, PPO_NATIVE_ENVS envs in the native
+    learning steps per second on RandomLine-v3: ``(one env in DummyVecEnv, PPO_NATIVE_ENVS envs in the native
     vector env)``, medians over ``rounds`` rounds in which the two take turns."""
     from stable_baselines3.common.vec_env import DummyVecEnv
 

@@ -42,7 +42,7 @@ def add_env_arguments(parser: argparse.ArgumentParser, default: str = DEFAULT_EN
         default={},
         metavar="JSON",
         help='keyword arguments of gymnasium.make as a JSON object, e.g. \'{"free_axes": "ry"}\' for '
-        "LineTracking-v1 (default: none)",
+        "LineTracking-v2 (default: none)",
     )
     parser.add_argument(
         "--robot",

@@ -19,7 +19,7 @@ import numpy as np
 from bfr_gym.errors import ConfigurationError
 
 #: The task these ranges split, and the default of the agents and scripts (one place for its version).
-DEFAULT_ENV_ID: Final = "bfr_gym/RandomLine-v2"
+DEFAULT_ENV_ID: Final = "bfr_gym/RandomLine-v3"
 #: Training seeds are ``0 <= seed < TRAIN_SEED_END``.
 TRAIN_SEED_END: Final = 1_000_000
 #: First seed of the periodic evaluation during training (model selection, progress lines).

@@ -15,7 +15,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Final
 
-#: Success of the references on the first 300 validation tasks of RandomLine-v2 (seeds 5,000,000-5,000,299),
+#: Success of the references on the first 300 validation tasks of RandomLine-v3 (seeds 5,000,000-5,000,299),
 #: measured with agents.evaluation.rollouts.run_episode: eq. 13 286/300, the lookahead policy 289/300, and the search
 #: planner's reachable 298/300 (eq. 13's successes plus the 12 of its 14 failures the planner solved).
 REFERENCES_300: Final = {"eq. 13": 286 / 300, "lookahead (not learned)": 289 / 300, "search planner": 298 / 300}

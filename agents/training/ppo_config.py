@@ -1,7 +1,7 @@
 """PPO's hyper-parameters in one place (:class:`PPOConfig`), without torch: model construction, the residual
 policy and loading are :mod:`agents.training.ppo`.
 
-Why these defaults (RandomLine-v2: episodes of 100-300 agent steps at 25 Hz, reward about +10 on success
+Why these defaults (RandomLine-v3: episodes of 100-300 agent steps at 25 Hz, reward about +10 on success
 and -10 on failure plus small per-step shaping, observations of 62 entries in [-1, 1], actions of 7
 entries in [-1, 1] scaled to the joint velocity limits). Measured on this 2-core machine; every run is in
 ``agents/policies/README.md``:

@@ -1,6 +1,6 @@
 """Which training tasks a hand-coded policy fails: the pool that residual training oversamples.
 
-Under the lookahead policy about 96 % of RandomLine-v2 tasks succeed, so uniformly drawn training episodes
+Under the lookahead policy about 96 % of RandomLine-v3 tasks succeed, so uniformly drawn training episodes
 carry almost no signal about the tasks that matter (an episode's outcome is its main reward). Screening a
 range of *training* seeds once (agents/common/seeds.py: never validation or held-out ones) and replaying the
 failures more often lets PPO see them a few times per rollout.

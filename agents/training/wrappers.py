@@ -26,7 +26,7 @@ class CostPenalty(gym.Wrapper[Any, Any, Any, Any]):
 
 
 class RetryReset(gym.Wrapper[Any, Any, Any, Any]):
-    """Draw again when an unseeded ``reset`` finds no feasible task (RandomLine-v2 gives up after a fixed
+    """Draw again when an unseeded ``reset`` finds no feasible task (RandomLine-v3 gives up after a fixed
     number of draws and raises ``ConfigurationError``; its RNG has moved on, so the next try draws anew).
 
     A seeded reset is not retried: the same seed would fail the same way.

@@ -21,8 +21,9 @@ from bfr_gym.control.controller import DEFAULT_TRACKING_TOLERANCE, BoundedRedund
 from bfr_gym.control.inputs import Gains
 from bfr_gym.core.jit import Specialised
 from bfr_gym.envs import actions, measurement, observation, outcome, overlay, rendering
-from bfr_gym.envs.plant import PLANT_NAMES, make_plant
+from bfr_gym.envs.plant import FEEDBACK_NAMES, PLANT_NAMES, DynamicPlant, make_plant
 from bfr_gym.envs.reward import RewardWeights
+from bfr_gym.envs.servo import ModelUncertainty
 from bfr_gym.envs.task import Task
 from bfr_gym.errors import ConfigurationError, InputError
 from bfr_gym.robot.catalog import RobotSpec, load_robot
@@ -63,6 +64,9 @@ class BoundedRedundancyEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         tracking_tolerance: float | ArrayLike = DEFAULT_TRACKING_TOLERANCE,
         null_space_speed: float | ArrayLike | None = None,
         plant: str = "kinematic",
+        feedback: str = "commanded",
+        mass_scale: tuple[float, float] | None = None,
+        servo_gain_scale: tuple[float, float] | None = None,
         control_rate: float = 500.0,
         action_rate: float = 25.0,
         reward_weights: RewardWeights | Mapping[str, float] | None = None,
@@ -73,6 +77,15 @@ class BoundedRedundancyEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         # Every kwarg is checked here, so that a bad one fails at gymnasium.make, not at reset or step.
         if not isinstance(plant, str) or plant not in PLANT_NAMES:
             raise ConfigurationError(f"unknown plant {plant!r}; accepted are {PLANT_NAMES}")
+        if feedback not in FEEDBACK_NAMES:
+            raise ConfigurationError(f"unknown feedback {feedback!r}; accepted are {FEEDBACK_NAMES}")
+        #: Per-episode scale factors of the simulated arm (:class:`bfr_gym.envs.servo.ModelUncertainty`).
+        self.model_uncertainty = ModelUncertainty.of(mass_scale, servo_gain_scale)
+        if plant == "kinematic" and (feedback != "commanded" or self.model_uncertainty.enabled):
+            raise ConfigurationError(
+                "feedback, mass_scale and servo_gain_scale act on the dynamic plant only; pass plant='dynamic' "
+                "(the kinematic plant's joints are the commanded ones, without masses or servos)"
+            )
         rendering.check_render_mode(render_mode, self.metadata["render_modes"])
         if controller_implementation not in ("auto", "reference"):
             raise ConfigurationError(
@@ -114,7 +127,11 @@ class BoundedRedundancyEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self.data = mujoco.MjData(self.model)
         self.lower_limits, self.upper_limits = self.kinematics.position_limits()
         self.velocity_limits = self.kinematics.velocity_limits()
-        self.plant = make_plant(plant, self.model, self.data, self.velocity_limits, controller_implementation)
+        self.plant = make_plant(
+            plant, self.model, self.data, self.velocity_limits, controller_implementation, feedback
+        )
+        #: This episode's ``(mass, servo gain)`` factors (:meth:`ModelUncertainty.draw`); None without uncertainty.
+        self.model_scales: tuple[FloatArray, FloatArray] | None = None
         #: ``qdot_n = action * null_space_speed`` [rad/s], (7,).
         self.null_space_speed = self.velocity_limits if null_space_speed is None else _speeds(null_space_speed)
 
@@ -171,6 +188,9 @@ class BoundedRedundancyEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self.controller = BoundedRedundancyController.with_gains(
             self.kinematics, self.task.timing, self.task.region, self._gains, lookahead=measurement.RATE_HORIZON
         )
+        if self.model_uncertainty.enabled and isinstance(self.plant, DynamicPlant):
+            self.model_scales = self.model_uncertainty.draw(self.np_random, self.plant.links, self.model.nu)
+            self.plant.perturb(*self.model_scales)
         self.plant.reset(self.task.q0)
         self._duration = self.task.timing.duration
         self._control_step = 0

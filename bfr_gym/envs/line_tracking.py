@@ -1,4 +1,4 @@
-"""``bfr_gym/LineTracking-v1``: the paper's case study as an environment."""
+"""``bfr_gym/LineTracking-v2``: the paper's case study as an environment."""
 
 from __future__ import annotations
 
@@ -77,10 +77,16 @@ class LineTrackingEnv(BoundedRedundancyEnv):
     (shipped robots only), ``kp``
     [1/s], ``self_motion_limit`` [m/s, rad/s], ``tracking_tolerance`` (largest deviation of a non-free axis,
     scalar or per axis (6,) [m, rad]; default 1e-3), ``null_space_speed`` [rad/s], ``plant`` (``"kinematic"`` or
-    ``"dynamic"``), ``control_rate`` (>= 500 Hz, default 500), ``action_rate`` (default 25 Hz),
-    ``reward_weights``, ``render_mode`` (``"rgb_array"`` or ``"human"``), ``render_size`` ((height, width) [pixels]).
+    ``"dynamic"``), ``feedback`` (dynamic plant: ``"commanded"``, default, or ``"measured"``), ``mass_scale`` and
+    ``servo_gain_scale`` (dynamic plant: None, default, or a range ``(low, high)`` in [0.1, 10] of per-episode
+    factors drawn from the env's ``np_random`` after the task), ``control_rate`` (>= 500 Hz, default 500),
+    ``action_rate`` (default 25 Hz), ``reward_weights``, ``render_mode`` (``"rgb_array"`` or ``"human"``),
+    ``render_size`` ((height, width) [pixels]).
 
     ## Version History
+    * v2: the dynamic plant feeds the nominal model's inverse dynamics forward (gravity included, within the
+      effort limits) and its servo reference moves within each control period; kwargs ``feedback``,
+      ``mass_scale``, ``servo_gain_scale``. Kinematic-plant rollouts are unchanged (the golden rollouts replay).
     * v1: non-free axes held within ``tracking_tolerance`` (1 mm / 1 mrad by default) by the exact check of
       the next pose, reported as ``info["tracking_error"]`` and counted in ``cost``; the dynamic plant's
       joints never exceed their velocity or position limits; every info key has one type in every step

@@ -1,4 +1,4 @@
-"""``bfr_gym/ObstacleLine-v1``: RandomLine's tasks with static obstacles where the arm's links would pass."""
+"""``bfr_gym/ObstacleLine-v2``: RandomLine's tasks with static obstacles where the arm's links would pass."""
 
 from __future__ import annotations
 
@@ -28,7 +28,7 @@ class ObstacleLineEnv(RandomLineEnv):
     """Follow a random straight line past 1-4 static obstacles that the arm's links would hit without self-motion.
 
     ## Description
-    Each ``reset`` draws a ``RandomLine-v2`` task and places 1-4 obstacles (uniformly many; each a sphere,
+    Each ``reset`` draws a ``RandomLine-v3`` task and places 1-4 obstacles (uniformly many; each a sphere,
     capsule or box, equally likely, characteristic radius 3-7 cm, uniformly random orientation) where the zero
     policy's (``qdot_n = 0``) links pass: the zero policy's configurations at 25 evenly spaced points of the path
     (the minimum-norm continuation of the path by inverse kinematics, which is what ``qdot_n = 0`` integrates), an
@@ -52,23 +52,23 @@ class ObstacleLineEnv(RandomLineEnv):
     the nearest points of the arm and an obstacle within the detection distance (red within 5 cm).
 
     ## Action Space
-    As ``RandomLine-v2``: ``Box(-1, 1, (7,), float32)``, ``qdot_n = clip(action, -1, 1) * null_space_speed``.
+    As ``RandomLine-v3``: ``Box(-1, 1, (7,), float32)``, ``qdot_n = clip(action, -1, 1) * null_space_speed``.
 
     ## Observation Space
     ``Box(-1, 1, (62 + 4 n,), float32)`` for a robot with ``n`` geoms on moving bodies (8 for the LWR4+: 94):
-    RandomLine-v2's 62 entries, then per arm geom, in model order, ``obstacle_distance`` (``n``: the signed
+    RandomLine-v3's 62 entries, then per arm geom, in model order, ``obstacle_distance`` (``n``: the signed
     distance to the nearest obstacle / 0.3 m, 1 beyond the 0.3 m detection distance) and ``obstacle_direction``
     (``3 n``: the unit vector, world frame, from the geom's nearest point to the obstacle's; 0 beyond detection).
 
     ## Rewards
-    As ``RandomLine-v2``: a collision is a failure.
+    As ``RandomLine-v3``: a collision is a failure.
 
     ## Starting State
-    ``RandomLine-v2``'s start configuration (collision-free, every normalised joint margin above 0.05), at least
+    ``RandomLine-v3``'s start configuration (collision-free, every normalised joint margin above 0.05), at least
     5 cm from every obstacle; the same seed gives the same task and obstacles.
 
     ## Episode End
-    As ``RandomLine-v2``; touching an obstacle is a collision, which ends the episode as a failure with
+    As ``RandomLine-v3``; touching an obstacle is a collision, which ends the episode as a failure with
     ``info["cost"] = 1``. ``info["clearance"]`` is the smallest arm-obstacle distance [m] (capped at 0.3 m) and
     ``info["obstacle_contact"]`` whether MuJoCo's contact check found an obstacle contact; ``info["bound_cost"]``
     is the path's part of the cost (1 where a deviation left its bound or tracking tolerance, the ``cost`` of the
@@ -76,9 +76,12 @@ class ObstacleLineEnv(RandomLineEnv):
     after every agent step, as the robot's self-collisions are.
 
     ## Arguments
-    As ``RandomLine-v2``, including ``robot``.
+    As ``RandomLine-v3``, including ``robot``.
 
     ## Version History
+    * v2: the dynamic plant feeds the nominal model's inverse dynamics forward (gravity included, within the
+      effort limits) and its servo reference moves within each control period; kwargs ``feedback``,
+      ``mass_scale``, ``servo_gain_scale``. Kinematic-plant rollouts are unchanged (the golden rollouts replay).
     * v1: obstacles are kept only where a witness clears them (v0 asked that a walk along the self-motion clear
       each obstacle at the one configuration it was placed at, and its search planner left 6.6 % of held-out tasks
       unsolved, most at joint limits); configurations by inverse kinematics at 25 path points instead of a rollout

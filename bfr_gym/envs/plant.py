@@ -3,20 +3,19 @@
 * :class:`KinematicPlant` (the paper's assumption): the joints follow ``qdot_c`` exactly,
   ``q <- q + dt qdot_c``; MuJoCo only evaluates kinematics and contacts.
 * :class:`DynamicPlant`: MuJoCo rigid-body dynamics. The commanded configuration
-  ``q_cmd <- q_cmd + dt qdot_c`` is tracked by the model's position servos with velocity feed-forward
-  (``ctrl = q_cmd + (kv / kp) qdot_c`` gives ``tau = kp (q_cmd - q) + kv (qdot_c - qdot)``), limited to
-  the effort limits, with gravity compensated on every link (``gravcomp``). The controller runs on
-  ``q_cmd``, as on a position-controlled arm, so its guarantee holds for the commanded pose; the
-  measured pose deviates from it by the servo's tracking error. The drives enforce the robot's limits as
-  a real joint controller does: in every physics step a joint's speed, and so its motion in that step, is
-  clamped to its velocity limit, and a joint at its position limit stops there (its outward speed is
-  removed), so the simulated joints never exceed either (a servo tracking a bang-bang command otherwise
-  overshoots both).
+  ``q_cmd <- q_cmd + dt qdot_c`` is tracked by the model's position servos with velocity and
+  inverse-dynamics feed-forward (:mod:`bfr_gym.envs.servo`), limited to the effort limits. By default the
+  controller runs on ``q_cmd``, as on a position-controlled arm, so its guarantee holds for the commanded
+  pose; the measured pose deviates from it by the servo's tracking error (``feedback="measured"`` closes
+  the loop on the simulated joints instead). The drives enforce the robot's limits as a real joint
+  controller does: in every physics step a joint's speed, and so its motion in that step, is clamped to its
+  velocity limit, and a joint at its position limit stops there (its outward speed is removed), so the
+  simulated joints never exceed either (a servo tracking a bang-bang command otherwise overshoots both).
 """
 
 from __future__ import annotations
 
-from typing import Literal, NamedTuple, Protocol
+from typing import Final, Literal, NamedTuple, Protocol
 
 import mujoco
 import numpy as np
@@ -25,11 +24,14 @@ from numpy.typing import NDArray
 from bfr_gym.control.controller import BoundedRedundancyController
 from bfr_gym.core.jit import Specialised
 from bfr_gym.envs.agent_step import advance_measured
+from bfr_gym.envs.servo import InverseDynamics
 from bfr_gym.errors import ConfigurationError
 
 FloatArray = NDArray[np.float64]
 PlantName = Literal["kinematic", "dynamic"]
 PLANT_NAMES: tuple[PlantName, ...] = ("kinematic", "dynamic")
+#: What the dynamic plant's controller works on (:class:`DynamicPlant`).
+FEEDBACK_NAMES: Final = ("commanded", "measured")
 
 
 class Advance(NamedTuple):
@@ -219,53 +221,109 @@ class KinematicPlant:
 
 
 class DynamicPlant:
-    """MuJoCo dynamics with position servos tracking the integrated command."""
+    """MuJoCo dynamics with joint servos tracking the integrated command, the model's inverse dynamics fed forward.
 
-    def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, speed_limits: FloatArray) -> None:
+    Per control period ``dt`` the command ``qdot_c`` moves the reference ``q_cmd`` at constant speed; in each
+    physics step of the period the servo's torque is ``kp (q_ref - q) + kv (qdot_c - qdot) + tau_ff``, with
+    ``q_ref`` the reference at the start of that step and ``tau_ff`` the nominal model's inverse dynamics
+    (:class:`bfr_gym.envs.servo.InverseDynamics`: inertia, Coriolis, gravity, joint damping) of the commanded
+    motion ``(q_cmd, qdot_c, (qdot_c - qdot_c_prev) / dt)``, all limited to the effort limits (``forcerange``).
+    Gravity comes from that feed-forward, not from MuJoCo's ``gravcomp`` (set to 0 on ``model``), so it is
+    the nominal model's and within the effort limits. The drives enforce the speed and position limits as
+    hard constraints on every physics step (:meth:`_enforce_joint_limits`).
+
+    Args:
+        model, data: The env's MuJoCo model and data (the plant owns the joint state in ``data``).
+        speed_limits: The joints' velocity limits [rad/s] (7,).
+        feedback: ``"commanded"``: the controller works on ``q_cmd`` (its guarantee holds for the commanded
+            pose; the measured one deviates by the servo's tracking error). ``"measured"``: on the simulated
+            joints, as a real robot's controller reads its encoders; no pose is then guaranteed exactly, the
+            measured one stays within the bounds as far as the servo tracks the command.
+    """
+
+    def __init__(
+        self, model: mujoco.MjModel, data: mujoco.MjData, speed_limits: FloatArray, feedback: str = "commanded"
+    ) -> None:
         self.model, self.data = model, data
         # Position servos (MJCF <position kp kv>): gain kp, bias (0, -kp, -kv), read from the robot's file.
-        kp, kv = model.actuator_gainprm[:, 0], -model.actuator_biasprm[:, 2]
+        kp, kv = model.actuator_gainprm[:, 0].copy(), -model.actuator_biasprm[:, 2].copy()
         if model.nu != model.nq or np.any(kp <= 0.0):
             raise ConfigurationError(
                 f"the dynamic plant needs one <position kp=... kv=...> servo per joint; the model has {model.nu} "
                 f"actuators for {model.nq} joints"
             )
-        self._feedforward = kv / kp
+        if feedback not in FEEDBACK_NAMES:
+            raise ConfigurationError(f"unknown feedback {feedback!r}; accepted are {FEEDBACK_NAMES}")
+        self.feedback = feedback
+        self._kp, self._velocity_gain = kp, kv / kp  # the drive's nominal gains, as its command interface uses them
+        model.body_gravcomp[:] = 0.0
+        self._inverse_dynamics = InverseDynamics(model)
+        self._links = np.unique(model.jnt_bodyid)
+        self._nominal = (
+            model.body_mass[self._links].copy(),
+            model.body_inertia[self._links].copy(),
+            model.actuator_gainprm[:, 0].copy(),
+            model.actuator_biasprm[:, 1:3].copy(),
+        )
         self._q_cmd = np.zeros(model.nq)
+        self._qdot_c = np.zeros(model.nq)  # the previous command, for the commanded acceleration
         self._lower, self._upper = model.jnt_range[:, 0].copy(), model.jnt_range[:, 1].copy()
         self._speed_limits = speed_limits
+
+    def perturb(self, mass_scale: FloatArray, servo_gain_scale: FloatArray) -> None:
+        """Scale the simulated links' masses and inertias (one factor per link with a joint) and the servos'
+        torque per command (one per joint) against the nominal model; the feed-forward keeps the nominal one.
+        Before :meth:`reset` (it recomputes MuJoCo's derived constants on ``data``)."""
+        mass, inertia, gain, bias = self._nominal
+        self.model.body_mass[self._links] = mass * mass_scale
+        self.model.body_inertia[self._links] = inertia * mass_scale[:, None]
+        self.model.actuator_gainprm[:, 0] = gain * servo_gain_scale
+        self.model.actuator_biasprm[:, 1:3] = bias * servo_gain_scale[:, None]
+        mujoco.mj_setConst(self.model, self.data)
+
+    @property
+    def links(self) -> int:
+        """Number of links :meth:`perturb` scales."""
+        return int(self._links.size)
 
     def reset(self, q: FloatArray) -> None:
         mujoco.mj_resetData(self.model, self.data)
         self.data.qpos[:] = q
         self.data.ctrl[:] = q
         self._q_cmd = q.copy()
+        self._qdot_c = np.zeros(self.model.nq)
         mujoco.mj_forward(self.model, self.data)
 
     def command_configuration(self) -> FloatArray:
-        return self._q_cmd.copy()
+        return self._q_cmd.copy() if self.feedback == "commanded" else np.array(self.data.qpos)
 
     def save(self) -> FloatArray:
-        return np.concatenate([_physics_state(self.model, self.data), self._q_cmd])
+        return np.concatenate([_physics_state(self.model, self.data), self._q_cmd, self._qdot_c])
 
     def load(self, state: FloatArray) -> None:
-        mujoco.mj_setState(self.model, self.data, state[: -self.model.nq], _STATE)
-        self._q_cmd = np.array(state[-self.model.nq :])
+        nq = self.model.nq
+        mujoco.mj_setState(self.model, self.data, state[: -2 * nq], _STATE)
+        self._q_cmd, self._qdot_c = np.array(state[-2 * nq : -nq]), np.array(state[-nq:])
         mujoco.mj_forward(self.model, self.data)
 
     def apply(self, joint_velocity: FloatArray, dt: float) -> None:
-        substeps = round(dt / self.model.opt.timestep)
-        if substeps < 1 or abs(substeps * self.model.opt.timestep - dt) > 1e-12:
-            raise ConfigurationError(
-                f"control period {dt} s must be a multiple of the simulation step {self.model.opt.timestep} s"
-            )
-        self._q_cmd = self._q_cmd + dt * joint_velocity
-        self.data.ctrl[:] = self._q_cmd + self._feedforward * joint_velocity
+        h = self.model.opt.timestep
+        substeps = round(dt / h)
+        if substeps < 1 or abs(substeps * h - dt) > 1e-12:
+            raise ConfigurationError(f"control period {dt} s must be a multiple of the simulation step {h} s")
+        start = self._q_cmd
+        torque = self._inverse_dynamics.torque(start, joint_velocity, (joint_velocity - self._qdot_c) / dt)
+        # A position servo's torque is kp (ctrl - q) - kv qdot: this offset adds the velocity and torque terms.
+        offset = self._velocity_gain * joint_velocity + torque / self._kp
         data = self.data
-        for _ in range(substeps):
+        for i in range(substeps):
+            # The reference at the start of the physics step, where MuJoCo evaluates the servo's torque.
+            data.ctrl[:] = start + (i * h) * joint_velocity + offset
             before = data.qpos.copy()
             mujoco.mj_step(self.model, data)
             self._enforce_joint_limits(before)
+        self._q_cmd = start + dt * joint_velocity
+        self._qdot_c = np.array(joint_velocity, dtype=float)
         mujoco.mj_forward(self.model, data)  # contacts and site poses at the new state
 
     def _enforce_joint_limits(self, before: FloatArray) -> None:
@@ -289,13 +347,19 @@ class DynamicPlant:
 
 
 def make_plant(
-    name: str, model: mujoco.MjModel, data: mujoco.MjData, speed_limits: FloatArray, implementation: str = "auto"
+    name: str,
+    model: mujoco.MjModel,
+    data: mujoco.MjData,
+    speed_limits: FloatArray,
+    implementation: str = "auto",
+    feedback: str = "commanded",
 ) -> Plant:
     """The plant called ``name`` (``"kinematic"`` or ``"dynamic"``); ``speed_limits`` [rad/s] (7,) are the
     joints' velocity limits (the kinematic plant's commands respect them already). ``implementation``
-    ``"reference"`` runs the kinematic plant's loop stepwise from Python (``"auto"``: compiled)."""
+    ``"reference"`` runs the kinematic plant's loop stepwise from Python (``"auto"``: compiled); ``feedback``
+    is the dynamic plant's (:class:`DynamicPlant`)."""
     if name == "kinematic":
         return KinematicPlant(model, data, stepwise=implementation == "reference")
     if name == "dynamic":
-        return DynamicPlant(model, data, speed_limits)
+        return DynamicPlant(model, data, speed_limits, feedback)
     raise ConfigurationError(f"unknown plant {name!r}; accepted are {PLANT_NAMES}")

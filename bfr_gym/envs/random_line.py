@@ -1,4 +1,4 @@
-"""``bfr_gym/RandomLine-v2``: a new straight-line task every episode."""
+"""``bfr_gym/RandomLine-v3``: a new straight-line task every episode."""
 
 from __future__ import annotations
 
@@ -74,27 +74,31 @@ class RandomLineEnv(BoundedRedundancyEnv):
     baseline; that is the headroom for learning.
 
     ## Action Space
-    As ``LineTracking-v1``: ``Box(-1, 1, (7,), float32)``, ``qdot_n = clip(action, -1, 1) * null_space_speed``.
+    As ``LineTracking-v2``: ``Box(-1, 1, (7,), float32)``, ``qdot_n = clip(action, -1, 1) * null_space_speed``.
 
     ## Observation Space
-    As ``LineTracking-v1``: ``Box(-1, 1, (62,), float32)`` (table in :mod:`bfr_gym.envs.observation`);
+    As ``LineTracking-v2``: ``Box(-1, 1, (62,), float32)`` (table in :mod:`bfr_gym.envs.observation`);
     deviations and bounds are in the tool frame described above.
 
     ## Rewards
-    As ``LineTracking-v1`` (:class:`bfr_gym.envs.reward.RewardWeights`).
+    As ``LineTracking-v2`` (:class:`bfr_gym.envs.reward.RewardWeights`).
 
     ## Episode End
-    As ``LineTracking-v1``; ``max_episode_steps`` is 300 at 25 Hz (12 s; the longest path lasts 11.25 s).
+    As ``LineTracking-v2``; ``max_episode_steps`` is 300 at 25 Hz (12 s; the longest path lasts 11.25 s).
 
     ## Starting State
     Drawn as above; the same seed gives the same task.
 
     ## Arguments
     ``robot``, ``tool_length`` [m], ``kp``, ``self_motion_limit``, ``tracking_tolerance``, ``null_space_speed``,
-    ``plant``, ``control_rate``, ``action_rate``, ``reward_weights``, ``render_mode``, ``render_size``, as for
-    ``LineTracking-v1``.
+    ``plant``, ``feedback``, ``mass_scale``, ``servo_gain_scale``, ``control_rate``, ``action_rate``,
+    ``reward_weights``, ``render_mode``, ``render_size``, as for
+    ``LineTracking-v2``.
 
     ## Version History
+    * v3: the dynamic plant feeds the nominal model's inverse dynamics forward (gravity included, within the
+      effort limits) and its servo reference moves within each control period; kwargs ``feedback``,
+      ``mass_scale``, ``servo_gain_scale``. Kinematic-plant rollouts are unchanged (the golden rollouts replay).
     * v2: the start configuration is drawn first and the path starts at its TCP pose (v1 drew the line and
       searched for a start by inverse kinematics from 12 random seeds): other tasks per seed, a reset in
       about 1 ms instead of 10-20 ms; the tool's tilt and spin now follow from the start configuration; lines

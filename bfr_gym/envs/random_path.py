@@ -1,4 +1,4 @@
-"""``bfr_gym/RandomPath-v0``: a new line, arc or spline every episode, with a changing tool orientation."""
+"""``bfr_gym/RandomPath-v1``: a new line, arc or spline every episode, with a changing tool orientation."""
 
 from __future__ import annotations
 
@@ -88,19 +88,22 @@ class RandomPathEnv(BoundedRedundancyEnv):
       0.05, chosen uniformly; and the goal pose must be reachable from it or from the other solutions.
 
     ## Action Space, Observation Space, Rewards
-    As ``RandomLine-v2``.
+    As ``RandomLine-v3``.
 
     ## Starting State
     One of the distinct inverse-kinematics solutions at P1 described above, drawn uniformly; the same seed gives
     the same task.
 
     ## Episode End
-    As ``RandomLine-v2``; ``max_episode_steps`` is 450 at 25 Hz (the longest path lasts about 16 s).
+    As ``RandomLine-v3``; ``max_episode_steps`` is 450 at 25 Hz (the longest path lasts about 16 s).
 
     ## Arguments
-    As ``RandomLine-v2``, including ``robot``.
+    As ``RandomLine-v3``, including ``robot``.
 
     ## Version History
+    * v1: the dynamic plant feeds the nominal model's inverse dynamics forward (gravity included, within the
+      effort limits) and its servo reference moves within each control period; kwargs ``feedback``,
+      ``mass_scale``, ``servo_gain_scale``. Kinematic-plant rollouts are unchanged (the golden rollouts replay).
     * v0: initial release.
     """
 

@@ -337,17 +337,17 @@ def _reset_mask(options: dict[str, Any] | None, n: int) -> BoolArray:
 
 
 def line_tracking(num_envs: int, **kwargs: Any) -> NativeVectorEnv:
-    """``bfr_gym/LineTracking-v1``'s vector entry point."""
+    """``bfr_gym/LineTracking-v2``'s vector entry point."""
     return NativeVectorEnv("bfr_gym.envs.line_tracking:LineTrackingEnv", num_envs, **kwargs)
 
 
 def random_line(num_envs: int, **kwargs: Any) -> NativeVectorEnv:
-    """``bfr_gym/RandomLine-v2``'s vector entry point."""
+    """``bfr_gym/RandomLine-v3``'s vector entry point."""
     return NativeVectorEnv("bfr_gym.envs.random_line:RandomLineEnv", num_envs, **kwargs)
 
 
 def random_path(num_envs: int, **kwargs: Any) -> NativeVectorEnv:
-    """``bfr_gym/RandomPath-v0``'s vector entry point."""
+    """``bfr_gym/RandomPath-v1``'s vector entry point."""
     return NativeVectorEnv("bfr_gym.envs.random_path:RandomPathEnv", num_envs, **kwargs)
 
 

@@ -5,12 +5,12 @@ and these markers, which this hook replaces with tables built from the code:
 
 * ``<!-- env-glance: ID -->``: Gymnasium's summary box (spaces, episode length, render modes, vector env, import);
 * ``<!-- env-obstacle-entries: ID -->``: the observation entries after the common 62, index by index, with the
-  arm geom each one belongs to (ObstacleLine-v1);
+  arm geom each one belongs to (ObstacleLine-v2);
 * ``<!-- env-arguments: ID -->``: every keyword argument with its default (from the signatures) and what
   ``gymnasium.make`` answers to a wrong value (the env's own check, so the accepted range is the code's).
 
-On every page, an id written as code (``RandomLine-v2`` or ``bfr_gym/RandomLine-v2``, as the docstrings say
-"As ``RandomLine-v2``") becomes a link to its page.
+On every page, an id written as code (``RandomLine-v3`` or ``bfr_gym/RandomLine-v3``, as the docstrings say
+"As ``RandomLine-v3``") becomes a link to its page.
 
 The build fails when an id of :data:`bfr_gym.ENV_IDS` has no page, when a wrong value is accepted, or when an
 argument has no wrong value listed here.
@@ -53,6 +53,9 @@ WRONG_VALUES: dict[str, Any] = {
     "tracking_tolerance": 0.0,
     "null_space_speed": 0.0,
     "plant": "soft",
+    "feedback": "encoder",
+    "mass_scale": (0.5, 20.0),
+    "servo_gain_scale": (1.2, 0.8),
     "control_rate": 100.0,
     "action_rate": 30.0,
     "reward_weights": {"bonus": 1.0},

@@ -32,10 +32,10 @@ INFO_KEYS = {
 
 def test_env_ids_are_read_from_the_registry():
     assert bfr_gym.ENV_IDS == (
-        "bfr_gym/LineTracking-v1",
-        "bfr_gym/RandomLine-v2",
-        "bfr_gym/RandomPath-v0",
-        "bfr_gym/ObstacleLine-v1",
+        "bfr_gym/LineTracking-v2",
+        "bfr_gym/RandomLine-v3",
+        "bfr_gym/RandomPath-v1",
+        "bfr_gym/ObstacleLine-v2",
     )
     assert bfr_gym.ENV_IDS == bfr_gym.NATIVE_VECTOR_IDS
     assert set(bfr_gym.ENV_IDS) == {env_id for env_id in gym.registry if env_id.startswith("bfr_gym/")}
@@ -91,7 +91,7 @@ def test_same_seed_same_rollout(env_id):
 
 
 def test_different_seeds_give_different_random_tasks():
-    env = gym.make("bfr_gym/RandomLine-v2").unwrapped
+    env = gym.make("bfr_gym/RandomLine-v3").unwrapped
     starts = []
     for seed in range(5):
         env.reset(seed=seed)
@@ -165,7 +165,7 @@ def test_info_keys_types_and_shapes_are_the_same_in_every_step(env_id):
 def make_random_line():
     import bfr_gym  # noqa: F401  (workers start fresh: registering happens on import)
 
-    return gym.make("bfr_gym/RandomLine-v2")
+    return gym.make("bfr_gym/RandomLine-v3")
 
 
 def test_sb3_subproc_vec_env_runs():
@@ -198,15 +198,15 @@ def test_rgb_array_rendering(env_id):
     ],
 )
 def test_bad_action_raises(action, message):
-    env = gym.make("bfr_gym/LineTracking-v1")
+    env = gym.make("bfr_gym/LineTracking-v2")
     env.reset(seed=0)
     with pytest.raises(ValueError, match=message):
         env.step(action)
 
 
 def test_out_of_range_action_is_clipped_not_refused():
-    first = rollout("bfr_gym/LineTracking-v1", 0, [np.full(7, 5.0, np.float32)])
-    second = rollout("bfr_gym/LineTracking-v1", 0, [np.ones(7, np.float32)])
+    first = rollout("bfr_gym/LineTracking-v2", 0, [np.full(7, 5.0, np.float32)])
+    second = rollout("bfr_gym/LineTracking-v2", 0, [np.ones(7, np.float32)])
     np.testing.assert_array_equal(first[-1][0], second[-1][0])
 
 
@@ -216,7 +216,7 @@ ACTION_PATTERNS = st.sampled_from(["random", "bang-bang", "max", "min", "alterna
 @settings(max_examples=15, deadline=None, derandomize=True, database=None)  # the same examples in every CI run
 @given(seed=st.integers(0, 10_000), pattern=ACTION_PATTERNS)
 def test_no_action_sequence_leaves_the_bounds(seed, pattern):
-    env = gym.make("bfr_gym/RandomLine-v2")
+    env = gym.make("bfr_gym/RandomLine-v3")
     rng = np.random.default_rng(seed)
     env.reset(seed=seed)
     for step in range(100):
@@ -244,7 +244,7 @@ def test_no_action_sequence_leaves_the_bounds(seed, pattern):
 def test_two_free_rotations_deviate_by_tenths_while_the_third_is_held():
     """Composing rotations about rx and rz drags eq. 7's ry component along (by about rx * rz / 2); the exact
     check holds ry within its tracking tolerance while both free axes go to their 0.5 rad bounds."""
-    env = gym.make("bfr_gym/LineTracking-v1", free_axes=["rx", "rz"], bounds=[0.5, 0.5], shrink_to_goal=False)
+    env = gym.make("bfr_gym/LineTracking-v2", free_axes=["rx", "rz"], bounds=[0.5, 0.5], shrink_to_goal=False)
     env.reset(seed=0)
     action = np.array([-1, 1, -1, 1, -1, 1, -1], dtype=np.float32)
     smallest_free, worst_held = 0.0, 0.0

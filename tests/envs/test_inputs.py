@@ -11,7 +11,7 @@ import bfr_gym
 from bfr_gym.envs.reward import RewardWeights
 from bfr_gym.errors import BfrGymError
 
-LINE = "bfr_gym/LineTracking-v1"
+LINE = "bfr_gym/LineTracking-v2"
 
 
 @pytest.mark.parametrize(

@@ -1,4 +1,4 @@
-"""LineTracking-v1 configuration: what is accepted and what is refused."""
+"""LineTracking-v2 configuration: what is accepted and what is refused."""
 
 import gymnasium as gym
 import numpy as np
@@ -38,18 +38,18 @@ def test_presets_and_explicit_axes():
 )
 def test_bad_configuration_raises_at_construction(kwargs, message):
     with pytest.raises(BfrGymError, match=message):
-        gym.make("bfr_gym/LineTracking-v1", **kwargs)
+        gym.make("bfr_gym/LineTracking-v2", **kwargs)
 
 
 def test_task_does_not_depend_on_seed():
-    env = gym.make("bfr_gym/LineTracking-v1")
+    env = gym.make("bfr_gym/LineTracking-v2")
     first, _ = env.reset(seed=1)
     second, _ = env.reset(seed=2)
     np.testing.assert_array_equal(first, second)
 
 
 def test_dynamic_plant_tracks_the_line_and_reports_constraints():
-    env = gym.make("bfr_gym/LineTracking-v1", free_axes="ry", plant="dynamic")
+    env = gym.make("bfr_gym/LineTracking-v2", free_axes="ry", plant="dynamic")
     env.reset(seed=0)
     worst_tracking = 0.0
     for _ in range(50):
@@ -71,7 +71,7 @@ def test_a_path_too_fast_for_the_joints_stops_at_the_bound_instead_of_leaving_it
     (a failure, ``bound_stop``) before any step would leave a bound by more than the tolerance."""
     from agents.policies.baselines import JointLimitAvoidancePolicy
 
-    env = gym.make("bfr_gym/LineTracking-v1", free_axes="full", speed=0.5, controller_implementation=implementation)
+    env = gym.make("bfr_gym/LineTracking-v2", free_axes="full", speed=0.5, controller_implementation=implementation)
     obs, _ = env.reset(seed=0)
     policy = JointLimitAvoidancePolicy.for_env(env)
     limited = False

@@ -12,10 +12,10 @@ from tests.envs import oracle_measurement as oracle
 @pytest.mark.parametrize(
     ("env_id", "kwargs"),
     [
-        ("bfr_gym/RandomLine-v2", {}),
-        ("bfr_gym/LineTracking-v1", {"free_axes": "none"}),
-        ("bfr_gym/LineTracking-v1", {"free_axes": "full", "shrink_to_goal": False}),
-        ("bfr_gym/LineTracking-v1", {"free_axes": "ry", "plant": "dynamic"}),
+        ("bfr_gym/RandomLine-v3", {}),
+        ("bfr_gym/LineTracking-v2", {"free_axes": "none"}),
+        ("bfr_gym/LineTracking-v2", {"free_axes": "full", "shrink_to_goal": False}),
+        ("bfr_gym/LineTracking-v2", {"free_axes": "ry", "plant": "dynamic"}),
     ],
 )
 def test_measurement_equals_the_reference(env_id, kwargs):

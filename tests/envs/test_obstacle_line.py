@@ -1,4 +1,4 @@
-"""``bfr_gym/ObstacleLine-v1``: where its obstacles lie, what it measures of them, and how a collision ends."""
+"""``bfr_gym/ObstacleLine-v2``: where its obstacles lie, what it measures of them, and how a collision ends."""
 
 import gymnasium as gym
 import mujoco
@@ -13,7 +13,7 @@ from bfr_gym.envs.obstacle_sampler import RAMP, START_CLEARANCE, TOOL_MARGIN, WI
 from bfr_gym.envs.obstacles import DETECTION_DISTANCE, MAX_OBSTACLES, Obstacle, ObstacleKind, ObstacleWorld
 from bfr_gym.robot.kinematics import Kinematics
 
-ID = "bfr_gym/ObstacleLine-v1"
+ID = "bfr_gym/ObstacleLine-v2"
 
 
 @pytest.fixture(scope="module")

@@ -1,5 +1,7 @@
 """The plants: the dynamic one keeps the simulated joints within the robot's limits; both save and load."""
 
+from typing import Any
+
 import gymnasium as gym
 import mujoco
 import numpy as np
@@ -53,7 +55,7 @@ def test_dynamic_plant_stops_a_joint_at_its_end_stop():
 
 @pytest.mark.parametrize("plant", ["kinematic", "dynamic"])
 def test_snapshot_and_restore_give_the_same_future(plant):
-    env = gym.make("bfr_gym/RandomLine-v2", plant=plant).unwrapped
+    env = gym.make("bfr_gym/RandomLine-v3", plant=plant).unwrapped
     env.reset(seed=4)
     actions = np.random.default_rng(1).uniform(-1, 1, size=(4, 7)).astype(np.float32)
     env.step(actions[0])
@@ -67,7 +69,7 @@ def test_snapshot_and_restore_give_the_same_future(plant):
 
 
 def test_restore_refuses_a_snapshot_of_another_episode():
-    env = gym.make("bfr_gym/RandomLine-v2").unwrapped
+    env = gym.make("bfr_gym/RandomLine-v3").unwrapped
     env.reset(seed=4)
     snapshot = env.snapshot()
     env.reset(seed=5)
@@ -75,7 +77,7 @@ def test_restore_refuses_a_snapshot_of_another_episode():
         env.restore(snapshot)
 
 
-@pytest.mark.parametrize("env_id", ["bfr_gym/LineTracking-v1", "bfr_gym/RandomLine-v2"])
+@pytest.mark.parametrize("env_id", ["bfr_gym/LineTracking-v2", "bfr_gym/RandomLine-v3"])
 def test_the_stepwise_kinematic_loop_equals_the_compiled_one(env_id):
     envs = [gym.make(env_id, controller_implementation=name) for name in ("auto", "reference")]
     assert envs[0].unwrapped.controller is None
@@ -92,3 +94,57 @@ def test_the_stepwise_kinematic_loop_equals_the_compiled_one(env_id):
         if term_a or trunc_a:
             break
     del observations
+
+
+def test_the_servo_tracks_a_smooth_command_to_micro_radians():
+    """With the inverse dynamics fed forward, the measured joints follow the reference; with velocity
+    feed-forward and gravity compensation alone they lagged it by 0.4-0.6 mrad at these speeds."""
+    model = mujoco.MjModel.from_xml_string(lwr4_mjcf())
+    data = mujoco.MjData(model)
+    plant = DynamicPlant(model, data, np.radians([110, 110, 128, 128, 204, 184, 184]))
+    plant.reset(np.array([0.0, 0.5, 0.0, -1.0, 0.0, 0.5, 0.0]))
+    velocity = np.array([0.4, 0.2, -0.3, 0.2, 0.3, 0.1, 0.2])
+    for k in range(300):
+        plant.apply(velocity * min(1.0, k / 100) * np.cos(k / 150), 0.002)  # ramp up, then slowly varying
+    assert np.abs(data.qpos - plant.command_configuration()).max() < 1e-5
+
+
+def test_measured_feedback_runs_the_controller_on_the_simulated_joints():
+    env = gym.make("bfr_gym/LineTracking-v2", plant="dynamic", feedback="measured").unwrapped
+    env.reset(seed=0)
+    env.step(np.full(7, 0.3, dtype=np.float32))
+    np.testing.assert_array_equal(env.plant.command_configuration(), env.data.qpos)
+    assert not np.array_equal(env.plant._q_cmd, env.data.qpos)  # the servo's reference is its own
+
+
+def test_model_uncertainty_is_drawn_per_episode_from_the_seed_and_leaves_the_task():
+    kwargs: dict[str, Any] = {"plant": "dynamic", "mass_scale": (0.7, 1.3), "servo_gain_scale": (0.8, 1.2)}
+    envs = [gym.make("bfr_gym/RandomLine-v3", **kwargs).unwrapped for _ in range(2)]
+    nominal = gym.make("bfr_gym/RandomLine-v3", plant="dynamic").unwrapped
+    links = np.unique(nominal.model.jnt_bodyid)
+    for seed in (3, 4, 3):
+        for env in envs:
+            env.reset(seed=seed)
+        nominal.reset(seed=seed)
+        np.testing.assert_array_equal(envs[0].model_scales[0], envs[1].model_scales[0])
+        np.testing.assert_array_equal(envs[0].task.q0, nominal.task.q0)  # drawn after the task
+        mass, gains = envs[0].model_scales
+        np.testing.assert_allclose(envs[0].model.body_mass[links], nominal.model.body_mass[links] * mass)
+        np.testing.assert_allclose(envs[0].model.actuator_gainprm[:, 0], nominal.model.actuator_gainprm[:, 0] * gains)
+        steps = [env.step(np.full(7, 0.5, dtype=np.float32))[0] for env in envs]
+        np.testing.assert_array_equal(steps[0], steps[1])
+    assert nominal.model_scales is None
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"feedback": "measured"}, "act on the dynamic plant only"),
+        ({"mass_scale": (0.9, 1.1)}, "act on the dynamic plant only"),
+        ({"plant": "dynamic", "feedback": "encoders"}, "unknown feedback 'encoders'; accepted are"),
+        ({"plant": "dynamic", "servo_gain_scale": (2.0, 1.0)}, "servo_gain_scale must be None"),
+    ],
+)
+def test_bad_dynamic_plant_kwargs_fail_at_make(kwargs, message):
+    with pytest.raises(bfr_gym.ConfigurationError, match=message):
+        gym.make("bfr_gym/RandomLine-v3", **kwargs)

@@ -32,7 +32,7 @@ def _azimuth_between(a: np.ndarray, b: np.ndarray) -> float:
 
 @pytest.mark.parametrize(("robot", "tool_length"), [("lwr4plus", None), ("iiwa14", 0.12), ("panda", 0.12)])
 def test_every_drawn_task_keeps_the_documented_ranges(robot, tool_length):
-    env = gym.make("bfr_gym/RandomLine-v2", robot=robot, tool_length=tool_length).unwrapped
+    env = gym.make("bfr_gym/RandomLine-v3", robot=robot, tool_length=tool_length).unwrapped
     chain, probe = env._chain, mujoco.MjData(env.model)  # type: ignore[attr-defined]
     ik = CompiledIK(env.kinematics)  # type: ignore[attr-defined]
     lower, upper = env.lower_limits, env.upper_limits  # type: ignore[attr-defined]
@@ -69,7 +69,7 @@ def _goal_reached(ik: CompiledIK, path, q0: np.ndarray) -> bool:
 
 
 def test_first_start_returns_the_first_passing_row_or_minus_one():
-    env = gym.make("bfr_gym/RandomLine-v2").unwrapped
+    env = gym.make("bfr_gym/RandomLine-v3").unwrapped
     limits, chain, q = env._limits, env._chain, np.empty(7)  # type: ignore[attr-defined]
     u = np.random.default_rng(0).random((64, 7))
     k = first_start(u, 0, chain, limits, q)
@@ -80,7 +80,7 @@ def test_first_start_returns_the_first_passing_row_or_minus_one():
 
 
 def test_first_goal_skips_a_short_line_and_rebuilds_the_drawn_goal():
-    env = gym.make("bfr_gym/RandomLine-v2").unwrapped
+    env = gym.make("bfr_gym/RandomLine-v3").unwrapped
     for seed in range(50):
         env.reset(seed=seed)
         if np.hypot(*env.task.timing.path.start[:2]) < 0.4:  # type: ignore[attr-defined]

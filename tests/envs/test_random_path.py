@@ -1,4 +1,4 @@
-"""RandomPath-v0: the kinds of path it draws, their timing and frames, and determinism."""
+"""RandomPath-v1: the kinds of path it draws, their timing and frames, and determinism."""
 
 import gymnasium as gym
 import numpy as np
@@ -9,7 +9,7 @@ from bfr_gym.curves import ArcPath, SplinePath
 from bfr_gym.envs.random_path import MAX_LENGTH, ToolFrame
 from bfr_gym.paths import SmoothTiming
 
-ENV_ID = "bfr_gym/RandomPath-v0"
+ENV_ID = "bfr_gym/RandomPath-v1"
 
 
 @pytest.fixture(scope="module")

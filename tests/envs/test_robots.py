@@ -28,7 +28,7 @@ def test_both_baselines_run_on_every_robot_within_its_limits(env_id, robot):
 
 @pytest.mark.parametrize("robot", ROBOT_NAMES)
 def test_the_robot_is_the_one_asked_for(robot):
-    base = gym.make("bfr_gym/RandomLine-v2", robot=robot).unwrapped
+    base = gym.make("bfr_gym/RandomLine-v3", robot=robot).unwrapped
     assert base.arm.mjcf == robot_mjcf(robot)
     assert base.model.nq == 7 and base.kinematics.model.nq == 7
     np.testing.assert_array_equal(base.lower_limits, base.arm.lower)
@@ -36,7 +36,7 @@ def test_the_robot_is_the_one_asked_for(robot):
 
 
 def test_observations_of_asymmetric_limits_stay_in_the_box():
-    env = gym.make("bfr_gym/RandomLine-v2", robot="panda")  # elbow -176 .. -4 deg
+    env = gym.make("bfr_gym/RandomLine-v3", robot="panda")  # elbow -176 .. -4 deg
     obs, _ = env.reset(seed=0)
     env.action_space.seed(0)
     for _ in range(60):
@@ -49,9 +49,9 @@ def test_observations_of_asymmetric_limits_stay_in_the_box():
 def test_a_robot_file_is_accepted(tmp_path: Path):
     path = tmp_path / "my_arm.xml"
     path.write_text(asset_path("iiwa14").read_text())
-    env = gym.make("bfr_gym/RandomPath-v0", robot=str(path))
+    env = gym.make("bfr_gym/RandomPath-v1", robot=str(path))
     env.reset(seed=1)
-    assert env.unwrapped.arm.name == gym.make("bfr_gym/RandomPath-v0", robot="iiwa14").unwrapped.arm.name
+    assert env.unwrapped.arm.name == gym.make("bfr_gym/RandomPath-v1", robot="iiwa14").unwrapped.arm.name
 
 
 @pytest.mark.parametrize(
@@ -65,7 +65,7 @@ def test_a_robot_file_is_accepted(tmp_path: Path):
 )
 def test_bad_robots_are_refused_at_make(kwargs, message):
     with pytest.raises(ConfigurationError, match=message):
-        gym.make("bfr_gym/RandomLine-v2", **kwargs)
+        gym.make("bfr_gym/RandomLine-v3", **kwargs)
 
 
 def test_a_six_joint_robot_is_refused(tmp_path: Path):
@@ -83,4 +83,4 @@ def test_a_six_joint_robot_is_refused(tmp_path: Path):
     path = tmp_path / "six.xml"
     path.write_text(text)
     with pytest.raises(ConfigurationError, match="6 joints"):
-        gym.make("bfr_gym/RandomLine-v2", robot=str(path))
+        gym.make("bfr_gym/RandomLine-v3", robot=str(path))

@@ -59,7 +59,7 @@ def test_native_vector_env_equals_single_envs(env_id):
     envs.close()
 
 
-@pytest.mark.parametrize("env_id", ["bfr_gym/LineTracking-v1", "bfr_gym/RandomLine-v2"])
+@pytest.mark.parametrize("env_id", ["bfr_gym/LineTracking-v2", "bfr_gym/RandomLine-v3"])
 def test_native_vector_env_equals_single_envs_across_task_windows(env_id):
     """Episodes long enough for the controllers to re-sample their task windows (one a second, 25 agent steps),
     which the vector env asks only of the sub-envs whose window ran out."""
@@ -76,7 +76,7 @@ def test_native_vector_env_equals_single_envs_across_task_windows(env_id):
 
 
 def test_tasks_are_the_sub_envs_own_and_change_at_their_resets():
-    envs = native("bfr_gym/RandomLine-v2", 2, autoreset_mode="Disabled")
+    envs = native("bfr_gym/RandomLine-v3", 2, autoreset_mode="Disabled")
     assert envs.unwrapped.tasks == [None, None]  # type: ignore[attr-defined]
     envs.reset(seed=0)
     first = envs.unwrapped.tasks  # type: ignore[attr-defined]
@@ -89,12 +89,12 @@ def test_tasks_are_the_sub_envs_own_and_change_at_their_resets():
 
 def test_sub_env_is_the_single_env_after_the_vector_steps():
     """A sub-env's own state follows the vector env's steps: the single env's step from there is the same."""
-    envs = native("bfr_gym/LineTracking-v1", 2)
+    envs = native("bfr_gym/LineTracking-v2", 2)
     envs.reset(seed=0)
     for _ in range(3):
         envs.step(np.full((2, 7), 0.3, dtype=np.float32))
     sub = envs.unwrapped.envs[1]  # type: ignore[attr-defined]
-    single = gym.make("bfr_gym/LineTracking-v1").unwrapped
+    single = gym.make("bfr_gym/LineTracking-v2").unwrapped
     single.reset(seed=1)
     for _ in range(3):
         single.step(np.full(7, 0.3, dtype=np.float32))
@@ -113,8 +113,8 @@ def test_a_robot_file_without_a_shared_world_is_checked_per_sub_env(tmp_path):
     path = tmp_path / "walled.xml"
     path.write_text(load_robot().mjcf.replace("<worldbody>", f"<worldbody>{wall}", 1))
     kwargs = {"robot": path, "max_episode_steps": SHORT}
-    reference = gym.make_vec("bfr_gym/LineTracking-v1", num_envs=2, vectorization_mode="sync", **kwargs)
-    envs = native("bfr_gym/LineTracking-v1", 2, **kwargs)
+    reference = gym.make_vec("bfr_gym/LineTracking-v2", num_envs=2, vectorization_mode="sync", **kwargs)
+    envs = native("bfr_gym/LineTracking-v2", 2, **kwargs)
     assert envs.unwrapped._contacts is None  # type: ignore[attr-defined]
     reference.reset(seed=2), envs.reset(seed=2)
     rng = np.random.default_rng(0)
@@ -126,8 +126,8 @@ def test_a_robot_file_without_a_shared_world_is_checked_per_sub_env(tmp_path):
 
 
 def test_next_step_autoreset_returns_the_reset_with_zero_reward():
-    envs = native("bfr_gym/LineTracking-v1", 2, max_episode_steps=2)
-    single = gym.make("bfr_gym/LineTracking-v1", max_episode_steps=2)
+    envs = native("bfr_gym/LineTracking-v2", 2, max_episode_steps=2)
+    single = gym.make("bfr_gym/LineTracking-v2", max_episode_steps=2)
     envs.reset(seed=4)
     single.reset(seed=4)
     zeros = np.zeros((2, 7), dtype=np.float32)
@@ -146,7 +146,7 @@ def test_next_step_autoreset_returns_the_reset_with_zero_reward():
 
 
 def test_disabled_autoreset_needs_a_masked_reset():
-    envs = native("bfr_gym/LineTracking-v1", 2, max_episode_steps=1, autoreset_mode="Disabled")
+    envs = native("bfr_gym/LineTracking-v2", 2, max_episode_steps=1, autoreset_mode="Disabled")
     assert envs.metadata["autoreset_mode"] == AutoresetMode.DISABLED
     first, _ = envs.reset(seed=0)
     zeros = np.zeros((2, 7), dtype=np.float32)
@@ -166,7 +166,7 @@ def test_disabled_autoreset_needs_a_masked_reset():
 
 
 def test_bad_actions_and_resets_raise_clear_errors():
-    envs = native("bfr_gym/LineTracking-v1", 2)
+    envs = native("bfr_gym/LineTracking-v2", 2)
     with pytest.raises(gym.error.ResetNeeded):
         envs.step(np.zeros((2, 7)))
     envs.reset(seed=0)
@@ -200,7 +200,7 @@ def test_bad_actions_and_resets_raise_clear_errors():
 )
 def test_bad_settings_fail_at_make_vec(kwargs, match):
     with pytest.raises(ConfigurationError, match=match):
-        native("bfr_gym/LineTracking-v1", 2, **kwargs)
+        native("bfr_gym/LineTracking-v2", 2, **kwargs)
 
 
 @pytest.mark.parametrize("env_id", bfr_gym.NATIVE_VECTOR_IDS)

@@ -57,7 +57,7 @@ def run(tmp_path_factory):
 
 
 def test_the_shipped_policy_exists_and_is_small():
-    path = SHIPPED_POLICIES["bfr_gym/RandomLine-v2"]
+    path = SHIPPED_POLICIES["bfr_gym/RandomLine-v3"]
     assert path.is_file()
     assert path.stat().st_size < 1_000_000
     note = path.with_suffix(".json")
@@ -72,7 +72,7 @@ def test_summary_schema(run):
     assert "a temporary file left by an ended run" in completed.stdout
     summary = json.loads((out / "summary.json").read_text())
     assert {"env_id", "episodes", "seed", "policies"} <= set(summary)
-    assert summary["env_id"] == "bfr_gym/RandomLine-v2"
+    assert summary["env_id"] == "bfr_gym/RandomLine-v3"
     assert summary["episodes"] == 3 and summary["seed"] == seeds.TEST_SEED_START
     assert set(summary["policies"]) == set(POLICIES)
     for metrics in summary["policies"].values():
@@ -125,7 +125,7 @@ def test_a_policy_for_other_spaces_is_refused(tmp_path, capsys):
     module = load_module()
     assert module.main(["--model", str(foreign), "--episodes", "1", "--out", str(tmp_path / "out")]) == 2
     error = capsys.readouterr().err
-    assert "does not fit bfr_gym/RandomLine-v2" in error
+    assert "does not fit bfr_gym/RandomLine-v3" in error
     assert "(3,)" in error and "(62,)" in error  # both observation sizes named
     assert not (tmp_path / "out").exists()
 
@@ -187,8 +187,8 @@ def test_unknown_policies_are_refused(capsys):
     ("env_args", "seed", "infeasible"),
     [
         ([], 10_000_003, []),  # eq. 13 fails it, the planner solves it
-        (["--env", "bfr_gym/LineTracking-v1", "--env-kwargs", '{"free_axes": "none"}'], 10_000_000, [10_000_000]),
-    ],  # the paper's line without free axes is proven infeasible (RandomLine-v2 draws no such task)
+        (["--env", "bfr_gym/LineTracking-v2", "--env-kwargs", '{"free_axes": "none"}'], 10_000_000, [10_000_000]),
+    ],  # the paper's line without free axes is proven infeasible (RandomLine-v3 draws no such task)
 )
 def test_the_search_planner_row_and_infeasible_tasks(tmp_path, env_args, seed, infeasible):
     module = load_module()
@@ -206,7 +206,7 @@ def test_obstacle_policies_and_the_obstacles_in_the_recording(tmp_path, capsys):
     """On ObstacleLine: the repulsion and witness rows, every task's outcome, the obstacles and the clearance in 3-D."""
     module = load_module()
     out = tmp_path / "out"
-    assert module.main(["--env", "bfr_gym/ObstacleLine-v1", "--policies", "baseline,repulsion,witness", "--episodes",
+    assert module.main(["--env", "bfr_gym/ObstacleLine-v2", "--policies", "baseline,repulsion,witness", "--episodes",
                         "2", "--workers", "1", "--record", "1", "--out", str(out)]) == 0  # fmt: skip
     summary = json.loads((out / "summary.json").read_text())
     assert set(summary["tasks"]) == {"baseline", "repulsion", "witness"}

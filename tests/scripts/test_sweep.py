@@ -130,7 +130,7 @@ def test_help_explains_every_option(capsys):
         (["--seeds", "0,x"], "--seeds integers"),
         (["--seeds", "0,1", "--n-envs", "2"], "would share training envs"),
         (["--resume"], "holds no sweep to continue"),
-        (["--env-kwargs", '{"free_axes": "q"}', "--env", "bfr_gym/LineTracking-v1"], "unknown free axes"),
+        (["--env-kwargs", '{"free_axes": "q"}', "--env", "bfr_gym/LineTracking-v2"], "unknown free axes"),
     ],
 )
 def test_bad_input_is_refused_before_ray_starts(tmp_path, capsys, args, message):

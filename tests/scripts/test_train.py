@@ -86,7 +86,7 @@ def test_outputs_and_summary(run):
     assert sorted(p.name for p in (out / "checkpoints").iterdir()) == ["ppo_000000064.zip", "ppo_000000128.zip"]
     summary = json.loads((out / "summary.json").read_text())
     assert set(summary) >= SUMMARY_KEYS
-    assert summary["env_id"] == "bfr_gym/RandomLine-v2"
+    assert summary["env_id"] == "bfr_gym/RandomLine-v3"
     assert summary["timesteps"] == 128 and summary["seed"] == 3 and summary["interrupted"] is False
     assert isinstance(summary["wall_time_s"], float) and summary["wall_time_s"] > 0
     assert 0.0 <= summary["final_eval_success_rate"] <= 1.0
@@ -327,7 +327,7 @@ def test_the_lookahead_residual_trains_on_replayed_tasks_and_acts_on_the_plain_e
     from agents.policies.residual import LookaheadResidualPolicy
 
     pool = tmp_path / "pool.json"
-    pool.write_text(json.dumps({"env_id": "bfr_gym/RandomLine-v2", "failures": [244]}))
+    pool.write_text(json.dumps({"env_id": "bfr_gym/RandomLine-v3", "failures": [244]}))
     out = tmp_path / "run"
     completed = run_script(
         "--out", str(out), "--timesteps", "64", "--n-envs", "1", "--eval-every", "32", "--eval-episodes", "1",
@@ -337,7 +337,7 @@ def test_the_lookahead_residual_trains_on_replayed_tasks_and_acts_on_the_plain_e
     summary = json.loads((out / "summary.json").read_text())
     assert [e["timesteps"] for e in summary["evaluations"]] == [32, 64]
     assert summary["hyperparameters"]["policy"] == "lookahead"
-    env = gym.make("bfr_gym/RandomLine-v2")
+    env = gym.make("bfr_gym/RandomLine-v3")
     policy = learned_policy(env, PPO.load(out / "model.zip", device="cpu"))
     assert isinstance(policy, LookaheadResidualPolicy)
     obs, _ = env.reset(seed=5)
@@ -368,13 +368,13 @@ def test_a_bad_hard_seed_file_is_refused(tmp_path, capsys):
 
 
 def test_the_default_pool_is_refused_for_another_env(tmp_path, capsys):
-    """The default run replays RandomLine-v2's screened tasks: on another env it stops before training, saying how
+    """The default run replays RandomLine-v3's screened tasks: on another env it stops before training, saying how
     to screen that env or train without replay."""
     module = load_module()
-    argv = ["--out", str(tmp_path / "run"), "--env", "bfr_gym/LineTracking-v1", "--hyperparams", '{"n_steps": 32}']
+    argv = ["--out", str(tmp_path / "run"), "--env", "bfr_gym/LineTracking-v2", "--hyperparams", '{"n_steps": 32}']
     assert module.main(argv) == 2
     err = capsys.readouterr().err
-    assert "holds tasks of bfr_gym/RandomLine-v2" in err and "hard_fraction 0" in err
+    assert "holds tasks of bfr_gym/RandomLine-v3" in err and "hard_fraction 0" in err
     assert not (tmp_path / "run" / "model.zip").exists()
 
 

@@ -7,8 +7,8 @@ from agents.bench import parallel, speed
 
 
 def test_step_parts_count_the_compiled_call_inside_the_step():
-    parts, sample_us = speed.step_parts(["bfr_gym/LineTracking-v1", speed.PUSHER_ID], 0.05, rounds=1)
-    ours, pusher = parts["bfr_gym/LineTracking-v1"], parts[speed.PUSHER_ID]
+    parts, sample_us = speed.step_parts(["bfr_gym/LineTracking-v2", speed.PUSHER_ID], 0.05, rounds=1)
+    ours, pusher = parts["bfr_gym/LineTracking-v2"], parts[speed.PUSHER_ID]
     assert 0 < ours["compiled_us"] < ours["step_us"]
     assert "compiled_us" not in pusher and pusher["step_us"] > 0 and sample_us > 0
 

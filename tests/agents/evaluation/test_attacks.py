@@ -188,7 +188,7 @@ def test_script_writes_the_reports(tmp_path, capsys, monkeypatch):
     summary = json.loads((tmp_path / "summary.json").read_text())
     runs = 2 * len(bfr_gym.ENV_IDS)  # two attackers on every id
     assert summary["episodes"] == runs and summary["violations"] == 0 and len(summary["results"]) == runs
-    assert "| RandomLine-v2 | kinematic | greedy |" in (tmp_path / "attack.md").read_text()
+    assert "| RandomLine-v3 | kinematic | greedy |" in (tmp_path / "attack.md").read_text()
     with pytest.raises(SystemExit):
         module.main(["--seed", "10000000"])  # the held-out range is refused
     assert "training seeds" in capsys.readouterr().err

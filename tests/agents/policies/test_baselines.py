@@ -20,7 +20,7 @@ def run_episode(env, policy, seed=0):
 
 @pytest.mark.parametrize(("free_axes", "succeeds"), [("none", False), ("ry", True), ("full", True)])
 def test_baseline_on_line_tracking_matches_the_paper(free_axes, succeeds):
-    env = gym.make("bfr_gym/LineTracking-v1", free_axes=free_axes)
+    env = gym.make("bfr_gym/LineTracking-v2", free_axes=free_axes)
     info = run_episode(env, JointLimitAvoidancePolicy.for_env(env))
     assert info["is_success"] is succeeds
     if not succeeds:
@@ -29,7 +29,7 @@ def test_baseline_on_line_tracking_matches_the_paper(free_axes, succeeds):
 
 
 def test_zero_policy_fails_where_the_baseline_succeeds():
-    env = gym.make("bfr_gym/LineTracking-v1", free_axes="ry")
+    env = gym.make("bfr_gym/LineTracking-v2", free_axes="ry")
     info = run_episode(env, ZeroPolicy())
     assert info["is_success"] is False and info["joint_limit_reached"] == 4
 

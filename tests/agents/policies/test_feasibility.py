@@ -10,7 +10,7 @@ from agents.policies.feasibility import wrist_distance_bounds, wrist_reach_check
 from bfr_gym.control.rotations import matrix_from_quat
 from bfr_gym.envs.base import BoundedRedundancyEnv
 
-ENV_ID = "bfr_gym/RandomLine-v2"
+ENV_ID = "bfr_gym/RandomLine-v3"
 #: Training seeds with free axes rz; z, rx, ry; x, y, rx, ry, rz.
 SEEDS = [2, 86, 34]
 
@@ -32,7 +32,7 @@ def test_the_proof_is_not_claimed_for_an_offset_wrist():
 
 def test_constructed_infeasible_case_is_flagged():
     # The paper's line with no free axis: the wrist passes 0.38 m from the shoulder (Fig. 1: q4 aborts).
-    env = gym.make("bfr_gym/LineTracking-v1", free_axes="none")
+    env = gym.make("bfr_gym/LineTracking-v2", free_axes="none")
     env.reset(seed=0)
     feasible, why = wrist_reach_check(env)
     assert feasible is False and "wrist centre" in why
@@ -40,7 +40,7 @@ def test_constructed_infeasible_case_is_flagged():
 
 @pytest.mark.parametrize("free_axes", ["ry", "full"])
 def test_check_leaves_solved_line_tracking_tasks_alone(free_axes):
-    env = gym.make("bfr_gym/LineTracking-v1", free_axes=free_axes)
+    env = gym.make("bfr_gym/LineTracking-v2", free_axes=free_axes)
     assert run_episode(env, JointLimitAvoidancePolicy.for_env(env), 0).success
     assert wrist_reach_check(env)[0] is None
 

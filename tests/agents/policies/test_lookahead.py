@@ -20,7 +20,7 @@ RESCUED_SEED = 0
 
 @pytest.fixture(scope="module")
 def env():
-    environment = gym.make("bfr_gym/RandomLine-v2")
+    environment = gym.make("bfr_gym/RandomLine-v3")
     yield environment
     environment.close()
 
@@ -60,7 +60,7 @@ def test_an_env_that_is_not_bfr_gyms_is_refused():
 
 
 def test_a_batch_or_an_env_not_reset_is_refused():
-    fresh = gym.make("bfr_gym/RandomLine-v2")
+    fresh = gym.make("bfr_gym/RandomLine-v3")
     policy = LookaheadPolicy(fresh)
     with pytest.raises(gym.error.ResetNeeded):
         policy.predict(np.zeros(62, dtype=np.float32))
@@ -71,7 +71,7 @@ def test_a_batch_or_an_env_not_reset_is_refused():
 
 def test_the_batch_gives_each_env_what_its_own_policy_gives():
     """Sub-envs at different tasks and times (near the end too, where horizons coincide), in one compiled call."""
-    envs = [gym.make("bfr_gym/RandomLine-v2") for _ in range(4)]
+    envs = [gym.make("bfr_gym/RandomLine-v3") for _ in range(4)]
     observations = []
     for seed, (env, steps) in enumerate(zip(envs, (0, 3, 10, 80), strict=True)):
         policy = LookaheadPolicy(env)

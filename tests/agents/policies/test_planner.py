@@ -10,7 +10,7 @@ from agents.policies.feasibility import wrist_reach_check
 from agents.policies.planner import SearchPlanner
 from agents.policies.plans import PlannerConfig, ReplayPolicy
 
-ENV_ID = "bfr_gym/RandomLine-v2"
+ENV_ID = "bfr_gym/RandomLine-v3"
 #: A training seed on which eq. 13 (a = 0.9, K_n = 10) fails (q7 reaches its limit), found by running the baseline
 #: on seeds 0, 1, 2, ...: none of stage 1's eq. 13 variants succeeds; stage 2 (the free deviation rz steered to
 #: a corner of its bounds) solves it.
@@ -58,9 +58,9 @@ def test_a_baseline_task_takes_one_rollout(planner):
 
 
 def test_an_infeasible_task_is_flagged_without_search():
-    # RandomLine-v2 rejects lines whose wrist would leave the arm's reach, so no drawn task is infeasible that
+    # RandomLine-v3 rejects lines whose wrist would leave the arm's reach, so no drawn task is infeasible that
     # way; the paper's line with no free axis is (Fig. 1: q4 aborts).
-    plan = SearchPlanner("bfr_gym/LineTracking-v1", {"free_axes": "none"}).plan(0)
+    plan = SearchPlanner("bfr_gym/LineTracking-v2", {"free_axes": "none"}).plan(0)
     assert not plan.success and plan.feasible is False and plan.rollouts == 1
     assert plan.reason.startswith("infeasible") and "q4" in plan.reason
 

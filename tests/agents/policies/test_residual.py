@@ -17,7 +17,7 @@ from agents.policies.residual import (
     gate,
 )
 
-ENV = "bfr_gym/RandomLine-v2"
+ENV = "bfr_gym/RandomLine-v3"
 
 
 class Constant:

@@ -1,5 +1,5 @@
 """The shipped policy (agents/policies/random_line_ppo.zip) acts exactly as it did when recorded: its first three
-actions on three held-out RandomLine-v2 tasks, through the project's loader and the lookahead residual it was
+actions on three held-out RandomLine-v3 tasks, through the project's loader and the lookahead residual it was
 trained as, and the bare network's action on a zero observation, as float32 bit patterns (atol 0).
 
 The values were recorded at commit 58b1566, before ``agents/`` was split into subpackages; any change to the
@@ -13,7 +13,7 @@ import bfr_gym  # noqa: F401
 from agents.policies.learned import learned_policy
 from agents.training.ppo import SHIPPED_POLICIES, load_policy
 
-ENV = "bfr_gym/RandomLine-v2"
+ENV = "bfr_gym/RandomLine-v3"
 #: Per seed: the policy's actions after reset and after one and two steps, then the network's on zeros.
 RECORDED = {
     10000000: (

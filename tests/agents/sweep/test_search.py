@@ -17,7 +17,7 @@ from agents.sweep.search import (
 )
 from bfr_gym.errors import ConfigurationError
 
-SETTINGS = {"env": "bfr_gym/RandomLine-v2", "seeds": [0, 10, 20], "timesteps": 1000, "n_envs": 1}
+SETTINGS = {"env": "bfr_gym/RandomLine-v3", "seeds": [0, 10, 20], "timesteps": 1000, "n_envs": 1}
 SETTINGS.update(eval_every=500, eval_episodes=50)
 
 

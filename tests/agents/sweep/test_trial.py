@@ -9,7 +9,7 @@ from agents.sweep import trial as sweep_trial
 from agents.sweep.trial import Child, result_of, thread_limits, train_argv
 
 SETTINGS = {
-    "timesteps": 256, "env": "bfr_gym/LineTracking-v1", "env_kwargs": {"free_axes": "ry"}, "n_envs": 2,
+    "timesteps": 256, "env": "bfr_gym/LineTracking-v2", "env_kwargs": {"free_axes": "ry"}, "n_envs": 2,
     "eval_every": 128, "eval_episodes": 2, "checkpoint_every": 0, "device": "cpu",
 }  # fmt: skip
 

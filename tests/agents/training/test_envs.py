@@ -10,7 +10,7 @@ from agents.training.sb3_vec import LookaheadResidualVecEnv, NativeVecEnv
 
 def test_vec_kinds_make_the_vec_envs_they_name():
     """``--vec auto`` is the native vector env where it applies (the kinematic plant), else worker processes."""
-    env_id, plain = "bfr_gym/LineTracking-v1", PPOConfig(policy="residual")
+    env_id, plain = "bfr_gym/LineTracking-v2", PPOConfig(policy="residual")
     for kwargs, vec, kind in (
         ({}, "auto", NativeVecEnv),
         ({}, "native", NativeVecEnv),
@@ -26,7 +26,7 @@ def test_vec_kinds_make_the_vec_envs_they_name():
 
 
 def test_the_lookahead_residual_runs_native_where_it_applies():
-    env_id, residual = "bfr_gym/RandomLine-v2", PPOConfig(policy="lookahead", hard_fraction=0.5)
+    env_id, residual = "bfr_gym/RandomLine-v3", PPOConfig(policy="lookahead", hard_fraction=0.5)
     for kwargs, hard_seeds, vec, kind in (
         ({}, None, "auto", LookaheadResidualVecEnv),
         ({}, [3, 4], "native", LookaheadResidualVecEnv),

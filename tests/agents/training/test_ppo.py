@@ -41,7 +41,7 @@ def test_config_is_frozen_and_overrides_are_checked():
 
 
 def test_model_follows_the_config():
-    venv = DummyVecEnv([lambda: make_training_env("bfr_gym/RandomLine-v2", {})])
+    venv = DummyVecEnv([lambda: make_training_env("bfr_gym/RandomLine-v3", {})])
     config = PPOConfig(n_steps=16, batch_size=16, net_arch=(8, 8), log_std_init=-2.0, policy="mlp")
     model = make_model(venv, config, seed=0, device="cpu")
     assert type(model.policy).__name__ == "ActorCriticPolicy"
@@ -52,15 +52,15 @@ def test_model_follows_the_config():
 
 
 def test_mismatched_spaces_are_refused(tmp_path):
-    env = gym.make("bfr_gym/RandomLine-v2")
+    env = gym.make("bfr_gym/RandomLine-v3")
     foreign = PPO("MlpPolicy", gym.make("Pendulum-v1"), n_steps=16, batch_size=16, device="cpu")
     with pytest.raises(PolicyMismatchError, match=r"observations Box.*\(3,\).*\(62,\)"):
-        check_spaces(foreign, env, "pendulum.zip", "bfr_gym/RandomLine-v2")
+        check_spaces(foreign, env, "pendulum.zip", "bfr_gym/RandomLine-v3")
     with pytest.raises(ConfigurationError, match="no policy file"):
-        load_policy(tmp_path / "missing.zip", env, "bfr_gym/RandomLine-v2")
+        load_policy(tmp_path / "missing.zip", env, "bfr_gym/RandomLine-v3")
     (tmp_path / "junk.zip").write_text("not a zip")
     with pytest.raises(ConfigurationError, match="not a stable-baselines3 PPO archive"):
-        load_policy(tmp_path / "junk.zip", env, "bfr_gym/RandomLine-v2")
+        load_policy(tmp_path / "junk.zip", env, "bfr_gym/RandomLine-v3")
     env.close()
 
 
@@ -72,11 +72,11 @@ def test_shipped_policy_fits_every_env_of_its_observation_and_is_refused_by_the_
     for env_id in bfr_gym.ENV_IDS:
         env = gym.make(env_id)
         if env.observation_space.shape == (62,):
-            model = load_policy(SHIPPED_POLICIES["bfr_gym/RandomLine-v2"], env, env_id)
+            model = load_policy(SHIPPED_POLICIES["bfr_gym/RandomLine-v3"], env, env_id)
             assert model.observation_space == augmented_space(env) != env.observation_space
         else:
             with pytest.raises(PolicyMismatchError, match=f"does not fit {env_id}"):
-                load_policy(SHIPPED_POLICIES["bfr_gym/RandomLine-v2"], env, env_id)
+                load_policy(SHIPPED_POLICIES["bfr_gym/RandomLine-v3"], env, env_id)
         env.close()
 
 
@@ -90,7 +90,7 @@ def test_seed_ranges_are_disjoint():
 
 
 def test_episode_metrics_follow_their_definitions():
-    env = gym.make("bfr_gym/RandomLine-v2")
+    env = gym.make("bfr_gym/RandomLine-v3")
     episode = run_episode(env, ZeroPolicy(), seeds.TEST_SEED_START, record=True)
     assert episode.steps == episode.margins.size
     assert episode.joint_margin == pytest.approx(float(episode.margins.mean()))  # mean over steps
@@ -113,7 +113,7 @@ def test_residual_policy_starts_from_its_eq13_prior_and_survives_saving(tmp_path
     import torch
 
     venv = DummyVecEnv(
-        [lambda: make_training_env("bfr_gym/RandomLine-v2", {}, margin_reward=3.0, failure_reward=-30.0)]
+        [lambda: make_training_env("bfr_gym/RandomLine-v3", {}, margin_reward=3.0, failure_reward=-30.0)]
     )
     weights = venv.envs[0].unwrapped.reward_weights
     assert (weights.margin, weights.failure, weights.success) == (3.0, -30.0, 10.0)
@@ -122,7 +122,7 @@ def test_residual_policy_starts_from_its_eq13_prior_and_survives_saving(tmp_path
     with torch.no_grad():
         for parameter in model.policy.action_net.parameters():
             parameter.zero_()
-    env = gym.make("bfr_gym/RandomLine-v2")
+    env = gym.make("bfr_gym/RandomLine-v3")
     baseline = JointLimitAvoidancePolicy.for_env(env, critical_fraction=fraction)
     rng = np.random.default_rng(0)
     observations = rng.uniform(-1.0, 1.0, size=(256, 62)).astype(np.float32)  # many joints beyond a
@@ -139,7 +139,7 @@ def test_residual_policy_starts_from_its_eq13_prior_and_survives_saving(tmp_path
 
 
 def test_residual_policy_learns_with_state_dependent_noise():
-    venv = DummyVecEnv([lambda: make_training_env("bfr_gym/RandomLine-v2", {})])
+    venv = DummyVecEnv([lambda: make_training_env("bfr_gym/RandomLine-v3", {})])
     config = PPOConfig(policy="residual", n_steps=32, batch_size=16, n_epochs=1, use_sde=True, sde_sample_freq=4)
     model = make_model(venv, config, seed=0, device="cpu")
     model.learn(64)  # a rollout and an update with gSDE's noise
@@ -186,7 +186,7 @@ def test_a_residual_archive_naming_the_former_module_still_loads(tmp_path, monke
     import agents.ppo  # noqa: F401  (importable, so the class is pickled by reference to it)
     from agents.training.ppo import ResidualPolicy
 
-    venv = DummyVecEnv([lambda: make_training_env("bfr_gym/RandomLine-v2", {})])
+    venv = DummyVecEnv([lambda: make_training_env("bfr_gym/RandomLine-v3", {})])
     model = make_model(venv, PPOConfig(policy="residual", n_steps=16, batch_size=16), seed=0, device="cpu")
     monkeypatch.setattr(ResidualPolicy, "__module__", "agents.ppo")  # pickled by reference to the former path
     model.save(tmp_path / "former.zip")
@@ -195,7 +195,7 @@ def test_a_residual_archive_naming_the_former_module_still_loads(tmp_path, monke
         stored = json.loads(archive.read("data"))["policy_class"]
     pickled = base64.b64decode(stored[":serialized:"])
     assert stored["__module__"] == "agents.ppo" and b"agents.ppo" in pickled and len(pickled) < 200
-    loaded = load_policy(tmp_path / "former.zip", venv, "bfr_gym/RandomLine-v2")
+    loaded = load_policy(tmp_path / "former.zip", venv, "bfr_gym/RandomLine-v3")
     assert type(loaded.policy) is ResidualPolicy
     observations = np.random.default_rng(0).uniform(-1.0, 1.0, size=(8, 62)).astype(np.float32)
     np.testing.assert_array_equal(

@@ -7,7 +7,7 @@ from agents.training.envs import make_vec_env
 from agents.training.ppo_config import PPOConfig
 from agents.training.repulsion_vec import RepulsionResidualVecEnv
 
-ID = "bfr_gym/ObstacleLine-v1"
+ID = "bfr_gym/ObstacleLine-v2"
 
 
 def test_native_repulsion_residual_equals_the_single_wrappers():

@@ -15,7 +15,7 @@ from bfr_gym.envs.reward import RewardWeights
 KWARGS = {"max_episode_steps": 5}
 
 
-@pytest.mark.parametrize("env_id", ["bfr_gym/LineTracking-v1", "bfr_gym/RandomLine-v2"])
+@pytest.mark.parametrize("env_id", ["bfr_gym/LineTracking-v2", "bfr_gym/RandomLine-v3"])
 def test_native_vec_env_equals_dummy_vec_env_of_training_envs(env_id):
     """Observations (the terminal ones too), rewards with the cost penalty and the reward overrides, dones,
     the Monitor's episode entries and the info entries passed on."""
@@ -52,7 +52,7 @@ def test_native_vec_env_equals_dummy_vec_env_of_training_envs(env_id):
 
 def test_vec_env_contract_and_attribute_access():
     """What SB3 checks of a VecEnv: spaces, batch shapes and dtypes, the per-env calls."""
-    venv = NativeVecEnv("bfr_gym/LineTracking-v1", 3)
+    venv = NativeVecEnv("bfr_gym/LineTracking-v2", 3)
     assert venv.num_envs == 3 and venv.observation_space.shape == (62,) and venv.action_space.shape == (7,)
     obs = venv.reset()
     assert obs.shape == (3, 62) and obs.dtype == np.float32
@@ -67,7 +67,7 @@ def test_vec_env_contract_and_attribute_access():
 
 
 def test_ppo_learns_on_it():
-    venv = NativeVecEnv("bfr_gym/RandomLine-v2", 2)
+    venv = NativeVecEnv("bfr_gym/RandomLine-v3", 2)
     model = make_model(venv, PPOConfig(n_steps=16, batch_size=16, n_epochs=1), seed=0, device="cpu")
     model.learn(32)
     assert model.num_timesteps == 32
@@ -77,7 +77,7 @@ def test_ppo_learns_on_it():
 def test_the_lookahead_residual_over_native_envs_equals_its_single_wrapper():
     """LookaheadResidualVecEnv gives what DummyVecEnv of LookaheadResidualEnv training envs gives: augmented
     observations (terminal ones too), rewards with the residual cost, dones, with the gate and replayed tasks."""
-    env_id, n, pool = "bfr_gym/RandomLine-v2", 2, [7, 11]
+    env_id, n, pool = "bfr_gym/RandomLine-v3", 2, [7, 11]
     config = PPOConfig(policy="lookahead", residual_cost=0.5, residual_gate=0.3, hard_fraction=1.0)
     starts = [gym.make(env_id).reset(seed=seed)[0] for seed in pool]
     reference = DummyVecEnv(

@@ -13,7 +13,7 @@ from agents.policies.lookahead import LookaheadPolicy
 from agents.training.screening import load_seed_pool, screen
 from bfr_gym.errors import ConfigurationError
 
-ENV = "bfr_gym/RandomLine-v2"
+ENV = "bfr_gym/RandomLine-v3"
 
 
 def test_the_batched_screening_matches_single_episodes():
@@ -47,7 +47,7 @@ def test_a_pool_is_refused_for_another_env_or_other_kwargs(tmp_path):
     path = tmp_path / "pool.json"
     path.write_text(json.dumps({"env_id": ENV, "env_kwargs": {"robot": "iiwa14"}, "failures": [3]}))
     assert load_seed_pool(path, ENV, {"robot": "iiwa14"}) == [3]
-    for env_id, kwargs in ((ENV, {}), ("bfr_gym/LineTracking-v1", {"robot": "iiwa14"})):
+    for env_id, kwargs in ((ENV, {}), ("bfr_gym/LineTracking-v2", {"robot": "iiwa14"})):
         with pytest.raises(ConfigurationError, match="screen this env's training tasks"):
             load_seed_pool(path, env_id, kwargs)
     path.write_text(json.dumps({"failures": [3]}))  # not written by agents.training.screening
