@@ -60,6 +60,48 @@ def deviation(q: FloatArray, inputs: KernelInputs) -> tuple[FloatArray, FloatArr
 
 
 @jit
+def _command_into(
+    q: FloatArray, row: int, qdot_n: FloatArray, inputs: KernelInputs, qdot: FloatArray, error: FloatArray,
+    tolerance: float,
+) -> tuple[float, bool, int, bool]:
+    """One control step (:func:`bfr_gym.control.step.step`) into ``qdot`` (7,) [rad/s] and ``error`` (6,), and
+    whether it may be executed: ``(self_motion_scale, task_velocity_limited, 1-based joint that it would take to
+    its position limit or 0, stop: the step after it would leave a bound or the tracking tolerance by more than
+    tolerance)`` (borrowed arrays)."""
+    scale, task_limited, predicted = step(q, row, qdot_n, inputs, qdot, error)
+    dt, lower, upper = inputs.gains.dt, inputs.robot.lower_limits, inputs.robot.upper_limits
+    for i in range(7):
+        q_next = q[i] + dt * qdot[i]
+        if q_next >= upper[i] or q_next <= lower[i]:
+            return scale, task_limited, i + 1, False
+    return scale, task_limited, 0, predicted > tolerance
+
+
+@jit
+def command(
+    q: FloatArray, control_step: int, qdot_n: FloatArray, tolerance: float, inputs: KernelInputs
+) -> tuple[FloatArray, float, bool, int, bool]:
+    """:func:`advance_kinematic`'s control step for a plant that integrates the command itself (the dynamic one):
+    at configuration ``q`` [rad] (7,) and ``control_step`` (in ``inputs``' window), ``(qdot_c [rad/s] (7,),
+    self_motion_scale, task_velocity_limited, 1-based joint at its limit or 0, stop)``."""
+    qdot, error = np.empty(7), np.empty(6)
+    task = inputs.task
+    scale, limited, joint, stop = _command_into(
+        borrowed(q), row_of(task.first, task.progress.shape[0], control_step), borrowed(qdot_n), borrow(inputs),
+        qdot, error, tolerance,
+    )  # fmt: skip
+    return qdot, scale, limited, joint, stop
+
+
+@jit
+def outside(q: FloatArray, control_step: int, tolerance: float, inputs: KernelInputs) -> bool:
+    """Whether the pose at ``q`` [rad] (7,) leaves a bound or the tracking tolerance by more than ``tolerance`` at
+    ``control_step`` (in ``inputs``' window), as :func:`advance_kinematic` checks after each step."""
+    task = inputs.task
+    return _outside(borrowed(q), row_of(task.first, task.progress.shape[0], control_step), borrow(inputs), tolerance)
+
+
+@jit
 def advance_kinematic(
     q: FloatArray, first_step: int, qdot_n: FloatArray, steps: int, tolerance: float, inputs: KernelInputs
 ) -> tuple[FloatArray, FloatArray, int, int, bool, bool, float, bool]:
@@ -72,7 +114,6 @@ def advance_kinematic(
     limit or a deviation out of its bounds or tracking tolerance, as the env's stepwise loop does.
     """
     dt = inputs.gains.dt
-    lower, upper = inputs.robot.lower_limits, inputs.robot.upper_limits
     q = q.copy()
     qdot, qdot_c, error = np.empty(7), np.zeros(7), np.empty(6)
     exceeded, limited, scale_sum = False, False, 0.0
@@ -80,15 +121,12 @@ def advance_kinematic(
     q_b, qdot_n_b = borrowed(q), borrowed(qdot_n)  # q: this function's own copy, returned at the end
     first, rows = own.task.first, own.task.progress.shape[0]
     for k in range(first_step, first_step + steps):
-        scale, task_limited, predicted = step(q_b, row_of(first, rows, k), qdot_n_b, own, qdot, error)
+        row = row_of(first, rows, k)
+        scale, task_limited, joint, stop = _command_into(q_b, row, qdot_n_b, own, qdot, error, tolerance)
         scale_sum += scale
         limited |= task_limited
-        for i in range(7):
-            q_next = q[i] + dt * qdot[i]
-            if q_next >= upper[i] or q_next <= lower[i]:
-                return q, qdot_c, k - first_step, i + 1, exceeded, False, scale_sum, limited
-        if predicted > tolerance:
-            return q, qdot_c, k - first_step, 0, exceeded, True, scale_sum, limited
+        if joint != 0 or stop:
+            return q, qdot_c, k - first_step, joint, exceeded, stop, scale_sum, limited
         for i in range(7):
             q[i] = q[i] + dt * qdot[i]
         qdot_c[:] = qdot

@@ -127,9 +127,7 @@ class BoundedRedundancyEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         self.data = mujoco.MjData(self.model)
         self.lower_limits, self.upper_limits = self.kinematics.position_limits()
         self.velocity_limits = self.kinematics.velocity_limits()
-        self.plant = make_plant(
-            plant, self.model, self.data, self.velocity_limits, controller_implementation, feedback
-        )
+        self.plant = make_plant(plant, self.model, self.data, self.velocity_limits, controller_implementation, feedback)
         #: This episode's ``(mass, servo gain)`` factors (:meth:`ModelUncertainty.draw`); None without uncertainty.
         self.model_scales: tuple[FloatArray, FloatArray] | None = None
         #: ``qdot_n = action * null_space_speed`` [rad/s], (7,).

@@ -21,10 +21,11 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
+from bfr_gym.control import loop
 from bfr_gym.control.controller import BoundedRedundancyController
 from bfr_gym.core.jit import Specialised
 from bfr_gym.envs.agent_step import advance_measured
-from bfr_gym.envs.servo import InverseDynamics
+from bfr_gym.envs.servo import InverseDynamics, enforce_joint_limits
 from bfr_gym.errors import ConfigurationError
 
 FloatArray = NDArray[np.float64]
@@ -80,11 +81,11 @@ def advance_stepwise(
     first_step: int,
     steps: int,
     tolerance: float,
-    contacts_every_step: bool,
 ) -> Advance:
-    """The reference agent-period loop: command, apply, measure, once per control period."""
+    """The reference agent-period loop of the kinematic plant: command, apply, measure, once per control period
+    (contacts are the caller's, after the period)."""
     dt = controller.dt
-    exceeded = collision = limited = bound_stop = False
+    exceeded = limited = bound_stop = False
     scale_sum, limit_joint, done = 0.0, None, 0
     for k in range(first_step, first_step + steps):
         command = controller.compute(plant.command_configuration(), k * dt, qdot_n)
@@ -99,12 +100,7 @@ def advance_stepwise(
         plant.apply(command.joint_velocity, dt)
         done += 1
         exceeded |= _exceeds(controller, np.array(plant.data.qpos), (k + 1) * dt, tolerance)
-        if contacts_every_step and plant.data.ncon > 0:
-            collision = True
-            break
-    return Advance(
-        done, limit_joint, exceeded, bound_stop, collision or plant.data.ncon > 0, scale_sum / steps, limited
-    )
+    return Advance(done, limit_joint, exceeded, bound_stop, plant.data.ncon > 0, scale_sum / steps, limited)
 
 
 #: What :meth:`Plant.save` keeps of MuJoCo's state: everything that determines the next physics step.
@@ -202,7 +198,7 @@ class KinematicPlant:
         self, controller: BoundedRedundancyController, qdot_n: FloatArray, first_step: int, steps: int, tolerance: float
     ) -> Advance:
         if self.stepwise:
-            result = advance_stepwise(self, controller, qdot_n, first_step, steps, tolerance, False)
+            result = advance_stepwise(self, controller, qdot_n, first_step, steps, tolerance)
         else:
             # The kernel works on a copy of qpos (no need to make one here); its qdot_c is 0 after a stop.
             q, qdot_c, done, joint, exceeded, bound_stop, scale_sum, limited, obs, values = self._advance(
@@ -269,6 +265,7 @@ class DynamicPlant:
         self._qdot_c = np.zeros(model.nq)  # the previous command, for the commanded acceleration
         self._lower, self._upper = model.jnt_range[:, 0].copy(), model.jnt_range[:, 1].copy()
         self._speed_limits = speed_limits
+        self._command, self._outside = Specialised(loop.command, key=4), Specialised(loop.outside, key=3)
 
     def perturb(self, mass_scale: FloatArray, servo_gain_scale: FloatArray) -> None:
         """Scale the simulated links' masses and inertias (one factor per link with a joint) and the servos'
@@ -327,23 +324,37 @@ class DynamicPlant:
         mujoco.mj_forward(self.model, data)  # contacts and site poses at the new state
 
     def _enforce_joint_limits(self, before: FloatArray) -> None:
-        """The drives' speed limits and the joints' end stops, as hard constraints on the physics step that
-        started at ``before`` [rad] (7,): a clamped speed also shortens the step's motion, which MuJoCo's
-        integrator took as ``qpos = before + h qvel`` with the unclamped speed."""
-        qpos, qvel = self.data.qpos, self.data.qvel
-        if np.any(np.abs(qvel) > self._speed_limits):
-            np.clip(qvel, -self._speed_limits, self._speed_limits, out=qvel)
-            qpos[:] = before + self.model.opt.timestep * qvel
-        below, above = qpos < self._lower, qpos > self._upper
-        if below.any() or above.any():
-            np.clip(qpos, self._lower, self._upper, out=qpos)
-            qvel[below] = np.maximum(qvel[below], 0.0)
-            qvel[above] = np.minimum(qvel[above], 0.0)
+        """The drives' speed limits and the joints' end stops on the physics step that started at ``before``."""
+        data, h = self.data, self.model.opt.timestep
+        enforce_joint_limits(data.qpos, data.qvel, before, h, self._speed_limits, self._lower, self._upper)
 
     def advance(
         self, controller: BoundedRedundancyController, qdot_n: FloatArray, first_step: int, steps: int, tolerance: float
     ) -> Advance:
-        return advance_stepwise(self, controller, qdot_n, first_step, steps, tolerance, True)
+        # The kinematic plant's compiled control step on the configuration the controller works on, then the
+        # physics; cost and contacts from the simulated joints after every control step.
+        inputs = controller.inputs_for(first_step, steps + 1)
+        limited = exceeded = bound_stop = collision = False
+        scale_sum, limit_joint, done = 0.0, None, 0
+        for k in range(first_step, first_step + steps):
+            qdot_c, scale, task_limited, joint, stop = self._command(
+                self.command_configuration(), k, qdot_n, tolerance, inputs
+            )
+            scale_sum += scale
+            limited |= task_limited
+            if joint:
+                limit_joint = joint
+                break
+            if stop:
+                bound_stop = True
+                break
+            self.apply(qdot_c, controller.dt)
+            done += 1
+            exceeded |= self._outside(self.data.qpos, k + 1, tolerance, inputs)
+            if self.data.ncon > 0:
+                collision = True
+                break
+        return Advance(done, limit_joint, exceeded, bound_stop, collision, scale_sum / steps, limited)
 
 
 def make_plant(

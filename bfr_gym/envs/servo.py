@@ -1,5 +1,5 @@
-"""The dynamic plant's joint servo: the inverse-dynamics feed-forward of the commanded motion, and the
-per-episode model uncertainty for sim-to-real studies.
+"""The dynamic plant's joint servo: the inverse-dynamics feed-forward of the commanded motion, the drives' limits,
+and the per-episode model uncertainty for sim-to-real studies.
 
 A position-controlled arm's joint controller (KUKA's, Franka's; MuJoCo Playground's and robosuite's controllers)
 adds the torque that the model's inverse dynamics gives for the commanded motion to its PD feedback, so the
@@ -20,6 +20,7 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
+from bfr_gym.core.jit import jit
 from bfr_gym.errors import ConfigurationError
 
 FloatArray = NDArray[np.float64]
@@ -50,6 +51,32 @@ class InverseDynamics:
         mujoco.mj_inverse(self.model, data)
         torque: FloatArray = data.qfrc_inverse.copy()
         return torque
+
+
+@jit
+def enforce_joint_limits(
+    qpos: FloatArray, qvel: FloatArray, before: FloatArray, h: float, speed: FloatArray, lower: FloatArray,
+    upper: FloatArray,
+) -> None:
+    """The drives' speed limits and the joints' end stops as hard constraints on a physics step of ``h`` [s] that
+    started at ``before`` [rad] (nq,), in place on ``qpos`` [rad] and ``qvel`` [rad/s]: a clamped speed also
+    shortens the step's motion (MuJoCo's integrator took ``qpos = before + h qvel`` with the unclamped speed),
+    and a joint past a stop is put on it without outward speed."""
+    n = qpos.shape[0]
+    too_fast = False
+    for i in range(n):
+        too_fast |= abs(qvel[i]) > speed[i]
+    if too_fast:
+        for i in range(n):
+            qvel[i] = min(max(qvel[i], -speed[i]), speed[i])
+            qpos[i] = before[i] + h * qvel[i]
+    for i in range(n):
+        if qpos[i] < lower[i]:
+            qpos[i] = lower[i]
+            qvel[i] = max(qvel[i], 0.0)
+        elif qpos[i] > upper[i]:
+            qpos[i] = upper[i]
+            qvel[i] = min(qvel[i], 0.0)
 
 
 def _scale_range(name: str, value: object) -> tuple[float, float] | None:
