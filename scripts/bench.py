@@ -8,7 +8,8 @@ repeated batches after a warm-up.
     python scripts/bench.py --out /tmp/b --budget 0.2   # a quick smoke run
 
 Writes ``summary.json`` with the keys controller_step_us, kinematics_floor_us, env_steps_per_s ({id: value}),
-pusher_v5_steps_per_s, vec_scaling_2, ppo_steps_per_s and ratio_vs_pusher ({id: value}); and for the native
+pusher_v5_steps_per_s, dynamic_steps_per_s (RandomLine on the dynamic plant, in the same rounds),
+vec_scaling_2, ppo_steps_per_s and ratio_vs_pusher ({id: value}); and for the native
 vector env (``gymnasium.make_vec(..., vectorization_mode="vector_entry_point")``) vector_steps_per_s ({id: total
 steps per second of N = 64 envs (``--vector-n``)}, in the same rounds as the single envs and Pusher),
 vector_ratio_vs_pusher ({id: value}), best_vector_n ({id: [N, steps per second]}, from a scan of N, ``--scan``),
@@ -79,9 +80,10 @@ def main(argv: list[str] | None = None) -> int:
     vector_n = args.vector_n
     progress(f"{', '.join(bfr_gym.ENV_IDS)}, {speed.PUSHER_ID} and the native vector envs of {vector_n}, in turns")
     env_rates = speed.env_steps_per_s(
-        [*bfr_gym.ENV_IDS, speed.PUSHER_ID], 2 * (len(bfr_gym.ENV_IDS) + 1) * budget, 5, vector_n
+        [*bfr_gym.ENV_IDS, speed.PUSHER_ID], 2 * (len(bfr_gym.ENV_IDS) + 2) * budget, 5, vector_n, (DEFAULT_ENV_ID,)
     )
     pusher = env_rates.pop(speed.PUSHER_ID)
+    dynamic_rate = env_rates.pop(f"{DEFAULT_ENV_ID} dynamic")
     vector_rates = {env_id: env_rates.pop(f"{env_id} x{vector_n}") for env_id in bfr_gym.NATIVE_VECTOR_IDS}
     ratios = {env_id: rate / pusher for env_id, rate in env_rates.items()}
     vector_ratios = {env_id: rate / pusher for env_id, rate in vector_rates.items()}
@@ -111,6 +113,7 @@ def main(argv: list[str] | None = None) -> int:
         "kinematics_floor_us": floor_us,
         "env_steps_per_s": env_rates,
         "pusher_v5_steps_per_s": pusher,
+        "dynamic_steps_per_s": dynamic_rate,
         "vec_scaling_2": two / one,
         "ppo_steps_per_s": ppo,
         "ratio_vs_pusher": ratios,
@@ -142,6 +145,11 @@ def main(argv: list[str] | None = None) -> int:
             for i, r in env_rates.items()
         ],
         ("pusher_v5_steps_per_s", f"{pusher:.0f}", "gymnasium Pusher-v5, the yardstick"),
+        (
+            f"dynamic_steps_per_s {DEFAULT_ENV_ID}",
+            f"{dynamic_rate:.0f}",
+            f"the dynamic plant (MuJoCo physics, inverse-dynamics servo): ratio vs Pusher {dynamic_rate / pusher:.2f}",
+        ),
         *[
             (
                 f"step_parts_us {i}",

@@ -99,8 +99,8 @@ def reset_ms(env_id: str, budget_s: float) -> float:
 class _RandomStepper:
     """One env from ``gym.make``, stepped with random actions (resets included)."""
 
-    def __init__(self, env_id: str, seed: int = 0) -> None:
-        self.env = gym.make(env_id)
+    def __init__(self, env_id: str, seed: int = 0, **kwargs: Any) -> None:
+        self.env = gym.make(env_id, **kwargs)
         self.env.reset(seed=seed)
         self.env.action_space.seed(seed)
         self.rate(0.0)  # warm-up
@@ -139,14 +139,20 @@ class _VectorStepper:
 
 
 def env_steps_per_s(
-    env_ids: list[str], budget_s: float, rounds: int = 5, vector_n: int | None = None
+    env_ids: list[str],
+    budget_s: float,
+    rounds: int = 5,
+    vector_n: int | None = None,
+    dynamic_ids: tuple[str, ...] = (),
 ) -> dict[str, float]:
     """Steps per second through ``gym.make`` with random actions, resets included, for each of ``env_ids``:
     the median over ``rounds`` rounds in which the ids take turns, so that a change of the machine's speed
     during the run affects them alike (this machine is shared). With ``vector_n``, the native vector env of
     ``vector_n`` envs of each bfr_gym id that has one (``bfr_gym.NATIVE_VECTOR_IDS``) takes its turns too, under
-    the key ``"<id> xN"``."""
+    the key ``"<id> xN"``; each of ``dynamic_ids`` on the dynamic plant under ``"<id> dynamic"``."""
     steppers: dict[str, _RandomStepper | _VectorStepper] = {env_id: _RandomStepper(env_id) for env_id in env_ids}
+    for env_id in dynamic_ids:
+        steppers[f"{env_id} dynamic"] = _RandomStepper(env_id, plant="dynamic")
     if vector_n is not None:
         for env_id in env_ids:
             if env_id in bfr_gym.NATIVE_VECTOR_IDS:

@@ -14,6 +14,7 @@ KEYS = {
     "kinematics_floor_us",
     "env_steps_per_s",
     "pusher_v5_steps_per_s",
+    "dynamic_steps_per_s",
     "vec_scaling_2",
     "ppo_steps_per_s",
     "ratio_vs_pusher",
