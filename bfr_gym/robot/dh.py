@@ -183,7 +183,8 @@ def arm_mjcf(arm: DHArm, tool_length: float) -> str:
     """MJCF text of ``arm`` with a straight tool of ``tool_length`` [m] along the flange's ``z`` axis.
 
     The model has hinges ``arm.joint_names`` with the table's ranges, position servos ``servo_<joint>``
-    (force-limited to the effort limits), gravity compensation, sites ``flange`` and ``tcp``, a floor, and
+    (force-limited to the effort limits), ``gravcomp`` (the dynamic plant sets it to 0 and feeds gravity
+    forward), sites ``flange`` and ``tcp``, a floor, and
     the velocity limits as ``<custom><numeric name="velocity_limits">``.
 
     Raises:

@@ -7,7 +7,7 @@ public values of the ``lwr_description`` URDF; the chain is equivalent to the st
 
 Inertial values are **approximate**: no authoritative public set exists. They are plausible masses
 (about 16 kg in all) spread as solid cylinders over each link, good enough for a dynamic simulation
-with gravity compensation, not for identification.
+with model-based gravity and inertia feed-forward, not for identification.
 """
 
 from __future__ import annotations

@@ -78,8 +78,9 @@ def lwr4_mjcf(tool_length: float = DEFAULT_TOOL_LENGTH) -> str:
 
     Returns:
         The model as an XML string: joints ``a1``..``a7`` with the table's limits, position servos
-        ``servo_a1``..``servo_a7`` (force-limited to the effort limits), gravity compensation on every
-        link, sites ``flange`` and ``tcp``, and a floor.
+        ``servo_a1``..``servo_a7`` (force-limited to the effort limits), ``gravcomp`` on every link (for
+        MuJoCo users; the dynamic plant sets it to 0 and feeds gravity forward), sites ``flange`` and ``tcp``,
+        and a floor.
 
     Raises:
         ConfigurationError: if ``tool_length`` is not a finite number in ``[0, 0.5]`` m.
