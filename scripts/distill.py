@@ -19,21 +19,15 @@ every setting: agents/training/distill.py. Outputs in ``--out``:
 What the runs gave on validation: docs/obstacles.md ("Learning from the witness").
 """
 
-# ruff: noqa: E402  (the thread limits below must be set before numpy, torch and numba are imported)
 from __future__ import annotations
 
 import argparse
 import dataclasses
 import json
-import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-for _name in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS"):  # one core: before numpy, torch, numba
-    os.environ.setdefault(_name, "1")
-
-# isort: split
 import gymnasium as gym
 import torch
 
@@ -56,7 +50,7 @@ def parse_args(argv: Sequence[str] | None) -> tuple[DistillConfig, argparse.Name
         epilog=(
             f"Training tasks lie below {seeds.TRAIN_SEED_END:,}; validation uses the first --validation-episodes "
             f"seeds from {seeds.VALIDATION_SEED_START:,}; held-out seeds ({seeds.TEST_SEED_START:,} on) are never "
-            "played here: evaluate the chosen best_model.zip with scripts/evaluate.py. Runs on one CPU thread."
+            "played here: evaluate the chosen best_model.zip with scripts/evaluate.py. torch runs on one thread."
         ),
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
@@ -91,7 +85,6 @@ def parse_args(argv: Sequence[str] | None) -> tuple[DistillConfig, argparse.Name
 
 def main(argv: Sequence[str] | None = None) -> int:
     config, args = parse_args(argv)
-    torch.set_num_threads(1)
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
     val_seeds = seeds.validation_seeds(config.validation_episodes)
@@ -115,4 +108,5 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
+    torch.set_num_threads(1)  # the fits are small: one thread leaves the other core to another job
     raise SystemExit(main())

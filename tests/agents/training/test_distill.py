@@ -40,7 +40,6 @@ SCRIPT = Path(__file__).resolve().parents[3] / "scripts" / "distill.py"
 
 @pytest.fixture(scope="module")
 def env():
-    torch.set_num_threads(1)
     made = gym.make(ID)
     yield made
     made.close()
