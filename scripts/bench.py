@@ -8,7 +8,8 @@ repeated batches after a warm-up.
     python scripts/bench.py --out /tmp/b --budget 0.2   # a quick smoke run
 
 Writes ``summary.json`` with the keys controller_step_us, kinematics_floor_us, env_steps_per_s ({id: value}),
-pusher_v5_steps_per_s, dynamic_steps_per_s (RandomLine on the dynamic plant, in the same rounds),
+pusher_v5_steps_per_s, dynamic_steps_per_s (RandomLine on the dynamic plant, in the same rounds) and
+dynamic_vector_steps_per_s (its native vector env of 8, in the same rounds),
 vec_scaling_2, ppo_steps_per_s and ratio_vs_pusher ({id: value}); and for the native
 vector env (``gymnasium.make_vec(..., vectorization_mode="vector_entry_point")``) vector_steps_per_s ({id: total
 steps per second of N = 64 envs (``--vector-n``)}, in the same rounds as the single envs and Pusher),
@@ -84,6 +85,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     pusher = env_rates.pop(speed.PUSHER_ID)
     dynamic_rate = env_rates.pop(f"{DEFAULT_ENV_ID} dynamic")
+    dynamic_vector_rate = env_rates.pop(f"{DEFAULT_ENV_ID} dynamic x{speed.DYNAMIC_VECTOR_N}")
     vector_rates = {env_id: env_rates.pop(f"{env_id} x{vector_n}") for env_id in bfr_gym.NATIVE_VECTOR_IDS}
     ratios = {env_id: rate / pusher for env_id, rate in env_rates.items()}
     vector_ratios = {env_id: rate / pusher for env_id, rate in vector_rates.items()}
@@ -114,6 +116,7 @@ def main(argv: list[str] | None = None) -> int:
         "env_steps_per_s": env_rates,
         "pusher_v5_steps_per_s": pusher,
         "dynamic_steps_per_s": dynamic_rate,
+        "dynamic_vector_steps_per_s": dynamic_vector_rate,
         "vec_scaling_2": two / one,
         "ppo_steps_per_s": ppo,
         "ratio_vs_pusher": ratios,
@@ -149,6 +152,12 @@ def main(argv: list[str] | None = None) -> int:
             f"dynamic_steps_per_s {DEFAULT_ENV_ID}",
             f"{dynamic_rate:.0f}",
             f"the dynamic plant (MuJoCo physics, inverse-dynamics servo): ratio vs Pusher {dynamic_rate / pusher:.2f}",
+        ),
+        (
+            f"dynamic_vector_steps_per_s {DEFAULT_ENV_ID}",
+            f"{dynamic_vector_rate:.0f}",
+            f"its native vector env, N = {speed.DYNAMIC_VECTOR_N}: {dynamic_vector_rate / dynamic_rate:.2f} x the "
+            "single dynamic env's rate",
         ),
         *[
             (

@@ -23,6 +23,9 @@ from bfr_gym import case_study
 PUSHER_ID = "Pusher-v5"
 #: Sub-envs of the native vector env scanned for the best.
 VECTOR_SCAN = (8, 16, 32, 64, 128, 256)
+#: Sub-envs of the dynamic plant's native vector env: its step costs N single dynamic steps, so a small N keeps
+#: its turns as short as the others'.
+DYNAMIC_VECTOR_N = 8
 
 
 def median_call_us(function: Callable[[], object], budget_s: float, batch: int = 200) -> float:
@@ -119,10 +122,11 @@ class _RandomStepper:
 
 
 class _VectorStepper:
-    """The native vector env of ``num_envs`` envs of ``env_id``, stepped with random actions (autoreset)."""
+    """The native vector env of ``num_envs`` envs of ``env_id`` (the env's ``kwargs``), stepped with random actions
+    (autoreset)."""
 
-    def __init__(self, env_id: str, num_envs: int, seed: int = 0) -> None:
-        self.env = gym.make_vec(env_id, num_envs=num_envs, vectorization_mode="vector_entry_point")
+    def __init__(self, env_id: str, num_envs: int, seed: int = 0, **kwargs: Any) -> None:
+        self.env = gym.make_vec(env_id, num_envs=num_envs, vectorization_mode="vector_entry_point", **kwargs)
         self.env.reset(seed=seed)
         self._rng = np.random.default_rng(seed)
         self.rate(0.0)  # warm-up
@@ -144,15 +148,18 @@ def env_steps_per_s(
     rounds: int = 5,
     vector_n: int | None = None,
     dynamic_ids: tuple[str, ...] = (),
+    dynamic_vector_n: int = DYNAMIC_VECTOR_N,
 ) -> dict[str, float]:
     """Steps per second through ``gym.make`` with random actions, resets included, for each of ``env_ids``:
     the median over ``rounds`` rounds in which the ids take turns, so that a change of the machine's speed
     during the run affects them alike (this machine is shared). With ``vector_n``, the native vector env of
     ``vector_n`` envs of each bfr_gym id that has one (``bfr_gym.NATIVE_VECTOR_IDS``) takes its turns too, under
-    the key ``"<id> xN"``; each of ``dynamic_ids`` on the dynamic plant under ``"<id> dynamic"``."""
+    the key ``"<id> xN"``; each of ``dynamic_ids`` on the dynamic plant under ``"<id> dynamic"``, and its native
+    vector env of ``dynamic_vector_n`` envs under ``"<id> dynamic xN"``."""
     steppers: dict[str, _RandomStepper | _VectorStepper] = {env_id: _RandomStepper(env_id) for env_id in env_ids}
     for env_id in dynamic_ids:
         steppers[f"{env_id} dynamic"] = _RandomStepper(env_id, plant="dynamic")
+        steppers[f"{env_id} dynamic x{dynamic_vector_n}"] = _VectorStepper(env_id, dynamic_vector_n, plant="dynamic")
     if vector_n is not None:
         for env_id in env_ids:
             if env_id in bfr_gym.NATIVE_VECTOR_IDS:

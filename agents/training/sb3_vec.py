@@ -56,7 +56,7 @@ class NativeVecEnv(VecEnv):
     Args:
         env_id: A registered bfr_gym id.
         n_envs: Number of envs.
-        env_kwargs: The env's kwargs (kinematic plant).
+        env_kwargs: The env's kwargs.
         cost_penalty: Subtracted from the reward of every step with ``info["cost"] > 0`` (training only).
         reset_attempts: Tries of an unseeded reset that finds no feasible task before the error is raised.
         threads: numba threads (None: one per core).

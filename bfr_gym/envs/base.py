@@ -21,7 +21,7 @@ from bfr_gym.control.controller import DEFAULT_TRACKING_TOLERANCE, BoundedRedund
 from bfr_gym.control.inputs import Gains
 from bfr_gym.core.jit import Specialised
 from bfr_gym.envs import actions, measurement, observation, outcome, overlay, rendering
-from bfr_gym.envs.plant import FEEDBACK_NAMES, PLANT_NAMES, DynamicPlant, make_plant
+from bfr_gym.envs.plant import FEEDBACK_NAMES, PLANT_NAMES, Advance, DynamicPlant, make_plant
 from bfr_gym.envs.reward import RewardWeights
 from bfr_gym.envs.servo import ModelUncertainty
 from bfr_gym.envs.task import Task
@@ -207,14 +207,8 @@ class BoundedRedundancyEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         if self._needs_reset or self.controller is None:
             raise gym.error.ResetNeeded("call reset() before step(): the episode has not started or has terminated")
         clipped = self._clipped_action(action)
-        qdot_n = clipped * self.null_space_speed
-        advance = self.plant.advance(
-            self.controller, qdot_n, self._control_step, self.control_steps_per_action, BOUND_TOLERANCE
-        )
-        self._control_step += advance.steps
+        advance = self._advance(clipped * self.null_space_speed)
         cost, collision, limit_joint = float(advance.bound_exceeded), advance.collision, advance.limit_joint
-        self._trace.append(self._tcp_position.copy())
-
         obs, info = self._measure(cost, collision, advance.measured)
         info["joint_limit_reached"] = -1 if limit_joint is None else limit_joint
         info["bound_stop"] = advance.bound_stop
@@ -272,6 +266,29 @@ class BoundedRedundancyEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
 
     # -- internals ---------------------------------------------------------------------------------
 
+    def _advance(self, qdot_n: FloatArray) -> Advance:
+        """One agent period of the plant with ``qdot_n`` [rad/s] (7,) held (the native vector env calls this for
+        each sub-env on the dynamic plant)."""
+        assert self.controller is not None
+        advance = self.plant.advance(
+            self.controller, qdot_n, self._control_step, self.control_steps_per_action, BOUND_TOLERANCE
+        )
+        self._control_step += advance.steps
+        self._trace.append(self._tcp_position.copy())
+        return advance
+
+    def _measurement(
+        self, measured: tuple[NDArray[np.float32], FloatArray] | None = None
+    ) -> tuple[NDArray[np.float32], FloatArray]:
+        """The observation (62,) float32 and measurement vector (:func:`bfr_gym.envs.measurement.measure`) at the
+        current state, or the plant's ``measured`` ones of it."""
+        if measured is not None:
+            return measured
+        assert self.controller is not None
+        inputs = self.controller.inputs_for(self._control_step, 1)
+        obs, values = self._measure_compiled(self.data.qpos, self.data.qvel, self._control_step, inputs)
+        return obs, values
+
     def _clipped_action(self, action: NDArray[np.float32]) -> FloatArray:
         """``clip(action, -1, 1)`` as float64 (7,); a wrong shape or NaN raises. ``qdot_n`` is this times
         ``null_space_speed`` [rad/s]."""
@@ -282,11 +299,7 @@ class BoundedRedundancyEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
     ) -> tuple[NDArray[np.float32], dict[str, Any]]:
         """Observation and info at the current state (:func:`bfr_gym.envs.measurement.measure`), or from the
         plant's ``measured`` ``(observation, measurement vector)`` of it."""
-        if measured is None:
-            assert self.controller is not None
-            inputs = self.controller.inputs_for(self._control_step, 1)
-            measured = self._measure_compiled(self.data.qpos, self.data.qvel, self._control_step, inputs)
-        obs, values = measured
+        obs, values = self._measurement(measured)
         m = measurement.MEASUREMENT
         info = {
             "deviation": values[m["deviation"]],

@@ -1,14 +1,18 @@
 """The native vector env: ``gymnasium.make_vec(id, num_envs=n, vectorization_mode="vector_entry_point")``.
 
-All ``n`` envs advance in one compiled call per agent step (:func:`bfr_gym.envs.batch_kernel.advance_batch`,
-threaded over the envs), instead of ``n`` trips through Python, gymnasium's wrappers and the info dict: the
-Python around the compiled loop cost about as much as the loop itself. Each sub-env is the single env
+On the kinematic plant all ``n`` envs advance in one compiled call per agent step
+(:func:`bfr_gym.envs.batch_kernel.advance_batch`, threaded over the envs), instead of ``n`` trips through Python,
+gymnasium's wrappers and the info dict: the Python around the compiled loop cost about as much as the loop itself.
+On the dynamic plant each sub-env's own plant advances it (MuJoCo's physics on the sub-env's own data, between
+the compiled control steps), one sub-env after the other: its rate is that of ``n`` single envs, the physics
+being most of a step. Each sub-env is the single env
 (``gymnasium.make(id)``'s unwrapped env): its reset draws the task, builds the controller and measures; its
 controller samples the task windows the kernel reads; the step, measurement, outcome and reward are the single
 env's functions. So sub-env ``k`` reset with seed ``s`` gives exactly what ``gymnasium.make(id)`` reset with
 seed ``s`` gives, step for step (``tests/envs/test_vector.py``), with its time limit (``max_episode_steps``).
-The contact check after each agent period is one MuJoCo call for all sub-envs (:mod:`bfr_gym.envs.contacts`),
-and the sub-envs' own MuJoCo data get their joint states back only when read (:attr:`NativeVectorEnv.envs`).
+On the kinematic plant the contact check after each agent period is one MuJoCo call for all sub-envs
+(:mod:`bfr_gym.envs.contacts`), and the sub-envs' own MuJoCo data get their joint states back only when read
+(:attr:`NativeVectorEnv.envs`).
 
 Autoreset follows Gymnasium 1.x (``metadata["autoreset_mode"]``): ``NEXT_STEP`` (the default, as
 ``SyncVectorEnv``) resets a sub-env on the step after its episode ended, returning its reset observation and
@@ -45,7 +49,7 @@ CHUNK = 2
 
 
 class NativeVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArray[Any]]):
-    """``num_envs`` bfr_gym envs on the kinematic plant, stepped in one compiled call.
+    """``num_envs`` bfr_gym envs stepped together: on the kinematic plant in one compiled call.
 
     Args:
         entry_point: The single env's class or its ``"module:Class"`` (a :class:`BoundedRedundancyEnv`).
@@ -53,12 +57,12 @@ class NativeVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
         max_episode_steps: Agent steps after which an episode is truncated (``gymnasium.make``'s ``TimeLimit``);
             None for no limit.
         autoreset_mode: ``"NextStep"`` (default) or ``"Disabled"``.
-        threads: numba threads for the step (None: numba's default, one per core).
-        **env_kwargs: The single env's kwargs (``plant`` must be ``"kinematic"``, ``render_mode`` None).
+        threads: numba threads for the kinematic plant's step (None: numba's default, one per core).
+        **env_kwargs: The single env's kwargs (``render_mode`` None).
 
     Raises:
-        ConfigurationError: for another plant, a render mode, a reward override, or bad counts; the single env's
-            own errors for its kwargs.
+        ConfigurationError: for a render mode, a reward override, ``threads`` on the dynamic plant, or bad counts;
+            the single env's own errors for its kwargs.
     """
 
     def __init__(
@@ -86,10 +90,15 @@ class NativeVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
             ) from exc
         if self.autoreset_mode is AutoresetMode.SAME_STEP:
             raise ConfigurationError("autoreset_mode SameStep is not supported; use 'NextStep' or 'Disabled'")
-        if env_kwargs.get("plant", "kinematic") != "kinematic" or env_kwargs.get("render_mode") is not None:
+        if env_kwargs.get("render_mode") is not None:
             raise ConfigurationError(
-                "the native vector env runs the kinematic plant without rendering; for the dynamic plant or a "
-                "render mode use gymnasium.make_vec(..., vectorization_mode='sync')"
+                "the native vector env does not render; for a render mode use "
+                "gymnasium.make_vec(..., vectorization_mode='sync')"
+            )
+        if threads is not None and env_kwargs.get("plant") == "dynamic":
+            raise ConfigurationError(
+                "threads sets the kinematic plant's numba threads; the dynamic plant's sub-envs step one after the "
+                "other (for parallel physics use gymnasium.make_vec(..., vectorization_mode='async'))"
             )
         if env_kwargs.get("controller_implementation", "auto") != "auto":
             raise ConfigurationError(
@@ -118,8 +127,11 @@ class NativeVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
         self._advance = Specialised(batch_kernel.advance_batch, key=18)  # numba's dispatch costs more than a step
         self._stack: batch_kernel.TaskStack | None = None
         self._stale = np.ones(num_envs, dtype=np.bool_)  # the stack's row is not the controller's window
-        # One MuJoCo call checks every sub-env's contacts where the robot's file allows (contacts.py).
-        self._contacts = ContactBatch(first.arm.mjcf, num_envs) if ContactBatch.supports(first.model) else None
+        self._dynamic = env_kwargs.get("plant", "kinematic") == "dynamic"
+        # One MuJoCo call checks every kinematic sub-env's contacts where the robot's file allows (contacts.py);
+        # the dynamic plant checks its own after every control period.
+        batch_contacts = not self._dynamic and ContactBatch.supports(first.model)
+        self._contacts = ContactBatch(first.arm.mjcf, num_envs) if batch_contacts else None
         self._control_step = np.zeros(num_envs, dtype=np.int64)
         self._time = np.zeros(num_envs)  # each sub-env's MuJoCo time, summed as the single env's plant sums it
         self._duration = np.zeros(num_envs)
@@ -176,27 +188,13 @@ class NativeVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
                 f"sub-envs {np.flatnonzero(resetting).tolist()} have ended: reset them (options={{'reset_mask': ...}})"
             )
         active = ~resetting
-        out, stack = self._out, self._prepare(active)
-        qdot_n = clipped * self._envs[0].null_space_speed
-        robot, gains = self._envs[0].controller.inputs.robot, self._envs[0].controller.inputs.gains  # type: ignore[union-attr]
-        threads = numba.get_num_threads()
-        chunk = numba.get_parallel_chunksize()
-        try:
-            numba.set_num_threads(self.threads or threads)
-            numba.set_parallel_chunksize(CHUNK)
-            self._advance(
-                active, self._control_step, qdot_n, self._steps, BOUND_TOLERANCE, robot, gains, stack.first,
-                stack.progress, stack.position, stack.quat, stack.velocity, stack.frame_t, stack.bounds,
-                stack.remaining, stack.free_count, stack.axes, stack.work, out,
-            )  # fmt: skip
-        finally:
-            numba.set_parallel_chunksize(chunk)
-            numba.set_num_threads(threads)
-        self._control_step[active] += out.done[active]
-        self._time[active] += out.done[active] * self._dt
-        self._envs_behind = True
-        collision = self._collide(active)
-        infos = self._step_info(out, collision)
+        out, qdot_n = self._out, clipped * self._envs[0].null_space_speed
+        if self._dynamic:
+            collision, mean_scale = self._advance_dynamic(active, qdot_n)
+        else:
+            self._advance_kinematic(active, qdot_n)
+            collision, mean_scale = self._collide(active), out.scale_sum / self._steps
+        infos = self._step_info(out, collision, mean_scale)
         infos.update({f"_{key}": np.ones(n, dtype=np.bool_) for key in list(infos)})
         time = self._control_step * self._dt
         terminated, succeeded, failed = outcome.outcome(
@@ -245,6 +243,44 @@ class NativeVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
                 infos[key] = np.zeros((self.num_envs, *np.shape(value)), dtype=dtype)
                 infos[f"_{key}"] = np.zeros(self.num_envs, dtype=np.bool_)
             infos[key][k], infos[f"_{key}"][k] = value, True
+
+    def _advance_kinematic(self, active: BoolArray, qdot_n: FloatArray) -> None:
+        """The active sub-envs' agent period on the kinematic plant, in one compiled call, into :attr:`_out`."""
+        out, stack = self._out, self._prepare(active)
+        robot, gains = self._envs[0].controller.inputs.robot, self._envs[0].controller.inputs.gains  # type: ignore[union-attr]
+        threads = numba.get_num_threads()
+        chunk = numba.get_parallel_chunksize()
+        try:
+            numba.set_num_threads(self.threads or threads)
+            numba.set_parallel_chunksize(CHUNK)
+            self._advance(
+                active, self._control_step, qdot_n, self._steps, BOUND_TOLERANCE, robot, gains, stack.first,
+                stack.progress, stack.position, stack.quat, stack.velocity, stack.frame_t, stack.bounds,
+                stack.remaining, stack.free_count, stack.axes, stack.work, out,
+            )  # fmt: skip
+        finally:
+            numba.set_parallel_chunksize(chunk)
+            numba.set_num_threads(threads)
+        self._control_step[active] += out.done[active]
+        self._time[active] += out.done[active] * self._dt
+        self._envs_behind = True
+
+    def _advance_dynamic(self, active: BoolArray, qdot_n: FloatArray) -> tuple[BoolArray, FloatArray]:
+        """The active sub-envs' agent period on the dynamic plant, each by its own plant and measurement (the
+        single env's, on the sub-env's own MuJoCo data), into :attr:`_out`; their collisions and mean self-motion
+        scales (n,)."""
+        out, n = self._out, self.num_envs
+        collision, mean_scale = np.zeros(n, dtype=np.bool_), np.zeros(n)
+        for k in np.flatnonzero(active).tolist():
+            env = self._envs[k]
+            advance = env._advance(qdot_n[k])
+            out.obs[k], out.values[k] = env._measurement(advance.measured)
+            out.done[k], out.joint[k] = advance.steps, advance.limit_joint or 0
+            out.exceeded[k], out.bound_stop[k] = advance.bound_exceeded, advance.bound_stop
+            out.limited[k], collision[k] = advance.task_velocity_limited, advance.collision
+            mean_scale[k] = advance.mean_scale
+            self._control_step[k] = env._control_step
+        return collision, mean_scale
 
     def _prepare(self, active: BoolArray) -> batch_kernel.TaskStack:
         """Each active sub-env's task window for this step (the controller's, re-sampled as the single env's is),
@@ -299,7 +335,7 @@ class NativeVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
         mujoco.mj_collision(model, data)
         return bool(data.ncon > 0)
 
-    def _step_info(self, out: batch_kernel.BatchResult, collision: BoolArray) -> dict[str, Any]:
+    def _step_info(self, out: batch_kernel.BatchResult, collision: BoolArray, mean_scale: FloatArray) -> dict[str, Any]:
         """The single env's step info keys, as arrays over the sub-envs (rows of resetting envs are replaced)."""
         values, m = out.values.copy(), measurement.MEASUREMENT
         return {
@@ -319,7 +355,7 @@ class NativeVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
             "time": self._control_step * self._dt,
             "joint_limit_reached": np.where(out.joint > 0, out.joint, -1),
             "bound_stop": out.bound_stop.copy(),
-            "self_motion_scale": out.scale_sum / self._steps,
+            "self_motion_scale": mean_scale,
             "task_velocity_limited": out.limited.copy(),
         }
 

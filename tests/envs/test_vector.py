@@ -59,6 +59,35 @@ def test_native_vector_env_equals_single_envs(env_id):
     envs.close()
 
 
+@pytest.mark.parametrize(
+    ("env_id", "kwargs"),
+    [
+        ("bfr_gym/RandomLine-v3", {}),
+        ("bfr_gym/ObstacleLine-v2", {}),
+        ("bfr_gym/LineTracking-v2", {"feedback": "measured", "mass_scale": (0.8, 1.2), "servo_gain_scale": (0.9, 1.1)}),
+    ],
+)
+def test_native_vector_env_on_the_dynamic_plant_equals_single_envs(env_id, kwargs):
+    """The dynamic plant's sub-envs step by their own plants: the same as SyncVectorEnv through autoresets, the
+    per-episode model uncertainty drawn alike, and the sub-envs' MuJoCo data live (no write-back)."""
+    n, steps = 2, 2 * SHORT + 2
+    kwargs = {"plant": "dynamic", "max_episode_steps": SHORT, **kwargs}
+    reference = gym.make_vec(env_id, num_envs=n, vectorization_mode="sync", **kwargs)
+    envs = native(env_id, n, **kwargs)
+    rng = np.random.default_rng(9)
+    none = np.zeros(1)
+    (expected_obs, expected_info), (obs, info) = reference.reset(seed=21), envs.reset(seed=21)
+    assert_same_step((expected_obs, none, none, none, expected_info), (obs, none, none, none, info), "reset")
+    for t in range(steps):
+        actions = rng.uniform(-1.0, 1.0, size=(n, 7)).astype(np.float32)
+        assert_same_step(reference.step(actions), envs.step(actions), f"step {t}")
+        for single, sub in zip(reference.envs, envs.unwrapped.envs, strict=True):  # type: ignore[attr-defined]
+            np.testing.assert_array_equal(sub.data.qpos, single.unwrapped.data.qpos)
+            np.testing.assert_array_equal(sub.data.qvel, single.unwrapped.data.qvel)
+    reference.close()
+    envs.close()
+
+
 @pytest.mark.parametrize("env_id", ["bfr_gym/LineTracking-v2", "bfr_gym/RandomLine-v3"])
 def test_native_vector_env_equals_single_envs_across_task_windows(env_id):
     """Episodes long enough for the controllers to re-sample their task windows (one a second, 25 agent steps),
@@ -190,8 +219,8 @@ def test_bad_actions_and_resets_raise_clear_errors():
 @pytest.mark.parametrize(
     ("kwargs", "match"),
     [
-        ({"plant": "dynamic"}, "kinematic plant"),
-        ({"render_mode": "rgb_array"}, "without rendering"),
+        ({"plant": "dynamic", "threads": 1}, "kinematic plant's numba threads"),
+        ({"render_mode": "rgb_array"}, "does not render"),
         ({"controller_implementation": "reference"}, "compiled controller"),
         ({"autoreset_mode": "SameStep"}, "SameStep"),
         ({"threads": 0}, "threads"),

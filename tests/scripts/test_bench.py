@@ -15,6 +15,7 @@ KEYS = {
     "env_steps_per_s",
     "pusher_v5_steps_per_s",
     "dynamic_steps_per_s",
+    "dynamic_vector_steps_per_s",
     "vec_scaling_2",
     "ppo_steps_per_s",
     "ratio_vs_pusher",
