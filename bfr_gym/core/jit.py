@@ -20,6 +20,12 @@ def jit(function: _Function) -> _Function:
     return cast(_Function, numba.njit(cache=True, error_model="numpy")(function))
 
 
+def jit_nogil(function: _Function) -> _Function:
+    """:func:`jit` releasing Python's lock while it runs, so that Python threads can run it side by side: for entry
+    points whose work (their own and the C functions they call) touches no Python object."""
+    return cast(_Function, numba.njit(cache=True, error_model="numpy", nogil=True)(function))
+
+
 def jit_parallel(function: _Function) -> _Function:
     """:func:`jit` with numba's parallel loops (``numba.prange`` runs on numba's threads): for kernels over many
     independent items, such as the envs of a vector env."""

@@ -21,6 +21,7 @@ from bfr_gym.control.controller import DEFAULT_TRACKING_TOLERANCE, BoundedRedund
 from bfr_gym.control.inputs import Gains
 from bfr_gym.core.jit import Specialised
 from bfr_gym.envs import actions, measurement, observation, outcome, overlay, rendering
+from bfr_gym.envs.mujoco_calls import with_contact_count
 from bfr_gym.envs.plant import FEEDBACK_NAMES, PLANT_NAMES, Advance, DynamicPlant, make_plant
 from bfr_gym.envs.reward import RewardWeights
 from bfr_gym.envs.servo import ModelUncertainty
@@ -168,9 +169,10 @@ class BoundedRedundancyEnv(gym.Env[NDArray[np.float32], NDArray[np.float32]]):
         raise NotImplementedError
 
     def _compile_model(self) -> mujoco.MjModel:
-        """The MuJoCo model of :attr:`arm`'s file that the plant, the contact check and the renderer share:
-        override to add to the world (:mod:`bfr_gym.envs.obstacles`)."""
-        return mujoco.MjModel.from_xml_string(self.arm.mjcf)
+        """The MuJoCo model of :attr:`arm`'s file that the plant, the contact check and the renderer share, with the
+        contact count the dynamic plant reads (:func:`~bfr_gym.envs.mujoco_calls.add_contact_count`): override to
+        add to the world (:mod:`bfr_gym.envs.obstacles`)."""
+        return with_contact_count(self.arm.mjcf)
 
     # -- Gymnasium API --------------------------------------------------------------------------------
 

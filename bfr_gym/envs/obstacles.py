@@ -16,6 +16,8 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
+from bfr_gym.envs.mujoco_calls import add_contact_count
+
 FloatArray = NDArray[np.float64]
 ObstacleKind = Literal["sphere", "capsule", "box"]
 
@@ -66,8 +68,9 @@ class Obstacle:
 
 
 def with_obstacle_slots(mjcf: str) -> mujoco.MjModel:
-    """The robot file's model with :data:`MAX_OBSTACLES` hidden obstacle slots (geoms ``obstacle0``...) and the
-    hidden :data:`REGION_GEOM` capsule on the world body; contact filtering as the file's first moving geom, so that
+    """The robot file's model with :data:`MAX_OBSTACLES` hidden obstacle slots (geoms ``obstacle0``...), the
+    hidden :data:`REGION_GEOM` capsule on the world body and the contact count
+    (:func:`~bfr_gym.envs.mujoco_calls.add_contact_count`); contact filtering as the file's first moving geom, so that
     the slots meet the arm as its links meet the floor (geoms of one body, the world's, never meet each other)."""
     spec = mujoco.MjSpec.from_string(mjcf)
     for k in range(MAX_OBSTACLES):
@@ -84,6 +87,7 @@ def with_obstacle_slots(mjcf: str) -> mujoco.MjModel:
     # The mid-phase culls geom pairs by bounding volumes computed once, at compile time, for the slots' parked
     # sizes and places; the broad phase alone reads the bounds that :meth:`ObstacleWorld.place` writes.
     spec.option.disableflags |= mujoco.mjtDisableBit.mjDSBL_MIDPHASE
+    add_contact_count(spec)
     model: mujoco.MjModel = spec.compile()
     # The compiler marks geoms created without a rotation as sharing their body's (``geom_sameframe``), and
     # ``mj_kinematics`` then ignores the ``geom_quat`` written later: the slots would stay axis-aligned.

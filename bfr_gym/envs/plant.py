@@ -21,11 +21,12 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from bfr_gym.control import loop
 from bfr_gym.control.controller import BoundedRedundancyController
 from bfr_gym.core.jit import Specialised
 from bfr_gym.envs.agent_step import advance_measured
-from bfr_gym.envs.servo import InverseDynamics, enforce_joint_limits
+from bfr_gym.envs.dynamic_step import Drive, Physics, advance_dynamic, control_period
+from bfr_gym.envs.mujoco_calls import MJ_FORWARD, MJ_INVERSE, MJ_STEP, contact_count_index
+from bfr_gym.envs.servo import InverseDynamics
 from bfr_gym.errors import ConfigurationError
 
 FloatArray = NDArray[np.float64]
@@ -226,10 +227,12 @@ class DynamicPlant:
     motion ``(q_cmd, qdot_c, (qdot_c - qdot_c_prev) / dt)``, all limited to the effort limits (``forcerange``).
     Gravity comes from that feed-forward, not from MuJoCo's ``gravcomp`` (set to 0 on ``model``), so it is
     the nominal model's and within the effort limits. The drives enforce the speed and position limits as
-    hard constraints on every physics step (:meth:`_enforce_joint_limits`).
+    hard constraints on every physics step (:func:`bfr_gym.envs.servo.enforce_joint_limits`). An agent period
+    runs in one compiled call (:mod:`bfr_gym.envs.dynamic_step`).
 
     Args:
-        model, data: The env's MuJoCo model and data (the plant owns the joint state in ``data``).
+        model, data: The env's MuJoCo model and data (the plant owns the joint state in ``data``); the model needs
+            the contact count of :func:`bfr_gym.envs.mujoco_calls.add_contact_count`.
         speed_limits: The joints' velocity limits [rad/s] (7,).
         feedback: ``"commanded"``: the controller works on ``q_cmd`` (its guarantee holds for the commanded
             pose; the measured one deviates by the servo's tracking error). ``"measured"``: on the simulated
@@ -243,14 +246,15 @@ class DynamicPlant:
         self.model, self.data = model, data
         # Position servos (MJCF <position kp kv>): gain kp, bias (0, -kp, -kv), read from the robot's file.
         kp, kv = model.actuator_gainprm[:, 0].copy(), -model.actuator_biasprm[:, 2].copy()
-        if model.nu != model.nq or np.any(kp <= 0.0):
+        if model.nu != model.nq or model.nv != model.nq or np.any(kp <= 0.0):
             raise ConfigurationError(
-                f"the dynamic plant needs one <position kp=... kv=...> servo per joint; the model has {model.nu} "
-                f"actuators for {model.nq} joints"
+                f"the dynamic plant needs one <position kp=... kv=...> servo per hinge or slide joint; the model has "
+                f"{model.nu} actuators for {model.nq} joints"
             )
         if feedback not in FEEDBACK_NAMES:
             raise ConfigurationError(f"unknown feedback {feedback!r}; accepted are {FEEDBACK_NAMES}")
         self.feedback = feedback
+        self._contact_index = contact_count_index(model)
         self._kp, self._velocity_gain = kp, kv / kp  # the drive's nominal gains, as its command interface uses them
         model.body_gravcomp[:] = 0.0
         self._inverse_dynamics = InverseDynamics(model)
@@ -265,7 +269,29 @@ class DynamicPlant:
         self._qdot_c = np.zeros(model.nq)  # the previous command, for the commanded acceleration
         self._lower, self._upper = model.jnt_range[:, 0].copy(), model.jnt_range[:, 1].copy()
         self._speed_limits = speed_limits
-        self._command, self._outside = Specialised(loop.command, key=4), Specialised(loop.outside, key=3)
+        self._advance = Specialised(advance_dynamic, key=10)
+        self._bind()
+
+    def _bind(self) -> None:
+        """The compiled period's views of the MuJoCo data and its functions on their addresses (numpy views and
+        addresses belong to this process: rebuilt after unpickling)."""
+        data, inverse = self.data, self._inverse_dynamics
+        self._drive = Drive(
+            data.qpos, data.qvel, data.ctrl, data.sensordata, inverse.data.qpos, inverse.data.qvel,
+            inverse.data.qacc, inverse.data.qfrc_inverse, self._q_cmd, self._qdot_c, self._kp, self._velocity_gain,
+            self._speed_limits, self._lower, self._upper, np.empty(self.model.nq),
+        )  # fmt: skip
+        self._physics = Physics(
+            MJ_STEP, MJ_FORWARD, MJ_INVERSE, self.model._address, data._address, inverse.model._address,
+            inverse.data._address,
+        )  # fmt: skip
+
+    def __getstate__(self) -> dict[str, object]:
+        return {k: v for k, v in self.__dict__.items() if k not in ("_drive", "_physics")}
+
+    def __setstate__(self, state: dict[str, object]) -> None:
+        self.__dict__.update(state)
+        self._bind()
 
     def perturb(self, mass_scale: FloatArray, servo_gain_scale: FloatArray) -> None:
         """Scale the simulated links' masses and inertias (one factor per link with a joint) and the servos'
@@ -287,8 +313,8 @@ class DynamicPlant:
         mujoco.mj_resetData(self.model, self.data)
         self.data.qpos[:] = q
         self.data.ctrl[:] = q
-        self._q_cmd = q.copy()
-        self._qdot_c = np.zeros(self.model.nq)
+        self._q_cmd[:] = q  # in place: the compiled period's views hold these arrays
+        self._qdot_c[:] = 0.0
         mujoco.mj_forward(self.model, self.data)
 
     def command_configuration(self) -> FloatArray:
@@ -300,61 +326,34 @@ class DynamicPlant:
     def load(self, state: FloatArray) -> None:
         nq = self.model.nq
         mujoco.mj_setState(self.model, self.data, state[: -2 * nq], _STATE)
-        self._q_cmd, self._qdot_c = np.array(state[-2 * nq : -nq]), np.array(state[-nq:])
+        self._q_cmd[:], self._qdot_c[:] = state[-2 * nq : -nq], state[-nq:]
         mujoco.mj_forward(self.model, self.data)
 
     def apply(self, joint_velocity: FloatArray, dt: float) -> None:
-        h = self.model.opt.timestep
+        control_period(
+            self._physics, self._drive, np.asarray(joint_velocity, dtype=float), dt, self.model.opt.timestep,
+            self._substeps(dt),
+        )  # fmt: skip
+
+    def _substeps(self, dt: float) -> int:
+        """Physics steps per control period ``dt`` [s]."""
+        h = float(self.model.opt.timestep)
         substeps = round(dt / h)
         if substeps < 1 or abs(substeps * h - dt) > 1e-12:
             raise ConfigurationError(f"control period {dt} s must be a multiple of the simulation step {h} s")
-        start = self._q_cmd
-        torque = self._inverse_dynamics.torque(start, joint_velocity, (joint_velocity - self._qdot_c) / dt)
-        # A position servo's torque is kp (ctrl - q) - kv qdot: this offset adds the velocity and torque terms.
-        offset = self._velocity_gain * joint_velocity + torque / self._kp
-        data = self.data
-        for i in range(substeps):
-            # The reference at the start of the physics step, where MuJoCo evaluates the servo's torque.
-            data.ctrl[:] = start + (i * h) * joint_velocity + offset
-            before = data.qpos.copy()
-            mujoco.mj_step(self.model, data)
-            self._enforce_joint_limits(before)
-        self._q_cmd = start + dt * joint_velocity
-        self._qdot_c = np.array(joint_velocity, dtype=float)
-        mujoco.mj_forward(self.model, data)  # contacts and site poses at the new state
-
-    def _enforce_joint_limits(self, before: FloatArray) -> None:
-        """The drives' speed limits and the joints' end stops on the physics step that started at ``before``."""
-        data, h = self.data, self.model.opt.timestep
-        enforce_joint_limits(data.qpos, data.qvel, before, h, self._speed_limits, self._lower, self._upper)
+        return substeps
 
     def advance(
         self, controller: BoundedRedundancyController, qdot_n: FloatArray, first_step: int, steps: int, tolerance: float
     ) -> Advance:
         # The kinematic plant's compiled control step on the configuration the controller works on, then the
         # physics; cost and contacts from the simulated joints after every control step.
-        inputs = controller.inputs_for(first_step, steps + 1)
-        limited = exceeded = bound_stop = collision = False
-        scale_sum, limit_joint, done = 0.0, None, 0
-        for k in range(first_step, first_step + steps):
-            qdot_c, scale, task_limited, joint, stop = self._command(
-                self.command_configuration(), k, qdot_n, tolerance, inputs
-            )
-            scale_sum += scale
-            limited |= task_limited
-            if joint:
-                limit_joint = joint
-                break
-            if stop:
-                bound_stop = True
-                break
-            self.apply(qdot_c, controller.dt)
-            done += 1
-            exceeded |= self._outside(self.data.qpos, k + 1, tolerance, inputs)
-            if self.data.ncon > 0:
-                collision = True
-                break
-        return Advance(done, limit_joint, exceeded, bound_stop, collision, scale_sum / steps, limited)
+        done, joint, exceeded, bound_stop, collision, scale_sum, limited = self._advance(
+            self._physics, self._drive, self._contact_index, self.model.opt.timestep, self._substeps(controller.dt),
+            self.feedback == "measured", first_step, qdot_n, steps, tolerance,
+            controller.inputs_for(first_step, steps + 1),
+        )  # fmt: skip
+        return Advance(done, joint or None, exceeded, bound_stop, collision, scale_sum / steps, limited)
 
 
 def make_plant(

@@ -3,9 +3,10 @@
 On the kinematic plant all ``n`` envs advance in one compiled call per agent step
 (:func:`bfr_gym.envs.batch_kernel.advance_batch`, threaded over the envs), instead of ``n`` trips through Python,
 gymnasium's wrappers and the info dict: the Python around the compiled loop cost about as much as the loop itself.
-On the dynamic plant each sub-env's own plant advances it (MuJoCo's physics on the sub-env's own data, between
-the compiled control steps), one sub-env after the other: its rate is that of ``n`` single envs, the physics
-being most of a step. Each sub-env is the single env
+On the dynamic plant each sub-env's own plant advances it (its agent period is one compiled call that runs
+MuJoCo's physics on the sub-env's own data, :mod:`bfr_gym.envs.dynamic_step`), the sub-envs shared out among
+Python threads: that call releases Python's lock, so the threads step sub-envs side by side. Each sub-env is the
+single env
 (``gymnasium.make(id)``'s unwrapped env): its reset draws the task, builds the controller and measures; its
 controller samples the task windows the kernel reads; the step, measurement, outcome and reward are the single
 env's functions. So sub-env ``k`` reset with seed ``s`` gives exactly what ``gymnasium.make(id)`` reset with
@@ -22,6 +23,7 @@ vector convention: each key holds an array over the envs, with a boolean mask ``
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
 import gymnasium as gym
@@ -57,12 +59,13 @@ class NativeVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
         max_episode_steps: Agent steps after which an episode is truncated (``gymnasium.make``'s ``TimeLimit``);
             None for no limit.
         autoreset_mode: ``"NextStep"`` (default) or ``"Disabled"``.
-        threads: numba threads for the kinematic plant's step (None: numba's default, one per core).
+        threads: Threads that step the sub-envs (None: one per core): numba's for the kinematic plant, Python
+            threads taking sub-envs in turn for the dynamic plant (its compiled period runs without Python's lock).
         **env_kwargs: The single env's kwargs (``render_mode`` None).
 
     Raises:
-        ConfigurationError: for a render mode, a reward override, ``threads`` on the dynamic plant, or bad counts;
-            the single env's own errors for its kwargs.
+        ConfigurationError: for a render mode, a reward override, or bad counts; the single env's own errors for
+            its kwargs.
     """
 
     def __init__(
@@ -95,11 +98,6 @@ class NativeVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
                 "the native vector env does not render; for a render mode use "
                 "gymnasium.make_vec(..., vectorization_mode='sync')"
             )
-        if threads is not None and env_kwargs.get("plant") == "dynamic":
-            raise ConfigurationError(
-                "threads sets the kinematic plant's numba threads; the dynamic plant's sub-envs step one after the "
-                "other (for parallel physics use gymnasium.make_vec(..., vectorization_mode='async'))"
-            )
         if env_kwargs.get("controller_implementation", "auto") != "auto":
             raise ConfigurationError(
                 "the native vector env runs the compiled controller (controller_implementation='auto')"
@@ -128,6 +126,8 @@ class NativeVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
         self._stack: batch_kernel.TaskStack | None = None
         self._stale = np.ones(num_envs, dtype=np.bool_)  # the stack's row is not the controller's window
         self._dynamic = env_kwargs.get("plant", "kinematic") == "dynamic"
+        self._pool_size = threads or most
+        self._pool = ThreadPoolExecutor(self._pool_size) if self._dynamic else None
         # One MuJoCo call checks every kinematic sub-env's contacts where the robot's file allows (contacts.py);
         # the dynamic plant checks its own after every control period.
         batch_contacts = not self._dynamic and ContactBatch.supports(first.model)
@@ -223,6 +223,8 @@ class NativeVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
         return self._obs.copy(), rewards, terminated, truncated, infos
 
     def close_extras(self, **kwargs: Any) -> None:
+        if self._pool is not None:
+            self._pool.shutdown()
         for env in self._envs:
             env.close()
 
@@ -271,15 +273,21 @@ class NativeVectorEnv(VectorEnv[NDArray[np.float32], NDArray[np.float32], NDArra
         scales (n,)."""
         out, n = self._out, self.num_envs
         collision, mean_scale = np.zeros(n, dtype=np.bool_), np.zeros(n)
-        for k in np.flatnonzero(active).tolist():
-            env = self._envs[k]
-            advance = env._advance(qdot_n[k])
-            out.obs[k], out.values[k] = env._measurement(advance.measured)
-            out.done[k], out.joint[k] = advance.steps, advance.limit_joint or 0
-            out.exceeded[k], out.bound_stop[k] = advance.bound_exceeded, advance.bound_stop
-            out.limited[k], collision[k] = advance.task_velocity_limited, advance.collision
-            mean_scale[k] = advance.mean_scale
-            self._control_step[k] = env._control_step
+
+        def advance(envs: list[int]) -> None:
+            for k in envs:
+                env = self._envs[k]
+                advance = env._advance(qdot_n[k])
+                out.obs[k], out.values[k] = env._measurement(advance.measured)
+                out.done[k], out.joint[k] = advance.steps, advance.limit_joint or 0
+                out.exceeded[k], out.bound_stop[k] = advance.bound_exceeded, advance.bound_stop
+                out.limited[k], collision[k] = advance.task_velocity_limited, advance.collision
+                mean_scale[k] = advance.mean_scale
+                self._control_step[k] = env._control_step
+
+        rows = np.flatnonzero(active).tolist()
+        assert self._pool is not None  # made for the dynamic plant
+        list(self._pool.map(advance, [rows[t :: self._pool_size] for t in range(self._pool_size)]))
         return collision, mean_scale
 
     def _prepare(self, active: BoolArray) -> batch_kernel.TaskStack:

@@ -127,9 +127,11 @@ def test_empty_reset_options_are_accepted():
     gym.make(LINE).reset(seed=0, options={})
 
 
+@pytest.mark.parametrize("plant", ["kinematic", "dynamic"])
 @pytest.mark.parametrize("env_id", bfr_gym.ENV_IDS)
-def test_envs_pickle_with_the_standard_library_and_continue_identically(env_id):
-    env = gym.make(env_id)
+def test_envs_pickle_with_the_standard_library_and_continue_identically(env_id, plant):
+    """Also the dynamic plant, whose compiled period acts on views of its own MuJoCo data (rebound in the copy)."""
+    env = gym.make(env_id, plant=plant)
     env.reset(seed=3)
     actions = np.random.default_rng(0).uniform(-1, 1, size=(6, 7)).astype(np.float32)
     env.step(actions[0])

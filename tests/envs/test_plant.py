@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 import bfr_gym
+from bfr_gym.envs.mujoco_calls import with_contact_count
 from bfr_gym.envs.plant import DynamicPlant
 from bfr_gym.robot.mjcf import lwr4_mjcf
 
@@ -37,7 +38,7 @@ def test_dynamic_plant_never_exceeds_joint_speed_or_position_limits_under_bang_b
 
 
 def test_dynamic_plant_stops_a_joint_at_its_end_stop():
-    model = mujoco.MjModel.from_xml_string(lwr4_mjcf())
+    model = with_contact_count(lwr4_mjcf())
     data = mujoco.MjData(model)
     limits = np.radians([110, 110, 128, 128, 204, 184, 184])
     plant = DynamicPlant(model, data, limits)
@@ -99,7 +100,7 @@ def test_the_stepwise_kinematic_loop_equals_the_compiled_one(env_id):
 def test_the_servo_tracks_a_smooth_command_to_micro_radians():
     """With the inverse dynamics fed forward, the measured joints follow the reference; with velocity
     feed-forward and gravity compensation alone they lagged it by 0.4-0.6 mrad at these speeds."""
-    model = mujoco.MjModel.from_xml_string(lwr4_mjcf())
+    model = with_contact_count(lwr4_mjcf())
     data = mujoco.MjData(model)
     plant = DynamicPlant(model, data, np.radians([110, 110, 128, 128, 204, 184, 184]))
     plant.reset(np.array([0.0, 0.5, 0.0, -1.0, 0.0, 0.5, 0.0]))

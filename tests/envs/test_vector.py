@@ -60,20 +60,24 @@ def test_native_vector_env_equals_single_envs(env_id):
 
 
 @pytest.mark.parametrize(
-    ("env_id", "kwargs"),
+    ("env_id", "kwargs", "threads"),
     [
-        ("bfr_gym/RandomLine-v3", {}),
-        ("bfr_gym/ObstacleLine-v2", {}),
-        ("bfr_gym/LineTracking-v2", {"feedback": "measured", "mass_scale": (0.8, 1.2), "servo_gain_scale": (0.9, 1.1)}),
+        ("bfr_gym/RandomLine-v3", {}, None),
+        ("bfr_gym/ObstacleLine-v2", {}, 1),
+        (
+            "bfr_gym/LineTracking-v2",
+            {"feedback": "measured", "mass_scale": (0.8, 1.2), "servo_gain_scale": (0.9, 1.1)},
+            None,
+        ),
     ],
 )
-def test_native_vector_env_on_the_dynamic_plant_equals_single_envs(env_id, kwargs):
-    """The dynamic plant's sub-envs step by their own plants: the same as SyncVectorEnv through autoresets, the
-    per-episode model uncertainty drawn alike, and the sub-envs' MuJoCo data live (no write-back)."""
-    n, steps = 2, 2 * SHORT + 2
+def test_native_vector_env_on_the_dynamic_plant_equals_single_envs(env_id, kwargs, threads):
+    """The dynamic plant's sub-envs step by their own plants, on one or more threads: the same as SyncVectorEnv
+    through autoresets, the per-episode model uncertainty drawn alike, and the sub-envs' MuJoCo data live."""
+    n, steps = 3, 2 * SHORT + 2
     kwargs = {"plant": "dynamic", "max_episode_steps": SHORT, **kwargs}
     reference = gym.make_vec(env_id, num_envs=n, vectorization_mode="sync", **kwargs)
-    envs = native(env_id, n, **kwargs)
+    envs = native(env_id, n, threads=threads, **kwargs)
     rng = np.random.default_rng(9)
     none = np.zeros(1)
     (expected_obs, expected_info), (obs, info) = reference.reset(seed=21), envs.reset(seed=21)
@@ -219,7 +223,7 @@ def test_bad_actions_and_resets_raise_clear_errors():
 @pytest.mark.parametrize(
     ("kwargs", "match"),
     [
-        ({"plant": "dynamic", "threads": 1}, "kinematic plant's numba threads"),
+        ({"plant": "dynamic", "threads": 0}, "threads"),
         ({"render_mode": "rgb_array"}, "does not render"),
         ({"controller_implementation": "reference"}, "compiled controller"),
         ({"autoreset_mode": "SameStep"}, "SameStep"),

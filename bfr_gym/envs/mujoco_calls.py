@@ -1,0 +1,92 @@
+"""MuJoCo's C functions for compiled code, and a contact count that compiled code can read.
+
+The dynamic plant runs an agent period (20 control steps of two physics steps each) in one compiled call
+(:mod:`bfr_gym.envs.dynamic_step`): numba calls ``mj_step``, ``mj_forward`` and ``mj_inverse`` of the library that
+the ``mujoco`` package loads itself, through ``ctypes``, on the ``mjModel*`` and ``mjData*`` behind the Python
+objects (their ``_address``); the arrays it reads and writes are the objects' own numpy views of ``qpos``,
+``ctrl`` and the others. The functions are passed to the compiled code as arguments, so their addresses are not
+baked into numba's on-disk cache. The number of contacts (``mjData.ncon``, which has no array view) comes from a
+MuJoCo contact sensor that matches every contact (:data:`CONTACT_SENSOR`, ``data="found"``), computed by
+``mj_forward``.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import glob
+import os
+from typing import Any, Final
+
+import mujoco
+
+from bfr_gym.errors import ConfigurationError
+
+#: Name of the sensor counting the contacts (added to every env's model by :func:`add_contact_count`).
+CONTACT_SENSOR: Final = "bfr_gym_contacts"
+#: The contact sensor's ``intprm``: data ``found`` (bit 0), no reduction, one slot.
+_FOUND: Final = (1, 0, 1)
+
+
+def _library() -> ctypes.CDLL:
+    """The MuJoCo library in the ``mujoco`` package's folder (the one its bindings use)."""
+    folder = os.path.dirname(mujoco.__file__)
+    for pattern in ("libmujoco.so*", "libmujoco*.dylib", "mujoco*.dll"):
+        found = sorted(glob.glob(os.path.join(folder, pattern)))
+        if found:
+            return ctypes.CDLL(found[0])
+    raise ConfigurationError(f"MuJoCo's library was not found in {folder} (looked for libmujoco.so*, .dylib, .dll)")
+
+
+def _function(library: ctypes.CDLL, name: str) -> Any:
+    """``void name(const mjModel*, mjData*)`` (a ctypes function, which numba calls from compiled code)."""
+    function = getattr(library, name)
+    function.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
+    function.restype = None
+    return function
+
+
+_LIBRARY = _library()
+#: ``mj_step``, ``mj_forward``, ``mj_inverse``, as numba calls them (``fn(model._address, data._address)``).
+MJ_STEP: Final = _function(_LIBRARY, "mj_step")
+MJ_FORWARD: Final = _function(_LIBRARY, "mj_forward")
+MJ_INVERSE: Final = _function(_LIBRARY, "mj_inverse")
+
+
+def add_contact_count(spec: mujoco.MjSpec) -> None:
+    """Add :data:`CONTACT_SENSOR` to ``spec``: one sensor value, the number of contacts MuJoCo found (no matching
+    criteria: every contact), updated by ``mj_forward`` and ``mj_step``."""
+    sensor = spec.add_sensor(name=CONTACT_SENSOR, type=mujoco.mjtSensor.mjSENS_CONTACT)
+    sensor.intprm[: len(_FOUND)] = _FOUND
+
+
+def with_contact_count(mjcf: str) -> mujoco.MjModel:
+    """The model of the MJCF text ``mjcf`` with :data:`CONTACT_SENSOR` added (the env's model, and what
+    :class:`~bfr_gym.envs.plant.DynamicPlant` needs)."""
+    spec = mujoco.MjSpec.from_string(mjcf)
+    add_contact_count(spec)
+    model: mujoco.MjModel = spec.compile()
+    return model
+
+
+def contact_count_index(model: mujoco.MjModel) -> int:
+    """Where :data:`CONTACT_SENSOR`'s value is in ``data.sensordata``.
+
+    Raises:
+        ConfigurationError: if ``model`` has no such sensor (it was not built by :func:`add_contact_count`).
+    """
+    try:
+        sensor = model.sensor(CONTACT_SENSOR)
+    except KeyError as exc:
+        raise ConfigurationError(f"the model has no {CONTACT_SENSOR!r} sensor (add_contact_count)") from exc
+    return int(model.sensor_adr[sensor.id])
+
+
+__all__ = [
+    "CONTACT_SENSOR",
+    "MJ_FORWARD",
+    "MJ_INVERSE",
+    "MJ_STEP",
+    "add_contact_count",
+    "contact_count_index",
+    "with_contact_count",
+]
