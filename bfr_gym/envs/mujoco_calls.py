@@ -13,6 +13,7 @@ MuJoCo contact sensor that matches every contact (:data:`CONTACT_SENSOR`, ``data
 from __future__ import annotations
 
 import ctypes
+import functools
 import glob
 import os
 from typing import Any, Final
@@ -45,11 +46,16 @@ def _function(library: ctypes.CDLL, name: str) -> Any:
     return function
 
 
-_LIBRARY = _library()
-#: ``mj_step``, ``mj_forward``, ``mj_inverse``, as numba calls them (``fn(model._address, data._address)``).
-MJ_STEP: Final = _function(_LIBRARY, "mj_step")
-MJ_FORWARD: Final = _function(_LIBRARY, "mj_forward")
-MJ_INVERSE: Final = _function(_LIBRARY, "mj_inverse")
+@functools.cache
+def c_functions() -> tuple[Any, Any, Any]:
+    """``(mj_step, mj_forward, mj_inverse)`` as numba calls them (``fn(model._address, data._address)``); the library
+    is loaded on the first call, so that a platform where it is not found still runs the kinematic plant.
+
+    Raises:
+        ConfigurationError: if MuJoCo's library is not in the ``mujoco`` package's folder.
+    """
+    library = _library()
+    return _function(library, "mj_step"), _function(library, "mj_forward"), _function(library, "mj_inverse")
 
 
 def add_contact_count(spec: mujoco.MjSpec) -> None:
@@ -83,10 +89,8 @@ def contact_count_index(model: mujoco.MjModel) -> int:
 
 __all__ = [
     "CONTACT_SENSOR",
-    "MJ_FORWARD",
-    "MJ_INVERSE",
-    "MJ_STEP",
     "add_contact_count",
+    "c_functions",
     "contact_count_index",
     "with_contact_count",
 ]

@@ -25,7 +25,7 @@ from bfr_gym.control.controller import BoundedRedundancyController
 from bfr_gym.core.jit import Specialised
 from bfr_gym.envs.agent_step import advance_measured
 from bfr_gym.envs.dynamic_step import Drive, Physics, advance_dynamic, control_period
-from bfr_gym.envs.mujoco_calls import MJ_FORWARD, MJ_INVERSE, MJ_STEP, contact_count_index
+from bfr_gym.envs.mujoco_calls import c_functions, contact_count_index
 from bfr_gym.envs.servo import InverseDynamics
 from bfr_gym.errors import ConfigurationError
 
@@ -282,9 +282,8 @@ class DynamicPlant:
             self._speed_limits, self._lower, self._upper, np.empty(self.model.nq),
         )  # fmt: skip
         self._physics = Physics(
-            MJ_STEP, MJ_FORWARD, MJ_INVERSE, self.model._address, data._address, inverse.model._address,
-            inverse.data._address,
-        )  # fmt: skip
+            *c_functions(), self.model._address, data._address, inverse.model._address, inverse.data._address
+        )
 
     def __getstate__(self) -> dict[str, object]:
         return {k: v for k, v in self.__dict__.items() if k not in ("_drive", "_physics")}

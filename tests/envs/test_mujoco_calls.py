@@ -8,10 +8,8 @@ import pytest
 import bfr_gym  # noqa: F401  (registers the ids)
 from bfr_gym.envs.mujoco_calls import (
     CONTACT_SENSOR,
-    MJ_FORWARD,
-    MJ_INVERSE,
-    MJ_STEP,
     add_contact_count,
+    c_functions,
     contact_count_index,
 )
 from bfr_gym.errors import ConfigurationError
@@ -37,19 +35,19 @@ def test_the_c_functions_act_as_the_bindings():
     """mj_step, mj_forward and mj_inverse through ctypes give the bindings' results bit for bit."""
     env = gym.make("bfr_gym/RandomLine-v3", plant="dynamic").unwrapped
     env.reset(seed=2)
-    model = env.model
+    model, (mj_step, mj_forward, mj_inverse) = env.model, c_functions()
     ours, theirs = mujoco.MjData(model), mujoco.MjData(model)
     for data in (ours, theirs):
         data.qpos[:], data.qvel[:], data.ctrl[:] = env.data.qpos + 0.1, 0.3, env.data.qpos
     for _ in range(5):
-        MJ_STEP(model._address, ours._address)
+        mj_step(model._address, ours._address)
         mujoco.mj_step(model, theirs)
-    MJ_FORWARD(model._address, ours._address)
+    mj_forward(model._address, ours._address)
     mujoco.mj_forward(model, theirs)
     np.testing.assert_array_equal(ours.qpos, theirs.qpos)
     np.testing.assert_array_equal(ours.site_xpos, theirs.site_xpos)
     ours.qacc[:] = theirs.qacc[:] = 1.0
-    MJ_INVERSE(model._address, ours._address)
+    mj_inverse(model._address, ours._address)
     mujoco.mj_inverse(model, theirs)
     np.testing.assert_array_equal(ours.qfrc_inverse, theirs.qfrc_inverse)
 
