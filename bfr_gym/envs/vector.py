@@ -5,11 +5,11 @@ On the kinematic plant all ``n`` envs advance in one compiled call per agent ste
 gymnasium's wrappers and the info dict: the Python around the compiled loop cost about as much as the loop itself.
 On the dynamic plant each sub-env's own plant advances it (its agent period is one compiled call that runs
 MuJoCo's physics on the sub-env's own data, :mod:`bfr_gym.envs.dynamic_step`), the sub-envs shared out among
-Python threads: that call releases Python's lock, so the threads step sub-envs side by side. Each sub-env is the
-single env
-(``gymnasium.make(id)``'s unwrapped env): its reset draws the task, builds the controller and measures; its
-controller samples the task windows the kernel reads; the step, measurement, outcome and reward are the single
-env's functions. So sub-env ``k`` reset with seed ``s`` gives exactly what ``gymnasium.make(id)`` reset with
+Python threads: that call releases Python's lock, so the threads step sub-envs side by side.
+
+Each sub-env is the single env (``gymnasium.make(id)``'s unwrapped env): its reset draws the task, builds the
+controller and measures; its controller samples the task windows the kernel reads; the step, measurement, outcome
+and reward are the single env's functions. So sub-env ``k`` reset with seed ``s`` gives exactly what ``gymnasium.make(id)`` reset with
 seed ``s`` gives, step for step (``tests/envs/test_vector.py``), with its time limit (``max_episode_steps``).
 On the kinematic plant the contact check after each agent period is one MuJoCo call for all sub-envs
 (:mod:`bfr_gym.envs.contacts`), and the sub-envs' own MuJoCo data get their joint states back only when read
