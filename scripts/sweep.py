@@ -142,8 +142,9 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     )  # fmt: skip
     parser.add_argument(
         "--cpus-per-trial", type=int, default=None, metavar="C", help="CPUs Ray reserves per trial; torch, BLAS and "
-        "numba threads are held to it (default: 1 for the kinematic plant, whose envs train.py steps in its own "
-        "process; --n-envs, a process each, for the dynamic plant)"
+        "numba threads (and the dynamic plant's stepping threads, as many as numba's) are held to it (default: 1 where "
+        "train.py steps the envs in its own process, the native vector env of either plant; else --n-envs, a "
+        "process each)"
     )  # fmt: skip
     parser.add_argument(
         "--num-cpus", type=int, default=os.cpu_count() or 1, metavar="C", help="CPUs of the local Ray instance "

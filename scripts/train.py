@@ -102,9 +102,9 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         default="auto",
         help="how the N envs run: 'native' steps all in this process (agents/training/sb3_vec.py), on the kinematic "
         "plant in one compiled call (for policy 'lookahead' with its lookahead for all envs in one call), on the "
-        "dynamic plant one after the other; 'subproc' one process each (SubprocVecEnv; DummyVecEnv for 1); 'auto' "
-        "is native on the kinematic plant of an id with a native vector env and subproc otherwise, the faster "
-        "(docs/results/speed.md) (default: %(default)s)",
+        "dynamic plant on one thread per core; 'subproc' one process each (SubprocVecEnv; DummyVecEnv for 1); "
+        "'auto' is native on an id with a native vector env, the faster (docs/results/speed.md) "
+        "(default: %(default)s)",
     )
     parser.add_argument(
         "--seed",

@@ -63,11 +63,10 @@ def make_training_env(
 
 
 def runs_native(env_id: str, env_kwargs: dict[str, Any], vec: str = "auto") -> bool:
-    """Whether :func:`make_vec_env` steps the envs in this process, in the native vector env (``vec`` 'native',
-    or 'auto' with the kinematic plant on an id that has one: there all envs step in one compiled call, while the
-    dynamic plant's physics runs faster in one worker process per env), rather than one worker process each."""
-    kinematic = env_kwargs.get("plant", "kinematic") == "kinematic"
-    return vec == "native" or (vec == "auto" and kinematic and env_id in bfr_gym.NATIVE_VECTOR_IDS)
+    """Whether :func:`make_vec_env` steps the envs in this process, in the native vector env (``vec`` 'native', or
+    'auto' on an id that has one: faster than one worker process per env on both plants, docs/results/speed.md),
+    rather than one worker process each. ``env_kwargs`` are the env's (kept for callers that decide per plant)."""
+    return vec == "native" or (vec == "auto" and env_id in bfr_gym.NATIVE_VECTOR_IDS)
 
 
 def make_vec_env(

@@ -9,8 +9,9 @@ Python threads: that call releases Python's lock, so the threads step sub-envs s
 
 Each sub-env is the single env (``gymnasium.make(id)``'s unwrapped env): its reset draws the task, builds the
 controller and measures; its controller samples the task windows the kernel reads; the step, measurement, outcome
-and reward are the single env's functions. So sub-env ``k`` reset with seed ``s`` gives exactly what ``gymnasium.make(id)`` reset with
-seed ``s`` gives, step for step (``tests/envs/test_vector.py``), with its time limit (``max_episode_steps``).
+and reward are the single env's functions. So sub-env ``k`` reset with seed ``s`` gives exactly what
+``gymnasium.make(id)`` reset with seed ``s`` gives, step for step (``tests/envs/test_vector.py``), with its time
+limit (``max_episode_steps``).
 On the kinematic plant the contact check after each agent period is one MuJoCo call for all sub-envs
 (:mod:`bfr_gym.envs.contacts`), and the sub-envs' own MuJoCo data get their joint states back only when read
 (:attr:`NativeVectorEnv.envs`).

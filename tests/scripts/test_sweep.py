@@ -162,10 +162,9 @@ def test_an_earlier_sweep_is_continued_only_with_its_own_settings(tmp_path):
     assert "changed: timesteps: 1 there, 2 here" in module.check_out(resume, settings | {"timesteps": 2})
 
 
-def test_a_trial_reserves_one_cpu_for_native_envs_and_one_per_env_in_processes():
-    """train.py steps the kinematic plant's envs in its own process (--vec auto), the dynamic plant's in one
-    process each."""
+def test_a_trial_reserves_one_cpu_for_native_envs_unless_told():
+    """train.py steps the native vector env's envs in its own process (--vec auto), on either plant."""
     module = load_module()
     assert module.parse_args(["--n-envs", "16"]).cpus_per_trial == 1
-    assert module.parse_args(["--n-envs", "4", "--env-kwargs", '{"plant": "dynamic"}']).cpus_per_trial == 4
+    assert module.parse_args(["--n-envs", "4", "--env-kwargs", '{"plant": "dynamic"}']).cpus_per_trial == 1
     assert module.parse_args(["--n-envs", "16", "--cpus-per-trial", "3"]).cpus_per_trial == 3

@@ -9,13 +9,14 @@ from agents.training.sb3_vec import LookaheadResidualVecEnv, NativeVecEnv
 
 
 def test_vec_kinds_make_the_vec_envs_they_name():
-    """``--vec auto`` is the native vector env where it applies (the kinematic plant), else worker processes."""
+    """``--vec auto`` is the native vector env (both plants), ``subproc`` worker processes."""
     env_id, plain = "bfr_gym/LineTracking-v2", PPOConfig(policy="residual")
     for kwargs, vec, kind in (
         ({}, "auto", NativeVecEnv),
         ({}, "native", NativeVecEnv),
         ({}, "subproc", DummyVecEnv),
-        ({"plant": "dynamic"}, "auto", DummyVecEnv),
+        ({"plant": "dynamic"}, "auto", NativeVecEnv),
+        ({"plant": "dynamic"}, "subproc", DummyVecEnv),
     ):
         venv = make_vec_env(env_id, kwargs, 1, plain, vec)
         assert type(venv) is kind, (kwargs, vec)
@@ -30,7 +31,7 @@ def test_the_lookahead_residual_runs_native_where_it_applies():
     for kwargs, hard_seeds, vec, kind in (
         ({}, None, "auto", LookaheadResidualVecEnv),
         ({}, [3, 4], "native", LookaheadResidualVecEnv),
-        ({"plant": "dynamic"}, [3, 4], "auto", DummyVecEnv),
+        ({"plant": "dynamic"}, [3, 4], "auto", LookaheadResidualVecEnv),
     ):
         venv = make_vec_env(env_id, kwargs, 1, residual, vec, hard_seeds)
         assert type(venv) is kind, (kwargs, vec)
