@@ -100,11 +100,10 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
         "--vec",
         choices=VEC_KINDS,
         default="auto",
-        help="how the N envs run: 'native' steps all in this process (agents/training/sb3_vec.py), on the kinematic "
-        "plant in one compiled call (for policy 'lookahead' with its lookahead for all envs in one call), on the "
-        "dynamic plant on one thread per core; 'subproc' one process each (SubprocVecEnv; DummyVecEnv for 1); "
-        "'auto' is native on an id with a native vector env, the faster (docs/results/speed.md) "
-        "(default: %(default)s)",
+        help="how the N envs run: 'native' all in this process (agents/training/sb3_vec.py; the kinematic plant in one "
+        "compiled call, the lookahead policy's lookahead too; the dynamic plant on a thread per core), 'subproc' one "
+        "process each (SubprocVecEnv; DummyVecEnv for 1); 'auto' native on an id with a native vector env, the "
+        "faster (docs/results/speed.md) (default: %(default)s)",
     )
     parser.add_argument(
         "--seed",
