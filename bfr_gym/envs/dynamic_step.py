@@ -21,7 +21,7 @@ from numpy.typing import NDArray
 from bfr_gym.control.inputs import KernelInputs
 from bfr_gym.control.loop import command, outside
 from bfr_gym.core.jit import jit, jit_nogil
-from bfr_gym.envs.servo import enforce_joint_limits
+from bfr_gym.envs.servo import enforce_joint_limits, inverse_dynamics_into
 
 FloatArray = NDArray[np.float64]
 
@@ -80,12 +80,13 @@ def control_period(
     inverse-dynamics feed-forward of ``(q_cmd, qdot_c, (qdot_c - qdot_prev) / dt)`` as a reference offset; then
     ``q_cmd += dt qdot_c``, ``qdot_prev = qdot_c`` and ``mj_forward`` at the new state."""
     n = qdot_c.shape[0]
-    start = drive.q_cmd.copy()
+    start, qddot = drive.q_cmd.copy(), np.empty(n)
     for i in range(n):
-        drive.inverse_qpos[i] = start[i]
-        drive.inverse_qvel[i] = qdot_c[i]
-        drive.inverse_qacc[i] = (qdot_c[i] - drive.qdot_prev[i]) / dt
-    physics.inverse(physics.inverse_model, physics.inverse_data)
+        qddot[i] = (qdot_c[i] - drive.qdot_prev[i]) / dt
+    inverse_dynamics_into(
+        physics.inverse, physics.inverse_model, physics.inverse_data, drive.inverse_qpos, drive.inverse_qvel,
+        drive.inverse_qacc, start, qdot_c, qddot,
+    )  # fmt: skip
     # A position servo's torque is kp (ctrl - q) - kv qdot: this offset adds the velocity and torque terms.
     offset = np.empty(n)
     for i in range(n):

@@ -14,13 +14,14 @@ import copy
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Final
+from typing import Any, Final
 
 import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
 from bfr_gym.core.jit import jit
+from bfr_gym.envs.mujoco_calls import c_functions
 from bfr_gym.errors import ConfigurationError
 
 FloatArray = NDArray[np.float64]
@@ -45,12 +46,28 @@ class InverseDynamics:
         self.data = mujoco.MjData(self.model)
 
     def torque(self, q: FloatArray, qdot: FloatArray, qddot: FloatArray) -> FloatArray:
-        """Joint torques [N m] (nv,) for the motion ``(q, q̇, q̈)`` [rad, rad/s, rad/s²], (nv,) each."""
+        """Joint torques [N m] (nv,) for the motion ``(q, q̇, q̈)`` [rad, rad/s, rad/s²], (nv,) each: what the
+        dynamic plant's compiled period feeds forward (:func:`inverse_dynamics_into`)."""
         data = self.data
-        data.qpos[:], data.qvel[:], data.qacc[:] = q, qdot, qddot
-        mujoco.mj_inverse(self.model, data)
+        motion = (np.ascontiguousarray(value, dtype=float) for value in (q, qdot, qddot))
+        inverse_dynamics_into(
+            c_functions()[2], self.model._address, data._address, data.qpos, data.qvel, data.qacc, *motion
+        )
         torque: FloatArray = data.qfrc_inverse.copy()
         return torque
+
+
+@jit
+def inverse_dynamics_into(
+    inverse: Any, model: int, data: int, qpos: FloatArray, qvel: FloatArray, qacc: FloatArray, q: FloatArray,
+    qdot: FloatArray, qddot: FloatArray,
+) -> None:
+    """MuJoCo's ``mj_inverse`` (``inverse``, :func:`bfr_gym.envs.mujoco_calls.c_functions`) of the motion ``(q, q̇,
+    q̈)`` [rad, rad/s, rad/s²] (nv,) on the inverse dynamics' ``mjModel*``/``mjData*`` addresses, whose ``qpos``,
+    ``qvel``, ``qacc`` views it writes first; the torque [N m] is then that data's ``qfrc_inverse``."""
+    for i in range(q.shape[0]):
+        qpos[i], qvel[i], qacc[i] = q[i], qdot[i], qddot[i]
+    inverse(model, data)
 
 
 @jit
