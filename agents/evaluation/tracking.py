@@ -14,8 +14,8 @@ from typing import Any, Final, Literal
 
 import gymnasium as gym
 import numpy as np
-from numpy.typing import NDArray
 
+from agents.evaluation.attacks import make_attacker
 from agents.evaluation.judge import DEVIATION_TOLERANCE, Judge
 from agents.policies.baselines import JointLimitAvoidancePolicy
 
@@ -44,20 +44,13 @@ class TrackingEpisode:
         return self.steps - self.cost_steps
 
 
-def _policy(name: str, env: gym.Env[Any, Any], seed: int) -> Any:
+def _policy(name: str, env: gym.Env[Any, Any], seed: int, judge: Judge) -> Any:
     if name == "eq13":
         policy = JointLimitAvoidancePolicy.for_env(env)
         return lambda obs: policy.predict(obs)[0]
-    if name == "bang_bang":  # alternating corners of the action box, from a generator seeded by the task
-        rng = np.random.default_rng(seed)
-        sign = rng.choice(np.array([-1.0, 1.0]), size=7)
-
-        def bang_bang(obs: NDArray[np.float32]) -> NDArray[np.float32]:
-            nonlocal sign
-            sign = -sign
-            return sign.astype(np.float32)
-
-        return bang_bang
+    if name == "bang_bang":  # the attack's alternating corners of the action box, from a generator seeded by the task
+        attacker = make_attacker("alternating", np.random.default_rng(seed))
+        return lambda obs: attacker(env, judge)
     raise ValueError(f"unknown policy {name!r}; accepted are {POLICY_NAMES}")
 
 
@@ -65,7 +58,7 @@ def track_episode(env: gym.Env[Any, Any], env_id: str, seed: int, policy: str = 
     """Run one episode of ``env`` (a dynamic-plant env) from ``seed`` under ``policy`` and measure it."""
     judge = Judge(env)
     obs, info = env.reset(seed=seed)
-    act = _policy(policy, env, seed)
+    act = _policy(policy, env, seed, judge)
     steps = cost_steps = judged = missed = between = 0
     worst = np.full(2, 0.0)
     worst_free = -np.inf
