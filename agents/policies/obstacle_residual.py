@@ -27,7 +27,8 @@ def augmented_space(env: gym.Env[Any, Any]) -> gym.spaces.Box:
     return gym.spaces.Box(-1.0, 1.0, (size,), np.float32)
 
 
-def _augmented(observation: Observation, prior: Observation) -> Observation:
+def augmented(observation: Observation, prior: Observation) -> Observation:
+    """The residual's input: the env's observation with the prior's action (7,) appended, float32."""
     return np.concatenate([np.asarray(observation, dtype=np.float32), prior]).astype(np.float32)
 
 
@@ -54,12 +55,12 @@ class RepulsionResidualEnv(gym.Wrapper[Observation, Observation, Observation, Ob
 
     def _observe(self, obs: Observation) -> Observation:
         self._prior = self.prior.predict(obs)[0]
-        return _augmented(obs, self._prior)
+        return augmented(obs, self._prior)
 
     def step(self, action: Observation) -> tuple[Observation, SupportsFloat, bool, bool, dict[str, Any]]:
         obs, reward, terminated, truncated, info = self.env.step(combine(self._prior, action, self.scale))
         if terminated or truncated:  # nothing to act on after the end: the prior's part is zero
-            return _augmented(obs, np.zeros(7, np.float32)), reward, terminated, truncated, info
+            return augmented(obs, np.zeros(7, np.float32)), reward, terminated, truncated, info
         return self._observe(obs), reward, terminated, truncated, info
 
 
@@ -80,5 +81,5 @@ class RepulsionResidualPolicy:
         self, observation: Observation, state: Any = None, episode_start: Any = None, deterministic: bool = True
     ) -> tuple[Observation, Any]:
         prior = self.prior.predict(observation)[0]
-        residual, _ = self.model.predict(_augmented(observation, prior), deterministic=deterministic)
+        residual, _ = self.model.predict(augmented(observation, prior), deterministic=deterministic)
         return combine(prior, residual, self.scale), state

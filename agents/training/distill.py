@@ -42,7 +42,7 @@ from agents.evaluation.rollouts import Episode, Policy, run_episode
 from agents.evaluation.statistics import paired_comparison
 from agents.policies.learned import learned_policy
 from agents.policies.obstacle_avoidance import ObstacleRepulsionPolicy
-from agents.policies.obstacle_residual import RepulsionResidualEnv
+from agents.policies.obstacle_residual import RepulsionResidualEnv, augmented
 from agents.policies.residual import combine
 from agents.policies.witness import WITNESS_GAIN, WitnessPolicy
 from agents.training.ppo import make_model
@@ -149,11 +149,6 @@ def actor_mean(policy: ActorCriticPolicy, obs: torch.Tensor) -> torch.Tensor:
     assert isinstance(features, torch.Tensor)  # one extractor for a Box observation
     mean: torch.Tensor = policy.action_net(policy.mlp_extractor.forward_actor(features))
     return mean
-
-
-def augmented(obs: Observation, prior: Observation) -> Observation:
-    """The student's input: the env's observation with the repulsion's action appended."""
-    return np.concatenate([np.asarray(obs, dtype=np.float32), prior]).astype(np.float32)
 
 
 @dataclass

@@ -15,7 +15,7 @@ import bfr_gym  # noqa: F401 (registers the ids)
 from agents.common import seeds
 from agents.evaluation.rollouts import run_episode
 from agents.policies.obstacle_avoidance import ObstacleRepulsionPolicy
-from agents.policies.obstacle_residual import RepulsionResidualPolicy
+from agents.policies.obstacle_residual import RepulsionResidualPolicy, augmented
 from agents.policies.residual import combine
 from agents.policies.witness import WitnessPolicy
 from agents.training.distill import (
@@ -24,7 +24,6 @@ from agents.training.distill import (
     DistillConfig,
     Teacher,
     actor_mean,
-    augmented,
     collect,
     compare,
     fit,
