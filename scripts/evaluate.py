@@ -58,6 +58,7 @@ from agents.evaluation.rollouts import (
     Job,
     run_jobs,
     summarise,
+    task_outcomes,
 )
 from agents.training.ppo import SHIPPED_POLICIES, load_policy
 from bfr_gym import obstacle_recording, recording
@@ -347,10 +348,7 @@ def main(argv: list[str] | None = None) -> int:
             "infeasible_tasks": infeasible_seeds(results) if "search" in results else None,
             "paired_vs_baseline": {name: asdict(p) for name, p in paired_with_baseline(results).items()},
             # Every task's outcome per policy, so that anyone can recompute the statistics.
-            "tasks": {
-                name: [{"seed": e.seed, "success": e.success, "end_reason": e.end_reason} for e in episodes]
-                for name, episodes in results.items()
-            },
+            "tasks": {name: task_outcomes(episodes) for name, episodes in results.items()},
         },
     )
     print()

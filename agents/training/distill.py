@@ -38,7 +38,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv
 import bfr_gym
 from agents.common import seeds
 from agents.common.files import write_json
-from agents.evaluation.rollouts import Episode, Policy, run_episode
+from agents.evaluation.rollouts import Episode, Policy, run_episode, task_outcomes
 from agents.evaluation.statistics import paired_comparison
 from agents.policies.learned import learned_policy
 from agents.policies.obstacle_avoidance import ObstacleRepulsionPolicy
@@ -221,11 +221,6 @@ def validate(env: gym.Env[Any, Any], model: Any, task_seeds: Sequence[int]) -> l
     return [run_episode(env, policy, int(seed)) for seed in task_seeds]
 
 
-def outcomes(episodes: Sequence[Episode]) -> list[dict[str, Any]]:
-    """Per task: seed, success, end reason (the format of ``summary.json``'s ``tasks``)."""
-    return [{"seed": e.seed, "success": e.success, "end_reason": e.end_reason} for e in episodes]
-
-
 def reference_outcomes(
     env: gym.Env[Any, Any], task_seeds: Sequence[int], repulsion: float = 1.0, gain: float = WITNESS_GAIN
 ) -> dict[str, list[dict[str, Any]]]:
@@ -233,7 +228,7 @@ def reference_outcomes(
     policies: dict[str, Policy] = {"repulsion": ObstacleRepulsionPolicy(env), "witness": WitnessPolicy(env)}
     if repulsion or gain != WITNESS_GAIN:
         policies[f"teacher_{repulsion:g}_{gain:g}"] = Teacher(env, repulsion, gain)
-    return {name: outcomes([run_episode(env, p, int(s)) for s in task_seeds]) for name, p in policies.items()}
+    return {name: task_outcomes([run_episode(env, p, int(s)) for s in task_seeds]) for name, p in policies.items()}
 
 
 def compare(tasks: Sequence[dict[str, Any]], reference: Sequence[dict[str, Any]]) -> dict[str, Any]:
@@ -279,7 +274,7 @@ def distill(
         student.save(out / f"model_iter{i}.zip")
         row: dict[str, Any] = {"iteration": i, "beta": beta, "samples": len(inputs), "loss": loss, **played}
         if val_seeds:
-            tasks = outcomes(validate(env, student, val_seeds))
+            tasks = task_outcomes(validate(env, student, val_seeds))
             row["validation"] = {k: compare(tasks, v) for k, v in (reference or {}).items()}
             row["validation_successes"] = successes = sum(bool(t["success"]) for t in tasks)
             row["validation_tasks"] = tasks
