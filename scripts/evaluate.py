@@ -48,6 +48,7 @@ from agents.evaluation.report import (
     infeasible_seeds,
     make_figure,
     paired_with_baseline,
+    task_outcomes,
 )
 from agents.evaluation.rollouts import (
     DEFAULT_POLICIES,
@@ -58,7 +59,6 @@ from agents.evaluation.rollouts import (
     Job,
     run_jobs,
     summarise,
-    task_outcomes,
 )
 from agents.training.ppo import SHIPPED_POLICIES, load_policy
 from bfr_gym import obstacle_recording, recording

@@ -4,6 +4,7 @@ the episodes of every policy on the same tasks (:mod:`agents.evaluation.rollouts
 from __future__ import annotations
 
 import textwrap
+from collections.abc import Sequence
 from typing import Any, Final, cast
 
 import numpy as np
@@ -72,6 +73,12 @@ def paired_with_baseline(results: dict[str, list[Episode]]) -> dict[str, PairedC
 def infeasible_seeds(results: dict[str, list[Episode]]) -> list[int]:
     """Tasks the search planner proved infeasible for any policy (none without the planner)."""
     return [e.seed for e in results.get("search", []) if e.feasible is False]
+
+
+def task_outcomes(episodes: Sequence[Episode]) -> list[dict[str, Any]]:
+    """Per task: seed, success, end reason (``scripts/evaluate.py``'s ``summary.json`` ``tasks``, from which anyone
+    can recompute the statistics)."""
+    return [{"seed": e.seed, "success": e.success, "end_reason": e.end_reason} for e in episodes]
 
 
 def comparison_markdown(

@@ -101,12 +101,6 @@ class Episode:
     obstacles: tuple[Obstacle, ...] = ()
 
 
-def task_outcomes(episodes: Sequence[Episode]) -> list[dict[str, Any]]:
-    """Per task: seed, success, end reason (``scripts/evaluate.py``'s ``summary.json`` ``tasks``, from which anyone
-    can recompute the statistics)."""
-    return [{"seed": e.seed, "success": e.success, "end_reason": e.end_reason} for e in episodes]
-
-
 def _quaternion_angle(a: FloatArray, b: FloatArray) -> float:
     """Rotation angle between unit quaternions ``a`` and ``b`` (w, x, y, z) [rad]."""
     dot = min(1.0, abs(float(np.dot(a, b)) / float(np.linalg.norm(a) * np.linalg.norm(b))))

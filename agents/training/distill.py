@@ -38,7 +38,8 @@ from stable_baselines3.common.vec_env import DummyVecEnv
 import bfr_gym
 from agents.common import seeds
 from agents.common.files import write_json
-from agents.evaluation.rollouts import Episode, Policy, run_episode, task_outcomes
+from agents.evaluation.report import task_outcomes
+from agents.evaluation.rollouts import Episode, Policy, run_episode
 from agents.evaluation.statistics import paired_comparison
 from agents.policies.learned import learned_policy
 from agents.policies.obstacle_avoidance import ObstacleRepulsionPolicy
