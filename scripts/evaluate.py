@@ -10,8 +10,9 @@ Outputs in ``--out``:
   Wilson interval (``success_ci_low``, ``success_ci_high``), ``mean_joint_margin``, ``min_joint_margin``,
   ``max_bound_usage``, ``violations``, ``mean_final_position_error``, ``mean_final_orientation_error``,
   ``mean_return`` (definitions: :mod:`agents.evaluation.rollouts`); ``paired_vs_baseline`` (per policy the tasks won,
-  lost and tied against eq. 13, and the exact sign test's p); ``infeasible_tasks`` (with the planner: the
-  tasks it proved infeasible for any policy).
+  lost and tied against eq. 13, and the exact sign test's p); ``learned_vs_hand_coded`` (the same for the learned
+  policy against each hand-coded one, the strongest first: the obstacle repulsion, the lookahead, eq. 13, zero);
+  ``infeasible_tasks`` (with the planner: the tasks it proved infeasible for any policy).
 * ``comparison.md``: the same as a table, and where the policies' outcomes differ.
 * ``evaluation.png``: success rates and mean joint margins as bars, the per-task margins as distributions
   and one policy against the baseline per task.
@@ -46,6 +47,7 @@ from agents.evaluation.report import (
     RGB,
     comparison_markdown,
     infeasible_seeds,
+    learned_vs_hand_coded,
     make_figure,
     paired_with_baseline,
     task_outcomes,
@@ -347,6 +349,7 @@ def main(argv: list[str] | None = None) -> int:
             "policies": summary,
             "infeasible_tasks": infeasible_seeds(results) if "search" in results else None,
             "paired_vs_baseline": {name: asdict(p) for name, p in paired_with_baseline(results).items()},
+            "learned_vs_hand_coded": {name: asdict(p) for name, p in learned_vs_hand_coded(results).items()},
             # Every task's outcome per policy, so that anyone can recompute the statistics.
             "tasks": {name: task_outcomes(episodes) for name, episodes in results.items()},
         },

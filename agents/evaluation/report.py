@@ -70,6 +70,21 @@ def paired_with_baseline(results: dict[str, list[Episode]]) -> dict[str, PairedC
     }
 
 
+#: The hand-coded policies, the strongest first (chosen on validation tasks: docs/obstacles.md, docs/results/).
+HAND_CODED: Final = ("repulsion", "lookahead", "baseline", "zero")
+
+
+def learned_vs_hand_coded(results: dict[str, list[Episode]]) -> dict[str, PairedComparison]:
+    """The learned policy's successes against each hand-coded policy's on the same tasks, the strongest first
+    (none without a learned policy)."""
+    if "ppo" not in results:
+        return {}
+    learned = [e.success for e in results["ppo"]]
+    return {
+        name: paired_comparison(learned, [e.success for e in results[name]]) for name in HAND_CODED if name in results
+    }
+
+
 def infeasible_seeds(results: dict[str, list[Episode]]) -> list[int]:
     """Tasks the search planner proved infeasible for any policy (none without the planner)."""
     return [e.seed for e in results.get("search", []) if e.feasible is False]
@@ -118,9 +133,7 @@ def comparison_markdown(
         )
     if "ppo" in results:
         ppo = results["ppo"]
-        for other in ("repulsion", "lookahead", "baseline", "zero"):  # the best hand-coded policy first
-            if other not in results:
-                continue
+        for other in (name for name in HAND_CODED if name in results):
             won = [p.seed for p, o in zip(ppo, results[other], strict=True) if p.success and not o.success]
             lost = [p.seed for p, o in zip(ppo, results[other], strict=True) if o.success and not p.success]
             higher = sum(p.joint_margin > o.joint_margin for p, o in zip(ppo, results[other], strict=True))

@@ -85,6 +85,11 @@ def test_summary_schema(run):
     assert set(summary["paired_vs_baseline"]) == {"zero", "lookahead", "ppo"}
     for paired in summary["paired_vs_baseline"].values():
         assert paired["wins"] + paired["losses"] + paired["ties"] == 3 and 0.0 <= paired["p_value"] <= 1.0
+    assert list(summary["learned_vs_hand_coded"]) == ["lookahead", "baseline", "zero"]  # the strongest first
+    tasks = summary["tasks"]
+    for name, paired in summary["learned_vs_hand_coded"].items():
+        won = sum(p["success"] and not o["success"] for p, o in zip(tasks["ppo"], tasks[name], strict=True))
+        assert paired["wins"] == won and paired["wins"] + paired["losses"] + paired["ties"] == 3
 
 
 def test_comparison_table(run):

@@ -7,7 +7,13 @@ import struct
 import numpy as np
 import pytest
 
-from agents.evaluation.report import LABELS, make_figure, paired_with_baseline, success_axis_start
+from agents.evaluation.report import (
+    LABELS,
+    learned_vs_hand_coded,
+    make_figure,
+    paired_with_baseline,
+    success_axis_start,
+)
 from agents.evaluation.rollouts import Episode, summarise
 
 
@@ -98,3 +104,14 @@ def test_the_figure_without_the_baseline_says_so():
     fig = make_figure({name: summarise(e) for name, e in results.items()}, results)
     assert "no eq. 13 baseline in this run" in [t.get_text() for t in fig.axes[1].texts]
     fig.savefig(io.BytesIO(), format="png")
+
+
+def test_the_learned_policy_is_compared_with_every_hand_coded_one_the_strongest_first():
+    results = synthetic({**{k: "".join("1" if e.success else "0" for e in v) for k, v in RESULTS.items()},
+                         "repulsion": "0111111111111111111111111"})  # fmt: skip
+    paired = learned_vs_hand_coded(results)
+    assert list(paired) == ["repulsion", "lookahead", "baseline", "zero"]
+    assert (paired["repulsion"].wins, paired["repulsion"].losses, paired["repulsion"].ties) == (1, 0, 24)
+    assert (paired["lookahead"].wins, paired["lookahead"].losses) == (2, 0)
+    assert (paired["zero"].wins, paired["zero"].losses) == (7, 0)
+    assert learned_vs_hand_coded({k: v for k, v in results.items() if k != "ppo"}) == {}
