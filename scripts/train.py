@@ -49,7 +49,7 @@ from agents.common.files import remove_stale_temporaries, write_atomically, writ
 from agents.training import best_model
 from agents.training.best_model import Score, Validation
 from agents.training.callback import TrainingCallback
-from agents.training.envs import close_vec_env, make_vec_env
+from agents.training.envs import close_vec_env, make_vec_env, validation_env
 from agents.training.log import TrainingRecorder, about_text
 from agents.training.ppo import config_of, load_policy, make_model
 from agents.training.ppo_config import TRAINING_REWARD_FIELDS, PPOConfig, describe_config
@@ -234,23 +234,16 @@ def main(argv: list[str] | None = None) -> int:
     # No more than torch was given (OMP_NUM_THREADS; scripts/sweep.py sets it to a trial's CPUs): runs side by side.
     start = time.perf_counter()
     hard_seeds: list[int] | None = None
-    if config is not None and config.policy == "lookahead":
-        from agents.policies.residual import LookaheadResidualEnv
+    if config is not None and config.policy == "lookahead" and config.hard_fraction > 0.0:
         from agents.training.screening import load_seed_pool
 
-        if config.hard_fraction > 0.0:
-            try:
-                hard_seeds = load_seed_pool(args.hard_seeds or HARD_SEEDS, args.env, args.env_kwargs)
-            except (OSError, ValueError, KeyError, BfrGymError) as exc:
-                print(f"train.py: error: --hard-seeds: {exc}", file=sys.stderr)
-                eval_env.close()
-                return 2
-        # validation without the training terms
-        eval_env = LookaheadResidualEnv(eval_env, config.residual_scale, gate_margin=config.residual_gate)
-    elif config is not None and config.policy == "repulsion":
-        from agents.policies.obstacle_residual import RepulsionResidualEnv
-
-        eval_env = RepulsionResidualEnv(eval_env, config.residual_scale)
+        try:
+            hard_seeds = load_seed_pool(args.hard_seeds or HARD_SEEDS, args.env, args.env_kwargs)
+        except (OSError, ValueError, KeyError, BfrGymError) as exc:
+            print(f"train.py: error: --hard-seeds: {exc}", file=sys.stderr)
+            eval_env.close()
+            return 2
+    eval_env = validation_env(eval_env, config)
     try:
         venv = make_vec_env(args.env, args.env_kwargs, args.n_envs, config, args.vec, hard_seeds)
     except BfrGymError as exc:

@@ -62,6 +62,20 @@ def make_training_env(
     return Monitor(env)
 
 
+def validation_env(env: gym.Env[Any, Any], config: PPOConfig | None) -> gym.Env[Any, Any]:
+    """``env`` as ``config``'s policy acts on it in the periodic validation: in its residual wrapper, if any, without
+    the training-only terms (residual cost, replayed hard tasks)."""
+    if config is not None and config.policy == "lookahead":
+        from agents.policies.residual import LookaheadResidualEnv
+
+        return LookaheadResidualEnv(env, config.residual_scale, gate_margin=config.residual_gate)
+    if config is not None and config.policy == "repulsion":
+        from agents.policies.obstacle_residual import RepulsionResidualEnv
+
+        return RepulsionResidualEnv(env, config.residual_scale)
+    return env
+
+
 def runs_native(env_id: str, env_kwargs: dict[str, Any], vec: str = "auto") -> bool:
     """Whether :func:`make_vec_env` steps the envs in this process, in the native vector env (``vec`` 'native', or
     'auto' on an id that has one: faster than one worker process per env on both plants, docs/results/speed.md),
