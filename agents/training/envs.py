@@ -13,7 +13,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv
 
 import bfr_gym
 from agents.training.ppo_config import PPOConfig
-from agents.training.repulsion_vec import RepulsionResidualVecEnv
+from agents.training.repulsion_vec import RepulsionResidualVecEnv, SwivelResidualVecEnv
 from agents.training.sb3_vec import LookaheadResidualVecEnv, NativeVecEnv, training_kwargs
 from agents.training.wrappers import CostPenalty, RetryReset
 
@@ -57,6 +57,10 @@ def make_training_env(
         from agents.policies.obstacle_residual import RepulsionResidualEnv
 
         env = RepulsionResidualEnv(env, config.residual_scale)
+    elif config is not None and config.policy == "swivel":
+        from agents.policies.swivel_residual import SwivelResidualEnv
+
+        env = SwivelResidualEnv(env, config.residual_scale)
     if cost_penalty:
         env = CostPenalty(env, cost_penalty)
     return Monitor(env)
@@ -73,6 +77,10 @@ def validation_env(env: gym.Env[Any, Any], config: PPOConfig | None) -> gym.Env[
         from agents.policies.obstacle_residual import RepulsionResidualEnv
 
         return RepulsionResidualEnv(env, config.residual_scale)
+    if config is not None and config.policy == "swivel":
+        from agents.policies.swivel_residual import SwivelResidualEnv
+
+        return SwivelResidualEnv(env, config.residual_scale)
     return env
 
 
@@ -100,6 +108,8 @@ def make_vec_env(
         kwargs = training_kwargs(env_kwargs, margin, failure)
         if config is not None and config.policy == "repulsion":
             return RepulsionResidualVecEnv(NativeVecEnv(env_id, n_envs, kwargs, penalty), config.residual_scale)
+        if config is not None and config.policy == "swivel":
+            return SwivelResidualVecEnv(NativeVecEnv(env_id, n_envs, kwargs, penalty), config.residual_scale)
         if config is None or config.policy != "lookahead":
             return NativeVecEnv(env_id, n_envs, kwargs, cost_penalty=penalty)
         fraction = config.hard_fraction if hard_seeds else 0.0

@@ -127,6 +127,7 @@ POLICY_CLASSES: dict[str, type[ActorCriticPolicy]] = {
     "residual": ResidualPolicy,
     "lookahead": ActorCriticPolicy,
     "repulsion": ActorCriticPolicy,
+    "swivel": ActorCriticPolicy,
 }
 
 
@@ -179,7 +180,7 @@ def check_spaces(model: PPO, env: gym.Env[Any, Any] | VecEnv, source: str, env_i
     """Raise :class:`PolicyMismatchError` unless ``model``'s spaces equal ``env``'s."""
     problems = []
     config = config_of(model)
-    expected = env.observation_space
+    expected, expected_action = env.observation_space, env.action_space
     if config is not None and config.policy == "lookahead" and not isinstance(env, VecEnv):
         from agents.policies.residual import augmented_space
 
@@ -188,10 +189,15 @@ def check_spaces(model: PPO, env: gym.Env[Any, Any] | VecEnv, source: str, env_i
         from agents.policies import obstacle_residual
 
         expected = obstacle_residual.augmented_space(env)  # plus the repulsion's action
+    elif config is not None and config.policy == "swivel" and not isinstance(env, VecEnv):
+        from agents.policies import swivel_residual
+
+        expected = swivel_residual.augmented_space(env)  # plus the repulsion's action and the self-motion
+        expected_action = swivel_residual.ACTION_SPACE
     if model.observation_space != expected:
         problems.append(f"observations {model.observation_space} (the env gives {expected})")
-    if model.action_space != env.action_space:
-        problems.append(f"actions {model.action_space} (the env takes {env.action_space})")
+    if model.action_space != expected_action:
+        problems.append(f"actions {model.action_space} (the env takes {expected_action})")
     if problems:
         raise PolicyMismatchError(
             f"the policy in {source} does not fit {env_id}: it was trained for " + " and ".join(problems)

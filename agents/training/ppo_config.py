@@ -40,7 +40,7 @@ from typing import Any, Final
 from bfr_gym.errors import ConfigurationError
 
 #: ``PPOConfig.policy`` values (:data:`agents.training.ppo.POLICY_CLASSES` maps each to its policy class).
-POLICIES: Final = ("mlp", "residual", "lookahead", "repulsion")
+POLICIES: Final = ("mlp", "residual", "lookahead", "repulsion", "swivel")
 #: ``PPOConfig.activation`` values (:data:`agents.training.ppo.ACTIVATIONS` maps each to its torch module).
 ACTIVATION_NAMES: Final = ("tanh", "relu")
 
@@ -83,14 +83,17 @@ class PPOConfig:
     prior); 'lookahead': the env is wrapped in agents.policies.residual.LookaheadResidualEnv, the action is a residual
     on agents.policies.lookahead.LookaheadPolicy and the observation adds its predictions; 'repulsion' (obstacle ids):
     the env is wrapped in agents.policies.obstacle_residual.RepulsionResidualEnv, the action is a residual on the
-    obstacle repulsion (agents.policies.obstacle_avoidance) and the observation adds its action."""
+    obstacle repulsion (agents.policies.obstacle_avoidance) and the observation adds its action; 'swivel' (obstacle
+    ids): agents.policies.swivel_residual.SwivelResidualEnv, one action, a swing along the arm's self-motion added
+    to the repulsion's, and the observation adds the repulsion's action and the self-motion's direction."""
     use_sde: bool = False
     """Generalised state-dependent exploration (SB3's gSDE): noise that stays the same for sde_sample_freq
     steps, so a small exploration drifts the arm consistently instead of averaging out step by step."""
     sde_sample_freq: int = -1
     """gSDE only: resample the noise every this many steps (-1: once per rollout)."""
     residual_scale: float = 0.5
-    """'lookahead' and 'repulsion': the residual's size at action 1, as a fraction of the joint velocity limits."""
+    """'lookahead', 'repulsion' and 'swivel': the residual's size at action 1, as a fraction of the joint velocity
+    limits ('swivel': of the fastest joint's)."""
     residual_cost: float = 0.0
     """'lookahead', training only: per-step penalty times mean((gate * residual)^2), the residual that acts."""
     residual_gate: float = 0.05

@@ -358,6 +358,29 @@ def test_the_lookahead_residual_trains_on_the_native_envs(tmp_path):
     assert summary["timesteps"] >= 64 and summary["hyperparameters"]["policy"] == "lookahead"
 
 
+def test_the_swivel_trains_on_the_native_obstacle_envs_and_evaluate_py_plays_it(tmp_path):
+    """policy 'swivel' on ObstacleLine: one action per env on the native envs, validated as it trains, and the
+    saved model plays through scripts/evaluate.py (whose space check knows its one action)."""
+    out = tmp_path / "run"
+    completed = run_script(
+        "--env", "bfr_gym/ObstacleLine-v2", "--out", str(out), "--timesteps", "64", "--n-envs", "2",
+        "--eval-every", "64", "--eval-episodes", "1", "--checkpoint-every", "0",
+        "--hyperparams", '{"policy": "swivel", "residual_scale": 0.3, "n_steps": 32, "batch_size": 32, "n_epochs": 1}',
+    )  # fmt: skip
+    assert completed.returncode == 0, completed.stdout + completed.stderr
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["hyperparameters"]["policy"] == "swivel" and summary["evaluations"][0]["timesteps"] == 64
+    evaluated = subprocess.run(
+        [sys.executable, str(REPO / "scripts" / "evaluate.py"), "--env", "bfr_gym/ObstacleLine-v2", "--policies",
+         "repulsion,ppo", "--model", str(out / "model.zip"), "--episodes", "2", "--record", "0", "--workers", "1",
+         "--out", str(tmp_path / "eval")],
+        cwd=REPO, env=environment(), capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert evaluated.returncode == 0, evaluated.stdout + evaluated.stderr
+    paired = json.loads((tmp_path / "eval" / "summary.json").read_text())["learned_vs_hand_coded"]
+    assert list(paired) == ["repulsion"]
+
+
 def test_a_bad_hard_seed_file_is_refused(tmp_path, capsys):
     module = load_module()
     pool = tmp_path / "pool.json"

@@ -1,11 +1,11 @@
-"""The repulsion residual over the native vector env acts as the single wrapper on each env."""
+"""The repulsion residual and the swivel over the native vector env act as the single wrappers on each env."""
 
 import numpy as np
 
 import bfr_gym  # noqa: F401 (registers the ids)
 from agents.training.envs import make_vec_env
 from agents.training.ppo_config import PPOConfig
-from agents.training.repulsion_vec import RepulsionResidualVecEnv
+from agents.training.repulsion_vec import RepulsionResidualVecEnv, SwivelResidualVecEnv
 
 ID = "bfr_gym/ObstacleLine-v2"
 
@@ -28,6 +28,31 @@ def test_native_repulsion_residual_equals_the_single_wrappers():
         assert isinstance(oa, np.ndarray) and isinstance(ob, np.ndarray)
         np.testing.assert_allclose(oa, ob, atol=1e-12, rtol=0, err_msg=f"step {t}")
         np.testing.assert_array_equal(ra, rb.astype(np.float32), err_msg=f"step {t}")  # SB3 rewards: float32
+        np.testing.assert_array_equal(da, db)
+        for k in np.flatnonzero(da):
+            np.testing.assert_allclose(ia[k]["terminal_observation"], ib[k]["terminal_observation"], atol=1e-12)
+            ended += 1
+    assert ended >= 2
+    native.close()
+    single.close()
+
+
+def test_native_swivel_equals_the_single_wrappers():
+    config = PPOConfig(policy="swivel", residual_scale=0.3)
+    native, single = make_vec_env(ID, {}, 2, config, "auto"), make_vec_env(ID, {}, 2, config, "subproc")
+    assert isinstance(native, SwivelResidualVecEnv)
+    native.seed(5)
+    single.seed(5)
+    a, b = native.reset(), single.reset()
+    np.testing.assert_allclose(a, b, atol=1e-12, rtol=0)
+    rng, ended = np.random.default_rng(1), 0
+    for t in range(150):
+        actions = rng.uniform(-1.0, 1.0, (2, 1)).astype(np.float32)
+        native.step_async(actions)
+        single.step_async(actions)
+        (oa, ra, da, ia), (ob, rb, db, ib) = native.step_wait(), single.step_wait()
+        np.testing.assert_allclose(oa, ob, atol=1e-12, rtol=0, err_msg=f"step {t}")
+        np.testing.assert_array_equal(ra, rb.astype(np.float32), err_msg=f"step {t}")
         np.testing.assert_array_equal(da, db)
         for k in np.flatnonzero(da):
             np.testing.assert_allclose(ia[k]["terminal_observation"], ib[k]["terminal_observation"], atol=1e-12)
