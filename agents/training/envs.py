@@ -33,7 +33,8 @@ def make_training_env(
     """One training env (``gymnasium.make`` + :class:`RetryReset` + :class:`CostPenalty` + SB3's
     ``Monitor``), for ``DummyVecEnv`` or ``SubprocVecEnv``; ``margin_reward`` and ``failure_reward``
     override ``RewardWeights.margin`` and ``RewardWeights.failure``; a ``config`` with policy 'lookahead'
-    wraps it in :class:`agents.policies.residual.LookaheadResidualEnv` (replaying ``hard_seeds``).
+    wraps it in :class:`agents.policies.residual.LookaheadResidualEnv` (replaying ``hard_seeds``), one with policy
+    'repulsion' or 'swivel' in its residual wrapper (:func:`validation_env`).
 
     In a worker process it registers the envs itself (``import bfr_gym``) and ignores SIGINT: on Ctrl-C the
     main process saves its work and closes the workers.
@@ -53,14 +54,8 @@ def make_training_env(
         env = LookaheadResidualEnv(
             env, config.residual_scale, config.residual_cost, hard_seeds, fraction, config.residual_gate
         )
-    elif config is not None and config.policy == "repulsion":
-        from agents.policies.obstacle_residual import RepulsionResidualEnv
-
-        env = RepulsionResidualEnv(env, config.residual_scale)
-    elif config is not None and config.policy == "swivel":
-        from agents.policies.swivel_residual import SwivelResidualEnv
-
-        env = SwivelResidualEnv(env, config.residual_scale)
+    else:  # the obstacle residuals have no training-only terms
+        env = validation_env(env, config)
     if cost_penalty:
         env = CostPenalty(env, cost_penalty)
     return Monitor(env)
