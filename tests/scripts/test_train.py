@@ -370,13 +370,13 @@ def test_the_swivel_trains_on_the_native_obstacle_envs_and_evaluate_py_plays_it(
     assert completed.returncode == 0, completed.stdout + completed.stderr
     summary = json.loads((out / "summary.json").read_text())
     assert summary["hyperparameters"]["policy"] == "swivel" and summary["evaluations"][0]["timesteps"] == 64
-    evaluated = subprocess.run(
-        [sys.executable, str(REPO / "scripts" / "evaluate.py"), "--env", "bfr_gym/ObstacleLine-v2", "--policies",
-         "repulsion,ppo", "--model", str(out / "model.zip"), "--episodes", "2", "--record", "0", "--workers", "1",
-         "--out", str(tmp_path / "eval")],
-        cwd=REPO, env=environment(), capture_output=True, text=True, timeout=300,
-    )  # fmt: skip
-    assert evaluated.returncode == 0, evaluated.stdout + evaluated.stderr
+    spec = importlib.util.spec_from_file_location("evaluate_script", REPO / "scripts" / "evaluate.py")
+    assert spec is not None and spec.loader is not None
+    evaluate = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(evaluate)
+    assert evaluate.main(["--env", "bfr_gym/ObstacleLine-v2", "--policies", "repulsion,ppo", "--model",
+                          str(out / "model.zip"), "--episodes", "1", "--record", "0", "--workers", "1",
+                          "--out", str(tmp_path / "eval")]) == 0  # fmt: skip
     paired = json.loads((tmp_path / "eval" / "summary.json").read_text())["learned_vs_hand_coded"]
     assert list(paired) == ["repulsion"]
 

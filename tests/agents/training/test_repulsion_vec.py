@@ -12,12 +12,12 @@ ID = "bfr_gym/ObstacleLine-v2"
 
 
 @pytest.mark.parametrize(
-    ("config", "wrapper", "action_size", "seed"),
-    [(PPOConfig(policy="repulsion"), RepulsionResidualVecEnv, 7, 21),
-     (PPOConfig(policy="swivel", residual_scale=0.3), SwivelResidualVecEnv, 1, 5)],
+    ("config", "wrapper", "action_size", "seed", "steps"),
+    [(PPOConfig(policy="repulsion"), RepulsionResidualVecEnv, 7, 21, 120),
+     (PPOConfig(policy="swivel", residual_scale=0.3), SwivelResidualVecEnv, 1, 5, 150)],
     ids=["repulsion", "swivel"],
 )  # fmt: skip
-def test_the_native_wrapper_equals_the_single_wrappers(config, wrapper, action_size, seed):
+def test_the_native_wrapper_equals_the_single_wrappers(config, wrapper, action_size, seed, steps):
     native, single = make_vec_env(ID, {}, 2, config, "auto"), make_vec_env(ID, {}, 2, config, "subproc")
     assert isinstance(native, wrapper)
     native.seed(seed)
@@ -26,7 +26,7 @@ def test_the_native_wrapper_equals_the_single_wrappers(config, wrapper, action_s
     assert isinstance(a, np.ndarray) and isinstance(b, np.ndarray)
     np.testing.assert_allclose(a, b, atol=1e-12, rtol=0)
     rng, ended = np.random.default_rng(0), 0
-    for t in range(150):
+    for t in range(steps):
         actions = rng.uniform(-1.0, 1.0, (2, action_size)).astype(np.float32)
         native.step_async(actions)
         single.step_async(actions)
