@@ -243,8 +243,8 @@ def main(argv: list[str] | None = None) -> int:
             print(f"train.py: error: --hard-seeds: {exc}", file=sys.stderr)
             eval_env.close()
             return 2
-    eval_env = validation_env(eval_env, config)
     try:
+        eval_env = validation_env(eval_env, config)  # a residual on a prior that needs another kind of id fails here
         venv = make_vec_env(args.env, args.env_kwargs, args.n_envs, config, args.vec, hard_seeds)
     except BfrGymError as exc:
         print(f"train.py: error: {exc}", file=sys.stderr)

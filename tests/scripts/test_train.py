@@ -381,6 +381,13 @@ def test_the_swivel_trains_on_the_native_obstacle_envs_and_evaluate_py_plays_it(
     assert list(paired) == ["repulsion"]
 
 
+def test_an_obstacle_residual_on_an_id_without_obstacles_is_refused(tmp_path, capsys):
+    for policy in ("repulsion", "swivel"):
+        hyperparams = json.dumps({"policy": policy})
+        assert load_module().main(["--out", str(tmp_path / policy), "--hyperparams", hyperparams]) == 2
+        assert "needs an obstacle env, got RandomLineEnv" in capsys.readouterr().err
+
+
 def test_a_bad_hard_seed_file_is_refused(tmp_path, capsys):
     module = load_module()
     pool = tmp_path / "pool.json"
