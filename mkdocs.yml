@@ -46,7 +46,7 @@ nav:
       - environments/index.md
       - LineTracking-v2: environments/line-tracking.md
       - RandomLine-v3: environments/random-line.md
-      - RandomPath-v1: environments/random-path.md
+      - RandomPath-v2: environments/random-path.md
       - ObstacleLine-v2: environments/obstacle-line.md
   - Robots: robots.md
   - Controller and guarantee: controller.md

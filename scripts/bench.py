@@ -37,6 +37,8 @@ from agents.common.seeds import DEFAULT_ENV_ID
 
 #: Sub-envs of the native vector env in the rounds with the single envs.
 VECTOR_N = 64
+#: Median reset targets [ms] (issue #25 for the curved paths and the obstacles).
+RESET_TARGET_MS = {"RandomLine": 1.0, "RandomPath": 2.0, "ObstacleLine": 2.0}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -143,7 +145,7 @@ def main(argv: list[str] | None = None) -> int:
             (
                 f"env_steps_per_s {i}",
                 f"{r:.0f}",
-                f"ratio vs Pusher {ratios[i]:.2f} (target >= 1.0); reset {resets[i]:.2f} ms",
+                f"ratio vs Pusher {ratios[i]:.2f} (target >= 1.0); reset {resets[i]:.2f} ms{_reset_target(i)}",
             )
             for i, r in env_rates.items()
         ],
@@ -196,6 +198,11 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{name:<{width}}  {value:>9}  {note}")
     print(f"\nwrote {args.out / 'summary.json'}")
     return 0
+
+
+def _reset_target(env_id: str) -> str:
+    name = env_id.removeprefix("bfr_gym/").rsplit("-", 1)[0]
+    return f" (target <= {RESET_TARGET_MS[name]:g})" if name in RESET_TARGET_MS else ""
 
 
 if __name__ == "__main__":

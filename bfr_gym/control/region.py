@@ -9,6 +9,7 @@ from typing import Protocol
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from bfr_gym.core.jit import jit
 from bfr_gym.errors import ConfigurationError, InputError
 from bfr_gym.paths import Path
 from bfr_gym.validation import finite_array
@@ -103,17 +104,34 @@ class GoalShrinkingBounds:
         return np.maximum(self.lower_cap, -room), np.minimum(self.upper_cap, room)
 
 
-_IDENTITY = np.eye(3)
-_ORTHONORMAL_TOLERANCE = 1e-9 + 1e-5 * _IDENTITY
 #: Where a new region's bounds (at t = 0) and frame are checked.
 _CHECKED_S, _CHECKED_T = np.linspace(0.0, 1.0, 11), np.zeros(11)
 
 
 def _are_rotations(frames: FloatArray) -> bool:
     """Whether every one of ``frames`` (..., 3, 3) is a rotation: ``np.allclose(R R^T, I, atol=1e-9)`` (its rtol
-    1e-5 on the diagonal) and ``det R > 0``, at a tenth of np.allclose's cost."""
-    product = frames @ np.swapaxes(frames, -1, -2)
-    return bool((np.abs(product - _IDENTITY) <= _ORTHONORMAL_TOLERANCE).all() and (np.linalg.det(frames) > 0.0).all())
+    1e-5 on the diagonal) and ``det R > 0``; NaN fails."""
+    return bool(_are_rotations_compiled(np.ascontiguousarray(frames, dtype=np.float64).reshape(-1, 3, 3)))
+
+
+@jit
+def _are_rotations_compiled(frames: FloatArray) -> bool:
+    for n in range(frames.shape[0]):
+        f = frames[n]
+        for i in range(3):
+            for j in range(3):
+                product = f[i, 0] * f[j, 0] + f[i, 1] * f[j, 1] + f[i, 2] * f[j, 2]
+                identity = 1.0 if i == j else 0.0
+                if not abs(product - identity) <= 1e-9 + 1e-5 * identity:
+                    return False
+        det = (
+            f[0, 0] * (f[1, 1] * f[2, 2] - f[1, 2] * f[2, 1])
+            - f[0, 1] * (f[1, 0] * f[2, 2] - f[1, 2] * f[2, 0])
+            + f[0, 2] * (f[1, 0] * f[2, 1] - f[1, 1] * f[2, 0])
+        )
+        if not det > 0.0:
+            return False
+    return True
 
 
 def _rotation(value: ArrayLike) -> FloatArray:

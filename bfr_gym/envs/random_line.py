@@ -41,9 +41,40 @@ IK_ITERATIONS: Final = 60
 MAX_ATTEMPTS: Final = 2000  # a start and its goals in each; about two in three give a task (LWR4+)
 
 
-def _scaled(u: Any, low: Any, high: Any) -> Any:
+def uniform_from(u: Any, low: Any, high: Any) -> Any:
     """``rng.uniform(low, high)`` from ``u = rng.random()``: numpy's own expression, so the same bits."""
     return low + (high - low) * u
+
+
+def free_axes_and_caps(u: FloatArray, rng: np.random.Generator) -> tuple[tuple[str, ...], FloatArray]:
+    """The free axes, each free when its entry of ``u`` (6,), uniform in [0, 1), is below its
+    :data:`FREE_PROBABILITY`, and their caps [m, rad], drawn from ``rng`` as one ``uniform(*range)`` per free axis
+    would draw them, in one call."""
+    axes = tuple(name for name, is_free in zip(AXIS_NAMES, u < np.array(FREE_PROBABILITY), strict=True) if is_free)
+    w = rng.random(len(axes))
+    ranges = [POSITION_CAP_RANGE if a in ("x", "y", "z") else ROTATION_CAP_RANGE for a in axes]
+    return axes, np.array([uniform_from(w[j], *r) for j, r in enumerate(ranges)])
+
+
+def line_limits(env: BoundedRedundancyEnv) -> LineLimits:
+    """The start and line limits above, for ``env``'s robot (its joint limits and reach)."""
+    margin = MIN_START_MARGIN * 0.5 * (env.upper_limits - env.lower_limits)
+    return LineLimits(
+        env.lower_limits + margin,
+        env.upper_limits - env.lower_limits - 2.0 * margin,
+        float(np.cos(MAX_TILT)),
+        np.array(RADIUS_RANGE),
+        np.array(HEIGHT_RANGE),
+        np.array(SWEEP_RANGE),
+        MIN_LENGTH,
+        MAX_LENGTH,
+        MIN_AXIS_CLEARANCE,
+        env.reach.shoulder,
+        env.reach.wrist_in_tcp,
+        np.array(env.reach.wrist_range),
+        env.lower_limits,
+        env.upper_limits,
+    )
 
 
 class RandomLineEnv(BoundedRedundancyEnv):
@@ -115,23 +146,7 @@ class RandomLineEnv(BoundedRedundancyEnv):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(**kwargs)
         self._chain = compiled_robot(self.kinematics).chain
-        margin = MIN_START_MARGIN * 0.5 * (self.upper_limits - self.lower_limits)
-        self._limits = LineLimits(
-            self.lower_limits + margin,
-            self.upper_limits - self.lower_limits - 2.0 * margin,
-            float(np.cos(MAX_TILT)),
-            np.array(RADIUS_RANGE),
-            np.array(HEIGHT_RANGE),
-            np.array(SWEEP_RANGE),
-            MIN_LENGTH,
-            MAX_LENGTH,
-            MIN_AXIS_CLEARANCE,
-            self.reach.shoulder,
-            self.reach.wrist_in_tcp,
-            np.array(self.reach.wrist_range),
-            self.lower_limits,
-            self.upper_limits,
-        )
+        self._limits = line_limits(self)
 
     def _make_task(self) -> Task:
         rng, q0, end = self.np_random, np.empty(7), np.empty(3)
@@ -148,19 +163,10 @@ class RandomLineEnv(BoundedRedundancyEnv):
             goal_draws = rng.random((GOAL_CANDIDATES, 4))
             if first_goal(goal_draws, start, rotation, quat, q0, self._chain, self._limits, IK_ITERATIONS, end) < 0:
                 continue
-            # The speed, the free axes and their caps, drawn as ``uniform(*SPEED_RANGE)``, ``uniform(size=6)`` and
-            # one ``uniform(*range)`` per free axis would draw them, in two calls.
+            # The speed and the free axes, drawn as ``uniform(*SPEED_RANGE)`` and ``uniform(size=6)`` would.
             v = rng.random(7)
-            speed = float(_scaled(v[0], *SPEED_RANGE))
-            free = v[1:] < np.array(FREE_PROBABILITY)
-            axes = tuple(name for name, is_free in zip(AXIS_NAMES, free, strict=True) if is_free)
-            w = rng.random(len(axes))
-            caps = np.array(
-                [
-                    _scaled(w[j], *(POSITION_CAP_RANGE if a in ("x", "y", "z") else ROTATION_CAP_RANGE))
-                    for j, a in enumerate(axes)
-                ]
-            )
+            speed = float(uniform_from(v[0], *SPEED_RANGE))
+            axes, caps = free_axes_and_caps(v[1:], rng)
             timing = PathTiming(LinePath(start, end.copy(), quat), speed)
             return Task(timing, make_region(axes, caps, timing, shrink_to_goal=True, frame=rotation), q0)
         raise ConfigurationError(f"no feasible random task found in {MAX_ATTEMPTS} draws")

@@ -1,4 +1,4 @@
-"""``bfr_gym/RandomPath-v1``: a new line, arc or spline every episode, with a changing tool orientation."""
+"""``bfr_gym/RandomPath-v2``: a new line, arc or spline every episode, with a changing tool orientation."""
 
 from __future__ import annotations
 
@@ -7,45 +7,33 @@ from typing import Any, Final
 import numpy as np
 from numpy.typing import NDArray
 
-from bfr_gym.control.region import AXIS_NAMES
-from bfr_gym.core.rotations import axis_angle_matrix, matrix_from_quat, quat_from_matrix, rotation_about
+from bfr_gym.core.rotations import matrix_from_quat
 from bfr_gym.curves import ArcPath, OrientationProfile, SplinePath
 from bfr_gym.envs.base import BoundedRedundancyEnv
-from bfr_gym.envs.observation import joint_margins
+from bfr_gym.envs.line_draws import first_start
+from bfr_gym.envs.path_draws import ARC_POINTS, PATH_DRAW_SIZE, first_path
 from bfr_gym.envs.random_line import (
-    FREE_PROBABILITY,
-    HEIGHT_RANGE,
-    MAX_TILT,
-    MIN_AXIS_CLEARANCE,
-    MIN_LENGTH,
-    MIN_START_MARGIN,
-    POSITION_CAP_RANGE,
-    RADIUS_RANGE,
-    ROTATION_CAP_RANGE,
+    IK_ITERATIONS,
     SPEED_RANGE,
-    SWEEP_RANGE,
+    START_CANDIDATES,
+    free_axes_and_caps,
+    line_limits,
+    uniform_from,
 )
 from bfr_gym.envs.task import Task, make_region
 from bfr_gym.errors import ConfigurationError
 from bfr_gym.paths import SmoothTiming
-from bfr_gym.robot.ik import CompiledIK
+from bfr_gym.robot.chain import compiled_robot, forward_kinematics
 
 FloatArray = NDArray[np.float64]
 
-#: Path kinds, drawn with equal probability.
-PATH_KINDS: Final = ("line", "arc", "spline")
-#: Interior via-points of a spline (at even azimuths between its ends).
-SPLINE_VIA_POINTS: Final = 2
 #: Largest change of the tool orientation from the path's start to its end [rad].
 MAX_TURN: Final = np.radians(40.0)
 MAX_LENGTH: Final = 1.2  # [m]: at the slowest speed the longest path lasts 16 s
 ACCELERATION_RANGE: Final = (0.2, 0.6)  # [m/s^2]
-#: Points along the path whose wrist centre must be within reach (a necessary test before any IK).
-REACH_SAMPLES: Final = 17
-IK_SEEDS: Final = 12
-MAX_DRAWS: Final = 2000
-#: Start configurations closer than this (max abs joint difference) count as the same branch [rad].
-DISTINCT_BRANCH: Final = 0.2
+#: Paths drawn from each start configuration before a new one is drawn.
+PATHS_PER_START: Final = 8
+MAX_ATTEMPTS: Final = 2000
 
 
 class ToolFrame:
@@ -70,29 +58,29 @@ class RandomPathEnv(BoundedRedundancyEnv):
     As :class:`bfr_gym.envs.random_line.RandomLineEnv`, with more kinds of path. Each ``reset`` draws, from
     the env's ``np_random``:
 
+    * The start configuration and P1, as RandomLine's: uniform within the joint limits less 5 % of each
+      joint's half range at each end, collision-free, with the TCP 0.3-0.7 m from the base axis and 0.2-0.7 m
+      high and the tool axis within 45 deg of straight down. Its TCP pose is the path's start.
     * The kind: line, arc or spline, equally likely.
-    * P1 and P2 with radius 0.3-0.7 m and height 0.2-0.7 m, uniform, 40-150 deg apart about the base; an
-      arc passes through a third point, and a spline through two more, at even azimuths between them with
+    * P2 with radius 0.3-0.7 m and height 0.2-0.7 m, uniform, 40-150 deg round the base from P1, either way;
+      an arc passes through a third point, and a spline through two more, at even azimuths between them with
       radius and height drawn the same way.
-    * Tool orientation: at P1 pointing down, tilted by up to 45 deg towards a uniform azimuth and spun
-      uniformly about its axis; at P2 that
-      turned by up to 40 deg about a uniform axis, smoothly interpolated between (zero angular velocity at
-      the ends).
+    * Tool orientation: at P1 the start configuration's; at P2 that turned by up to 40 deg about a uniform
+      axis, smoothly interpolated between (zero angular velocity at the ends).
     * Timing: cruise speed 0.08-0.16 m/s, trapezoidal with acceleration 0.2-0.6 m/s^2, so the path starts
       and ends at rest.
     * Free axes and bounds as RandomLine's, in the tool frame, which turns with the tool.
-    * Rejected: paths shorter than 0.3 m or longer than 1.2 m, passing closer than 0.2 m to the base axis
-      or below 0.1 m, or with a wrist centre out of the arm's reach at any of 17 points along the path; then
-      the start configuration: inverse kinematics at P1 from 12 uniform seeds, one of the distinct solutions
-      (null-space branches) within the limits, collision-free and with every normalised joint margin above
-      0.05, chosen uniformly; and the goal pose must be reachable from it or from the other solutions.
+    * Rejected (then another path from the same start, a new start after 8): paths shorter than 0.3 m or
+      longer than 1.2 m, passing closer than 0.2 m to the base axis or below 0.1 m, or with a wrist centre out
+      of the arm's reach at any of 17 points along the path; and paths whose end pose inverse kinematics does
+      not reach within the limits from the start configuration turned by the sweep about the base, or from
+      the start configuration itself. These tests run compiled (:mod:`bfr_gym.envs.path_draws`).
 
     ## Action Space, Observation Space, Rewards
     As ``RandomLine-v3``.
 
     ## Starting State
-    One of the distinct inverse-kinematics solutions at P1 described above, drawn uniformly; the same seed gives
-    the same task.
+    Drawn as above; the same seed gives the same task.
 
     ## Episode End
     As ``RandomLine-v3``; ``max_episode_steps`` is 450 at 25 Hz (the longest path lasts about 16 s).
@@ -101,6 +89,12 @@ class RandomPathEnv(BoundedRedundancyEnv):
     As ``RandomLine-v3``, including ``robot``.
 
     ## Version History
+    * v2: the start configuration is drawn first and the path starts at its TCP pose, as in ``RandomLine-v2``
+      (v1 drew the path first and searched for a start by inverse kinematics from 12 random seeds, about 30
+      draws and 30 ms a reset; v2 draws about 6 paths, tested in one compiled call, a reset in under 2 ms);
+      so the tool's tilt and spin at P1 follow from the start configuration. A spline's length is the
+      Gauss-Legendre integral of its speed (v1: a polyline of 2001 points, up to about 1e-7 shorter, relative),
+      and the curves are evaluated compiled: the same poses to rounding (1e-16). Other tasks per seed.
     * v1: the dynamic plant feeds the nominal model's inverse dynamics forward (gravity included, within the
       effort limits) and its servo reference moves within each control period; kwargs ``feedback``,
       ``mass_scale``, ``servo_gain_scale``. Kinematic-plant rollouts are unchanged (the golden rollouts replay).
@@ -109,85 +103,35 @@ class RandomPathEnv(BoundedRedundancyEnv):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(**kwargs)
-        self._ik = CompiledIK(self.kinematics)
+        self._chain = compiled_robot(self.kinematics).chain
+        self._limits = line_limits(self)._replace(max_length=MAX_LENGTH)
 
     def _make_task(self) -> Task:
-        rng = self.np_random
-        for _ in range(MAX_DRAWS):
-            task = self._draw(rng)
-            if task is not None:
-                return task
-        raise ConfigurationError(f"no feasible random task found in {MAX_DRAWS} draws")
-
-    def _draw(self, rng: np.random.Generator) -> Task | None:
-        kind = PATH_KINDS[int(rng.integers(len(PATH_KINDS)))]
-        azimuth, tilt_direction, spin = rng.uniform(-np.pi, np.pi, size=3)
-        tilt_axis = np.array([np.cos(tilt_direction), np.sin(tilt_direction), 0.0])
-        first = axis_angle_matrix(tilt_axis, rng.uniform(0.0, MAX_TILT)) @ rotation_about("y", np.pi)
-        first = first @ rotation_about("z", spin)
-        turn_axis = rng.normal(size=3)
-        last = axis_angle_matrix(turn_axis / np.linalg.norm(turn_axis), rng.uniform(0.0, MAX_TURN)) @ first
-        orientation = OrientationProfile([quat_from_matrix(first), quat_from_matrix(last)])
-
-        sweep = rng.uniform(*SWEEP_RANGE) * rng.choice([-1.0, 1.0])
-        interior = {"line": 0, "arc": 1, "spline": SPLINE_VIA_POINTS}[kind]
-        fractions = np.linspace(0.0, 1.0, interior + 2)
-        points = np.array(
-            [
-                [r * np.cos(azimuth + f * sweep), r * np.sin(azimuth + f * sweep), z]
-                for f, r, z in zip(
-                    fractions,
-                    rng.uniform(*RADIUS_RANGE, size=fractions.size),
-                    rng.uniform(*HEIGHT_RANGE, size=fractions.size),
-                    strict=True,
-                )
-            ]
-        )
-        try:
-            path: ArcPath | SplinePath = (
-                ArcPath(points[0], points[1], points[2], orientation)
-                if kind == "arc"
-                else SplinePath(points, orientation)
+        rng, q0 = self.np_random, np.empty(7)
+        for _ in range(MAX_ATTEMPTS):
+            u = rng.random((START_CANDIDATES, 7))
+            k = first_start(u, 0, self._chain, self._limits, q0)
+            while k >= 0 and not self._collision_free(q0):
+                k = first_start(u, k + 1, self._chain, self._limits, q0)
+            if k < 0:
+                continue
+            start, first, _, _ = forward_kinematics(q0, self._chain)
+            draws, turn_axes = rng.random((PATHS_PER_START, PATH_DRAW_SIZE)), rng.normal(size=(PATHS_PER_START, 3))
+            points, keys = np.empty((4, 3)), np.empty((2, 4))
+            k, count = first_path(
+                draws, turn_axes, start, first, q0, MAX_TURN, self._chain, self._limits, IK_ITERATIONS, points, keys
             )
-        except ConfigurationError:  # degenerate draws (points on one line, too close)
-            return None
-        if not MIN_LENGTH <= path.length <= MAX_LENGTH:
-            return None
-        s = np.linspace(0.0, 1.0, REACH_SAMPLES)
-        positions, quats, _ = path.sample(s)
-        if np.linalg.norm(positions[:, :2], axis=1).min() < MIN_AXIS_CLEARANCE or positions[:, 2].min() < 0.1:
-            return None
-        rotations = np.ascontiguousarray(matrix_from_quat(quats))  # one call: per quaternion it cost 35 us
-        if not all(self.reach.wrist_reachable(p, r) for p, r in zip(positions, rotations, strict=True)):
-            return None
-        timing = SmoothTiming(path, rng.uniform(*SPEED_RANGE), rng.uniform(*ACCELERATION_RANGE))
+            if k >= 0:
+                return self._task(rng, q0.copy(), points[:count], keys)
+        raise ConfigurationError(f"no feasible random task found in {MAX_ATTEMPTS} draws")
 
-        free = rng.uniform(size=6) < np.array(FREE_PROBABILITY)
-        axes = tuple(name for name, is_free in zip(AXIS_NAMES, free, strict=True) if is_free)
-        caps = np.array(
-            [rng.uniform(*(POSITION_CAP_RANGE if a in ("x", "y", "z") else ROTATION_CAP_RANGE)) for a in axes]
-        )
-        seeds = rng.uniform(self.lower_limits, self.upper_limits, size=(IK_SEEDS, 7))
-        starts = self._start_configurations(seeds, points[0], quat_from_matrix(first))
-        if not starts:
-            return None
-        q0 = starts[int(rng.integers(len(starts)))]
-        if not self._ik.reachable_from_any(points[-1], quat_from_matrix(last), np.array([q0, *starts]), 60):
-            return None
+    def _task(self, rng: np.random.Generator, q0: FloatArray, points: FloatArray, keys: FloatArray) -> Task:
+        """The task along the path through ``points`` (m, 3) [m] turning from ``keys[0]`` to ``keys[1]`` (2, 4), with
+        its timing and free region drawn from ``rng``."""
+        orientation = OrientationProfile(keys)
+        arc = len(points) == ARC_POINTS
+        path = ArcPath(points[0], points[1], points[2], orientation) if arc else SplinePath(points, orientation)
+        v = rng.random(8)
+        timing = SmoothTiming(path, uniform_from(v[0], *SPEED_RANGE), uniform_from(v[1], *ACCELERATION_RANGE))
+        axes, caps = free_axes_and_caps(v[2:], rng)
         return Task(timing, make_region(axes, caps, timing, shrink_to_goal=True, frame=ToolFrame(path)), q0)
-
-    def _start_configurations(self, seeds: FloatArray, position: FloatArray, quat: FloatArray) -> list[FloatArray]:
-        """Distinct, collision-free IK solutions at the path start (``quat`` (w, x, y, z)) from ``seeds``
-        (IK_SEEDS, 7), with margin to every limit."""
-        found: list[FloatArray] = []
-        converged, solutions = self._ik.batch(position, quat, seeds, max_iterations=60)
-        for ok, q in zip(converged, solutions, strict=True):
-            if not ok:
-                continue
-            if joint_margins(q, self.lower_limits, self.upper_limits).min() < MIN_START_MARGIN:
-                continue
-            if any(np.abs(q - other).max() < DISTINCT_BRANCH for other in found):
-                continue
-            if self._collision_free(q):
-                found.append(q)
-        return found

@@ -392,7 +392,7 @@ def random_line(num_envs: int, **kwargs: Any) -> NativeVectorEnv:
 
 
 def random_path(num_envs: int, **kwargs: Any) -> NativeVectorEnv:
-    """``bfr_gym/RandomPath-v1``'s vector entry point."""
+    """``bfr_gym/RandomPath-v2``'s vector entry point."""
     return NativeVectorEnv("bfr_gym.envs.random_path:RandomPathEnv", num_envs, **kwargs)
 
 

@@ -34,7 +34,7 @@ def test_env_ids_are_read_from_the_registry():
     assert bfr_gym.ENV_IDS == (
         "bfr_gym/LineTracking-v2",
         "bfr_gym/RandomLine-v3",
-        "bfr_gym/RandomPath-v1",
+        "bfr_gym/RandomPath-v2",
         "bfr_gym/ObstacleLine-v2",
     )
     assert bfr_gym.ENV_IDS == bfr_gym.NATIVE_VECTOR_IDS

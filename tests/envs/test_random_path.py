@@ -1,4 +1,4 @@
-"""RandomPath-v1: the kinds of path it draws, their timing and frames, and determinism."""
+"""RandomPath-v2: the kinds of path it draws, their timing and frames, and determinism."""
 
 import gymnasium as gym
 import numpy as np
@@ -6,10 +6,11 @@ import pytest
 
 from bfr_gym.core.rotations import matrix_from_quat
 from bfr_gym.curves import ArcPath, SplinePath
+from bfr_gym.envs.observation import joint_margins
 from bfr_gym.envs.random_path import MAX_LENGTH, ToolFrame
 from bfr_gym.paths import SmoothTiming
 
-ENV_ID = "bfr_gym/RandomPath-v1"
+ENV_ID = "bfr_gym/RandomPath-v2"
 
 
 @pytest.fixture(scope="module")
@@ -40,6 +41,16 @@ def test_paths_start_at_the_start_configuration_and_end_at_rest(tasks):
         np.testing.assert_allclose(position, timing.path.position(0.0), atol=1e-8)
         np.testing.assert_allclose(rotation, matrix_from_quat(timing.path.quaternion(0.0)), atol=1e-8)
         assert np.allclose(timing.target(0.0)[3], 0.0) and np.allclose(timing.target(timing.duration)[3], 0.0)
+
+
+def test_start_configurations_keep_their_margins_and_touch_nothing(tasks):
+    env, drawn = tasks
+    for task in drawn:
+        assert joint_margins(task.q0, env.lower_limits, env.upper_limits).min() >= 0.05
+        assert env._collision_free(task.q0)
+        position, rotation = env.kinematics.pose_at(task.q0)
+        assert 0.3 <= np.linalg.norm(position[:2]) <= 0.7 and 0.2 <= position[2] <= 0.7
+        assert -rotation[2, 2] >= np.cos(np.radians(45.0)) - 1e-12
 
 
 def test_the_task_frame_turns_with_the_tool(tasks):

@@ -49,9 +49,9 @@ def test_observations_of_asymmetric_limits_stay_in_the_box():
 def test_a_robot_file_is_accepted(tmp_path: Path):
     path = tmp_path / "my_arm.xml"
     path.write_text(asset_path("iiwa14").read_text())
-    env = gym.make("bfr_gym/RandomPath-v1", robot=str(path))
+    env = gym.make("bfr_gym/RandomPath-v2", robot=str(path))
     env.reset(seed=1)
-    assert env.unwrapped.arm.name == gym.make("bfr_gym/RandomPath-v1", robot="iiwa14").unwrapped.arm.name
+    assert env.unwrapped.arm.name == gym.make("bfr_gym/RandomPath-v2", robot="iiwa14").unwrapped.arm.name
 
 
 @pytest.mark.parametrize(
