@@ -15,6 +15,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from bfr_gym.core.jit import jit
+from bfr_gym.core.rotations import rotation_error_into
 
 FloatArray = NDArray[np.float64]
 
@@ -40,19 +41,11 @@ def _segment(knots: FloatArray, s: float) -> int:
 @jit
 def profile_steps_into(keys: FloatArray, steps: FloatArray) -> None:
     """Rotation vector of each segment between consecutive ``keys`` (m, 4), in the first key's axes, into
-    ``steps`` (m - 1, 3) [rad]: ``2 log(conj(a) b)``, the shorter way round."""
+    ``steps`` (m - 1, 3) [rad]: ``2 log(conj(a) b)``, the shorter way round (eq. 7's rotation error of the
+    conjugates)."""
     for k in range(keys.shape[0] - 1):
-        aw, ax, ay, az = keys[k, 0], -keys[k, 1], -keys[k, 2], -keys[k, 3]
-        bw, bx, by, bz = keys[k + 1, 0], keys[k + 1, 1], keys[k + 1, 2], keys[k + 1, 3]
-        w = aw * bw - ax * bx - ay * by - az * bz
-        v0 = aw * bx + ax * bw + ay * bz - az * by
-        v1 = aw * by - ax * bz + ay * bw + az * bx
-        v2 = aw * bz + ax * by - ay * bx + az * bw
-        if w < 0.0:
-            w, v0, v1, v2 = -w, -v0, -v1, -v2
-        sin_half = math.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
-        factor = 2.0 if sin_half < 1e-12 else 2.0 * math.atan2(sin_half, w) / sin_half
-        steps[k, 0], steps[k, 1], steps[k, 2] = factor * v0, factor * v1, factor * v2
+        a, b = keys[k], keys[k + 1]
+        rotation_error_into(np.array([a[0], -a[1], -a[2], -a[3]]), np.array([b[0], -b[1], -b[2], -b[3]]), steps[k])
 
 
 @jit

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any, Final
 
 import numpy as np
@@ -54,6 +55,22 @@ def free_axes_and_caps(u: FloatArray, rng: np.random.Generator) -> tuple[tuple[s
     w = rng.random(len(axes))
     ranges = [POSITION_CAP_RANGE if a in ("x", "y", "z") else ROTATION_CAP_RANGE for a in axes]
     return axes, np.array([uniform_from(w[j], *r) for j, r in enumerate(ranges)])
+
+
+def draw_start(
+    rng: np.random.Generator,
+    chain: FloatArray,
+    limits: LineLimits,
+    collision_free: Callable[[FloatArray], bool],
+    q0: FloatArray,
+) -> bool:
+    """A start configuration into ``q0`` (7,) [rad]: the first of :data:`START_CANDIDATES` uniform draws that
+    passes the pose tests of :func:`first_start` and is ``collision_free``; False if none does."""
+    u = rng.random((START_CANDIDATES, 7))
+    k = first_start(u, 0, chain, limits, q0)
+    while k >= 0 and not collision_free(q0):
+        k = first_start(u, k + 1, chain, limits, q0)
+    return k >= 0
 
 
 def line_limits(env: BoundedRedundancyEnv) -> LineLimits:
@@ -151,12 +168,7 @@ class RandomLineEnv(BoundedRedundancyEnv):
     def _make_task(self) -> Task:
         rng, q0, end = self.np_random, np.empty(7), np.empty(3)
         for _ in range(MAX_ATTEMPTS):
-            # Candidates for the start in one call; the first that passes the pose tests and is collision-free.
-            u = rng.random((START_CANDIDATES, 7))
-            k = first_start(u, 0, self._chain, self._limits, q0)
-            while k >= 0 and not self._collision_free(q0):
-                k = first_start(u, k + 1, self._chain, self._limits, q0)
-            if k < 0:
+            if not draw_start(rng, self._chain, self._limits, self._collision_free, q0):
                 continue
             start, rotation, _, _ = forward_kinematics(q0, self._chain)
             quat = quat_from_matrix(rotation)

@@ -10,12 +10,11 @@ from numpy.typing import NDArray
 from bfr_gym.core.rotations import matrix_from_quat
 from bfr_gym.curves import ArcPath, OrientationProfile, SplinePath
 from bfr_gym.envs.base import BoundedRedundancyEnv
-from bfr_gym.envs.line_draws import first_start
 from bfr_gym.envs.path_draws import ARC_POINTS, PATH_DRAW_SIZE, first_path
 from bfr_gym.envs.random_line import (
     IK_ITERATIONS,
     SPEED_RANGE,
-    START_CANDIDATES,
+    draw_start,
     free_axes_and_caps,
     line_limits,
     uniform_from,
@@ -109,11 +108,7 @@ class RandomPathEnv(BoundedRedundancyEnv):
     def _make_task(self) -> Task:
         rng, q0 = self.np_random, np.empty(7)
         for _ in range(MAX_ATTEMPTS):
-            u = rng.random((START_CANDIDATES, 7))
-            k = first_start(u, 0, self._chain, self._limits, q0)
-            while k >= 0 and not self._collision_free(q0):
-                k = first_start(u, k + 1, self._chain, self._limits, q0)
-            if k < 0:
+            if not draw_start(rng, self._chain, self._limits, self._collision_free, q0):
                 continue
             start, first, _, _ = forward_kinematics(q0, self._chain)
             draws, turn_axes = rng.random((PATHS_PER_START, PATH_DRAW_SIZE)), rng.normal(size=(PATHS_PER_START, 3))
