@@ -51,7 +51,7 @@ from agents.training.best_model import Score, Validation
 from agents.training.callback import TrainingCallback
 from agents.training.envs import close_vec_env, make_vec_env, validation_env
 from agents.training.log import TrainingRecorder, about_text
-from agents.training.ppo import config_of, load_policy, make_model
+from agents.training.ppo import config_of, load_policy, make_model, with_stdout_logger
 from agents.training.ppo_config import TRAINING_REWARD_FIELDS, PPOConfig, describe_config
 from agents.training.sb3_vec import NativeVecEnv
 from agents.training.stop_request import StopRequest
@@ -256,7 +256,7 @@ def main(argv: list[str] | None = None) -> int:
 
     try:
         if args.resume is not None:
-            model = PPO.load(args.resume, env=venv, device=args.device)
+            model = with_stdout_logger(PPO.load(args.resume, env=venv, device=args.device))
             model.set_random_seed(args.seed)
             if config is not None:
                 model.__dict__["bfr_config"] = config.as_dict()  # with the reward fields as changed

@@ -4,6 +4,7 @@ it fits the environment."""
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 from typing import Any, Final
 
@@ -12,6 +13,7 @@ import numpy as np
 import torch
 from stable_baselines3 import PPO
 from stable_baselines3.common.distributions import Distribution, StateDependentNoiseDistribution
+from stable_baselines3.common.logger import HumanOutputFormat, Logger
 from stable_baselines3.common.policies import ActorCriticPolicy
 from stable_baselines3.common.type_aliases import PyTorchObs
 from stable_baselines3.common.vec_env import VecEnv
@@ -165,6 +167,13 @@ def make_model(env: VecEnv, config: PPOConfig, seed: int, device: str = "auto", 
         verbose=verbose,
     )
     model.__dict__["bfr_config"] = config.as_dict()  # saved with the model: a resumed run knows its settings
+    return with_stdout_logger(model, verbose)
+
+
+def with_stdout_logger(model: PPO, verbose: int = 0) -> PPO:
+    """``model`` with a logger that writes SB3's progress table to stdout when ``verbose`` and nothing else: SB3's
+    default logger makes an empty ``tempdir/SB3-<date and time>`` folder at every ``learn``."""
+    model.set_logger(Logger(folder=None, output_formats=[HumanOutputFormat(sys.stdout)] if verbose else []))
     return model
 
 

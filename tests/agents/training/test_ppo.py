@@ -2,6 +2,7 @@
 metrics."""
 
 import dataclasses
+import tempfile
 
 import gymnasium as gym
 import numpy as np
@@ -14,7 +15,15 @@ from agents.common import seeds
 from agents.evaluation.rollouts import run_episode, summarise
 from agents.policies.baselines import JointLimitAvoidancePolicy, ZeroPolicy
 from agents.training.envs import make_training_env
-from agents.training.ppo import SHIPPED_POLICIES, PolicyMismatchError, check_spaces, config_of, load_policy, make_model
+from agents.training.ppo import (
+    SHIPPED_POLICIES,
+    PolicyMismatchError,
+    check_spaces,
+    config_of,
+    load_policy,
+    make_model,
+    with_stdout_logger,
+)
 from agents.training.ppo_config import PPOConfig, field_docs
 from agents.training.wrappers import RetryReset
 from bfr_gym.errors import ConfigurationError
@@ -49,6 +58,21 @@ def test_model_follows_the_config():
     assert float(model.policy.log_std.detach().mean()) == pytest.approx(-2.0)
     assert [m.out_features for m in model.policy.mlp_extractor.policy_net if hasattr(m, "out_features")] == [8, 8]
     venv.close()
+
+
+@pytest.mark.parametrize("verbose", [0, 1])
+def test_learning_writes_no_folder_to_the_temp_dir_and_prints_only_when_verbose(tmp_path, monkeypatch, capsys, verbose):
+    """SB3's default logger made an empty tempdir/SB3-<date> folder at every learn()."""
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    venv = DummyVecEnv([lambda: make_training_env("bfr_gym/RandomLine-v3", {})])
+    config = PPOConfig(n_steps=16, batch_size=16, n_epochs=1, net_arch=(8,), policy="mlp")
+    model = make_model(venv, config, seed=0, device="cpu", verbose=verbose)
+    model.learn(16)
+    model.save(tmp_path / "model.zip")
+    with_stdout_logger(PPO.load(tmp_path / "model.zip", env=venv, device="cpu")).learn(16, reset_num_timesteps=False)
+    venv.close()
+    assert [p.name for p in tmp_path.iterdir() if p.name.startswith("SB3-")] == []
+    assert ("total_timesteps" in capsys.readouterr().out) == bool(verbose)
 
 
 def test_mismatched_spaces_are_refused(tmp_path):
