@@ -15,7 +15,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from bfr_gym.core.jit import jit
-from bfr_gym.core.rotations import rotation_error_into
+from bfr_gym.core.rotations import quat_rotate, rotation_error_into
 
 FloatArray = NDArray[np.float64]
 
@@ -89,10 +89,8 @@ def profile_into(
         )
         # The step's axis is the same in the segment's start frame and at s: omega = R(key) step h' / width.
         scale = dh / width
-        tx, ty, tz = 2.0 * (ay * z - az * y), 2.0 * (az * x - ax * z), 2.0 * (ax * y - ay * x)
-        rates[n, 0] = scale * (x + aw * tx + ay * tz - az * ty)
-        rates[n, 1] = scale * (y + aw * ty + az * tx - ax * tz)
-        rates[n, 2] = scale * (z + aw * tz + ax * ty - ay * tx)
+        r0, r1, r2 = quat_rotate(keys[i], x, y, z)
+        rates[n, 0], rates[n, 1], rates[n, 2] = scale * r0, scale * r1, scale * r2
 
 
 @jit

@@ -91,8 +91,10 @@ def matrix_from_quat(q: FloatArray) -> FloatArray:
     return result
 
 
+@jit
 def axis_angle_matrix(axis: FloatArray, angle: float) -> FloatArray:
-    """Rotation by ``angle`` [rad] about the unit ``axis`` (3,), shape (3, 3) (Rodrigues)."""
+    """Rotation by ``angle`` [rad] about the unit ``axis`` (3,), shape (3, 3) (Rodrigues); compiled, so that
+    kernels call it too."""
     skew = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
     result: FloatArray = np.eye(3) + np.sin(angle) * skew + (1.0 - np.cos(angle)) * skew @ skew
     return result
@@ -131,6 +133,15 @@ def quat_into(m: FloatArray, q: FloatArray) -> None:
     sign = -1.0 if q[0] / norm < 0.0 else 1.0
     for i in range(4):
         q[i] = sign * (q[i] / norm)
+
+
+@jit
+def quat_rotate(q: FloatArray, x: float, y: float, z: float) -> tuple[float, float, float]:
+    """The vector ``(x, y, z)`` turned by the unit quaternion ``q`` (4,) (w, x, y, z):
+    ``v + w t + u x t`` with ``t = 2 u x v``."""
+    w, u0, u1, u2 = q[0], q[1], q[2], q[3]
+    t0, t1, t2 = 2.0 * (u1 * z - u2 * y), 2.0 * (u2 * x - u0 * z), 2.0 * (u0 * y - u1 * x)
+    return x + w * t0 + u1 * t2 - u2 * t1, y + w * t1 + u2 * t0 - u0 * t2, z + w * t2 + u0 * t1 - u1 * t0
 
 
 @jit

@@ -25,7 +25,7 @@ from bfr_gym.core.curve_math import (
     spline_set_up,
 )
 from bfr_gym.core.jit import jit
-from bfr_gym.core.rotations import quat_into
+from bfr_gym.core.rotations import axis_angle_matrix, quat_into, quat_rotate
 from bfr_gym.envs.line_draws import LineLimits
 from bfr_gym.robot.ik import IK_WORK_SIZE, solve_ik_into
 
@@ -47,13 +47,12 @@ SWEEP: Final = 7
 @jit
 def _wrist_in_reach(position: FloatArray, quat: FloatArray, limits: LineLimits) -> bool:
     """Whether the wrist centre is within the arm's reach of the shoulder with the TCP at ``position`` (3,) [m]
-    turned by ``quat`` (4,): the wrist's offset in the TCP frame rotated by ``v + 2w (u x v) + 2u x (u x v)``."""
-    w, u0, u1, u2 = quat[0], quat[1], quat[2], quat[3]
-    v0, v1, v2 = limits.wrist_in_tcp[0], limits.wrist_in_tcp[1], limits.wrist_in_tcp[2]
-    t0, t1, t2 = 2.0 * (u1 * v2 - u2 * v1), 2.0 * (u2 * v0 - u0 * v2), 2.0 * (u0 * v1 - u1 * v0)
-    d0 = position[0] + v0 + w * t0 + u1 * t2 - u2 * t1 - limits.shoulder[0]
-    d1 = position[1] + v1 + w * t1 + u2 * t0 - u0 * t2 - limits.shoulder[1]
-    d2 = position[2] + v2 + w * t2 + u0 * t1 - u1 * t0 - limits.shoulder[2]
+    turned by ``quat`` (4,)."""
+    offset = limits.wrist_in_tcp
+    r0, r1, r2 = quat_rotate(quat, offset[0], offset[1], offset[2])
+    d0 = position[0] + r0 - limits.shoulder[0]
+    d1 = position[1] + r1 - limits.shoulder[1]
+    d2 = position[2] + r2 - limits.shoulder[2]
     distance = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
     return bool(limits.wrist_range[0] <= distance <= limits.wrist_range[1])
 
@@ -85,10 +84,7 @@ def _draw_path(
         points[j + 1, 0], points[j + 1, 1] = radius * math.cos(angle), radius * math.sin(angle)
         points[j + 1, 2] = height
     # The end orientation: the start's turned by the angle about the axis, in world axes (Rodrigues).
-    axis = turn_axis / math.sqrt(turn_axis @ turn_axis)
-    turn = max_turn * u[SWEEP + 2]
-    skew = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
-    last = (np.eye(3) + math.sin(turn) * skew + (1.0 - math.cos(turn)) * (skew @ skew)) @ first
+    last = axis_angle_matrix(turn_axis / math.sqrt(turn_axis @ turn_axis), max_turn * u[SWEEP + 2]) @ first
     quat_into(np.ascontiguousarray(first).reshape(9), keys[0])
     quat_into(last.reshape(9), keys[1])
     return sweep
