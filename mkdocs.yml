@@ -47,7 +47,7 @@ nav:
       - LineTracking-v2: environments/line-tracking.md
       - RandomLine-v3: environments/random-line.md
       - RandomPath-v2: environments/random-path.md
-      - ObstacleLine-v2: environments/obstacle-line.md
+      - ObstacleLine-v3: environments/obstacle-line.md
   - Robots: robots.md
   - Controller and guarantee: controller.md
   - The paper's case study: paper.md
@@ -56,7 +56,7 @@ nav:
   - Results:
       - results/index.md
       - Every configuration tried: results/policies.md
-      - ObstacleLine-v2: obstacles.md
+      - ObstacleLine-v3: obstacles.md
       - Speed: results/speed.md
       - Earlier speed measurements: speed_history.md
   - Facts relied on: facts.md

@@ -21,7 +21,7 @@ _REGISTRATIONS = (  # id, module:class in bfr_gym.envs, its native vector env's 
     ("bfr_gym/LineTracking-v2", "line_tracking:LineTrackingEnv", "vector:line_tracking", 250),
     ("bfr_gym/RandomLine-v3", "random_line:RandomLineEnv", "vector:random_line", 300),
     ("bfr_gym/RandomPath-v2", "random_path:RandomPathEnv", "vector:random_path", 450),
-    ("bfr_gym/ObstacleLine-v2", "obstacle_line:ObstacleLineEnv", "obstacle_vector:obstacle_line", 300),
+    ("bfr_gym/ObstacleLine-v3", "obstacle_line:ObstacleLineEnv", "obstacle_vector:obstacle_line", 300),
 )
 for _id, _entry_point, _vector_entry_point, _max_steps in _REGISTRATIONS:
     gymnasium.register(

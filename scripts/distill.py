@@ -1,4 +1,4 @@
-"""Distil the privileged witness tracker into an observation-only policy by DAgger (bfr_gym/ObstacleLine-v2).
+"""Distil the privileged witness tracker into an observation-only policy by DAgger (bfr_gym/ObstacleLine-v3).
 
 The teacher (agents/policies/witness.py) reads the task's known collision-free joint path, so it is no policy;
 the student sees only the observation and learns a residual on the hand-coded obstacle repulsion
@@ -6,7 +6,7 @@ the student sees only the observation and learns a residual on the hand-coded ob
 every setting: agents/training/distill.py. Outputs in ``--out``:
 
 * ``best_model.zip``: the student of the iteration with the most validation successes, a PPO archive that
-  ``scripts/evaluate.py --env bfr_gym/ObstacleLine-v2 --policies repulsion,ppo --model`` plays (as a repulsion
+  ``scripts/evaluate.py --env bfr_gym/ObstacleLine-v3 --policies repulsion,ppo --model`` plays (as a repulsion
   residual, its settings in ``bfr_config``); ``model_iter<i>.zip`` after each iteration.
 * ``progress.json``: the settings and per iteration: beta, samples, fit loss, training success, the validation
   outcome of every task and its paired comparison with the repulsion and the witness on the same tasks.

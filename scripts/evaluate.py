@@ -168,7 +168,7 @@ def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
     obstacle_only = [name for name in OBSTACLE_POLICIES if name in args.policies]
     if obstacle_only and "Obstacle" not in args.env:
         parser.error(
-            f"--policies {','.join(obstacle_only)} needs an obstacle id (bfr_gym/ObstacleLine-v2), not {args.env}"
+            f"--policies {','.join(obstacle_only)} needs an obstacle id (bfr_gym/ObstacleLine-v3), not {args.env}"
         )
     if args.episodes < 1 or args.workers < 1 or args.record < 0:
         parser.error("--episodes and --workers must be >= 1, --record >= 0")

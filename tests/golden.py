@@ -1,6 +1,6 @@
 """Golden rollouts: what the envs and the case study produce, to 1e-9 (the dynamic-plant runs re-recorded with
-LineTracking-v2 and RandomLine-v3, the RandomPath runs with RandomPath-v2, the others unchanged since the #13
-refactor).
+LineTracking-v2 and RandomLine-v3, the RandomPath runs with RandomPath-v2, the ObstacleLine runs with
+ObstacleLine-v3, the others unchanged since the #13 refactor).
 
 ``python -m tests.golden`` (re)records ``tests/data/golden_rollouts.npz``; ``tests/test_golden.py`` replays it.
 Record only from a commit whose rollouts are the reference (a change of what a seed and an action sequence
@@ -39,6 +39,8 @@ RUNS: Final[tuple[tuple[str, str, dict[str, Any], int, str, int], ...]] = (
     ("random3_dynamic", "bfr_gym/RandomLine-v3", {"plant": "dynamic"}, 3, "eq13", 20),
     ("path0_arc_eq13", "bfr_gym/RandomPath-v2", {}, 0, "eq13", 60),  # past a task-window re-sample (25 steps)
     ("path5_spline_random", "bfr_gym/RandomPath-v2", {}, 5, "random", 60),
+    ("obstacle0_eq13", "bfr_gym/ObstacleLine-v3", {}, 0, "eq13", 120),  # to its collision
+    ("obstacle2_random", "bfr_gym/ObstacleLine-v3", {}, 2, "random", 40),
 )
 #: Numeric info entries recorded per step.
 INFO_KEYS: Final = (

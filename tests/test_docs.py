@@ -69,7 +69,7 @@ def test_every_env_id_has_a_page_with_the_observation_table_and_the_arguments(si
 
 
 def test_the_obstacle_page_lists_the_obstacle_entries(site):
-    text = _env_pages(site)["bfr_gym/ObstacleLine-v2"]
+    text = _env_pages(site)["bfr_gym/ObstacleLine-v3"]
     assert "obstacle_distance" in text and "obstacle_direction" in text
     assert "Box(-1.0, 1.0, (94,), float32)" in text
 

@@ -71,7 +71,7 @@ class ObstacleRepulsionPolicy:
     """Eq. 13 (or the lookahead) plus closest-point repulsion through the null space, with SB3's ``predict``.
 
     Args:
-        env: An obstacle env (``bfr_gym/ObstacleLine-v2``, possibly wrapped): its model holds the obstacles.
+        env: An obstacle env (``bfr_gym/ObstacleLine-v3``, possibly wrapped): its model holds the obstacles.
         config: The constants; default :class:`RepulsionConfig`.
     """
 

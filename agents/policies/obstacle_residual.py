@@ -36,7 +36,7 @@ class RepulsionResidualEnv(gym.Wrapper[Observation, Observation, Observation, Ob
     """Training wrapper: actions are residuals on the repulsion, observations the augmented ones.
 
     Args:
-        env: An obstacle env (``bfr_gym/ObstacleLine-v2``, possibly wrapped).
+        env: An obstacle env (``bfr_gym/ObstacleLine-v3``, possibly wrapped).
         scale: Residual magnitude at action 1, as a fraction of the joint velocity limits.
     """
 

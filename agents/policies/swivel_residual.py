@@ -46,7 +46,7 @@ class SwivelPrior:
     """One env's repulsion prior and its signed self-motion direction, continuous through an episode.
 
     Args:
-        env: An obstacle env (``bfr_gym/ObstacleLine-v2``, possibly wrapped).
+        env: An obstacle env (``bfr_gym/ObstacleLine-v3``, possibly wrapped).
     """
 
     def __init__(self, env: gym.Env[Any, Any]) -> None:

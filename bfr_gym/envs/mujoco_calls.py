@@ -16,7 +16,7 @@ import ctypes
 import functools
 import glob
 import os
-from typing import Any, Final
+from typing import Any, Final, NamedTuple
 
 import mujoco
 
@@ -58,6 +58,40 @@ def c_functions() -> tuple[Any, Any, Any]:
     return _function(library, "mj_step"), _function(library, "mj_forward"), _function(library, "mj_inverse")
 
 
+class GeometryCalls(NamedTuple):
+    """MuJoCo's geometry queries as numba calls them: ``kinematics``, ``collision`` and ``sensor_pos`` are
+    ``fn(model, data)`` (``mj_kinematics``, ``mj_collision``, ``mj_sensorPos``, which computes the contact count
+    of :data:`CONTACT_SENSOR`); ``geom_distance(model, data, geom1, geom2, distmax, fromto)`` is
+    ``mj_geomDistance`` (``fromto``: the address of 6 doubles); ``quat_to_matrix(matrix, quat)`` is
+    ``mju_quat2Mat`` on the addresses of 9 and 4 doubles."""
+
+    kinematics: Any
+    collision: Any
+    sensor_pos: Any
+    geom_distance: Any
+    quat_to_matrix: Any
+
+
+@functools.cache
+def geometry_calls() -> GeometryCalls:
+    """:class:`GeometryCalls` from MuJoCo's library (loaded on the first call, as :func:`c_functions`).
+
+    Raises:
+        ConfigurationError: if MuJoCo's library is not in the ``mujoco`` package's folder.
+    """
+    library = _library()
+    distance = library.mj_geomDistance
+    distance.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int, ctypes.c_int, ctypes.c_double, ctypes.c_void_p]
+    distance.restype = ctypes.c_double
+    to_matrix = library.mju_quat2Mat
+    to_matrix.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
+    to_matrix.restype = None
+    kinematics, collision, sensor_pos = (
+        _function(library, name) for name in ("mj_kinematics", "mj_collision", "mj_sensorPos")
+    )
+    return GeometryCalls(kinematics, collision, sensor_pos, distance, to_matrix)
+
+
 def add_contact_count(spec: mujoco.MjSpec) -> None:
     """Add :data:`CONTACT_SENSOR` to ``spec``: one sensor value, the number of contacts MuJoCo found (no matching
     criteria: every contact), updated by ``mj_forward`` and ``mj_step``."""
@@ -89,8 +123,10 @@ def contact_count_index(model: mujoco.MjModel) -> int:
 
 __all__ = [
     "CONTACT_SENSOR",
+    "GeometryCalls",
     "add_contact_count",
     "c_functions",
     "contact_count_index",
+    "geometry_calls",
     "with_contact_count",
 ]

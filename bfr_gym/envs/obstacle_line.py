@@ -1,4 +1,4 @@
-"""``bfr_gym/ObstacleLine-v2``: RandomLine's tasks with static obstacles where the arm's links would pass."""
+"""``bfr_gym/ObstacleLine-v3``: RandomLine's tasks with static obstacles where the arm's links would pass."""
 
 from __future__ import annotations
 
@@ -10,7 +10,8 @@ from gymnasium import spaces
 from numpy.typing import NDArray
 
 from bfr_gym.envs import observation, overlay
-from bfr_gym.envs.obstacle_sampler import START_CLEARANCE, ObstacleSampler, Witness
+from bfr_gym.envs.obstacle_draws import START_CLEARANCE
+from bfr_gym.envs.obstacle_sampler import ObstacleSampler, Witness
 from bfr_gym.envs.obstacles import DETECTION_DISTANCE, Obstacle, ObstacleWorld
 from bfr_gym.envs.obstacles import with_obstacle_slots as _with_obstacle_slots
 from bfr_gym.envs.random_line import RandomLineEnv
@@ -34,18 +35,19 @@ class ObstacleLineEnv(RandomLineEnv):
     (the minimum-norm continuation of the path by inverse kinematics, which is what ``qdot_n = 0`` integrates), an
     obstacle on a point of a link geom's axis at one of them from 20 % of the path on, offset by up to its radius,
     until the first configuration beyond a joint limit. Rejected (up to 30 link points per obstacle): points
-    nearer than 0.2 m to the shoulder or 0.25 m to the TCP; obstacles nearer than 3 cm (MuJoCo's
-    ``mj_geomDistance``) to the *tool region*, the capsule about the line whose radius is the TCP's distance from
-    the last body's origin (the tool and flange in any orientation) plus the norm of the widest free position
-    bounds; obstacles within 5 cm of the arm at the start; and obstacles that no *witness* clears. A witness is a
-    joint path with the TCP on the line: the start configuration walked 1 or 2 rad (joint-space arc length)
-    either way along the self-motion, continued along the path by minimum-norm inverse kinematics, blended in
-    from the zero policy's configurations over the first 15 % of the path; it must stay within the joint limits
-    less 5 % of each half range, touch nothing, and keep 3 cm from every obstacle (``mj_collision`` with a contact
-    margin) at all 25 points. Each obstacle must leave at least one witness that clears it and all placed before
-    it; the episode's :attr:`witness` is the first of them. So the path task stays feasible for the tool, avoiding
-    the obstacles takes self-motion, and a solution is known to exist on the sampled points. A task where no
-    obstacle fits, or with no witness within the limits, is drawn again.
+    nearer than 0.2 m to the shoulder or 0.25 m to the TCP; obstacles nearer than 3 cm to the *tool region*, the
+    capsule about the line whose radius is the TCP's distance from the last body's origin (the tool and flange in
+    any orientation) plus the norm of the free position bounds' caps; obstacles within 5 cm of the arm at the
+    start; and obstacles that no *witness* clears. A witness is a joint path with the TCP on the line: the start
+    configuration walked 1 or 2 rad (joint-space arc length, in steps of 0.5 rad) either way along the
+    self-motion, continued along the path by minimum-norm inverse kinematics, blended in from the zero policy's
+    configurations over the first 15 % of the path; it must stay within the joint limits less 5 % of each half
+    range, touch nothing (no self-collision, no floor), and keep 3 cm from every obstacle at all 25 points. Each
+    obstacle must leave at least one witness that clears it and all placed before it; the episode's
+    :attr:`witness` is the first of them (1 rad before 2 rad, positive before negative). So the path task stays
+    feasible for the tool, avoiding the obstacles takes self-motion, and a solution is known to exist on the
+    sampled points. A task where no obstacle fits is drawn again. Every distance is MuJoCo's ``mj_geomDistance``,
+    and the whole placement runs in one compiled call (:mod:`bfr_gym.envs.obstacle_draws`).
 
     The obstacles are MuJoCo geoms (``obstacle0``-``obstacle3``; unused slots are hidden): rendered (purple), in
     the contact check, and measured by ``mj_geomDistance``. The pictures also draw the clearance: a line between
@@ -79,6 +81,11 @@ class ObstacleLineEnv(RandomLineEnv):
     As ``RandomLine-v3``, including ``robot``.
 
     ## Version History
+    * v3: the obstacles are drawn and tested in one compiled call, a reset in about 6 ms instead of 17 ms: other
+      tasks per seed. The random numbers of an obstacle's candidates are drawn at once; the witness walks the
+      self-motion in steps of 0.5 rad (v2: 0.1) and a candidate witness is computed only when a candidate obstacle
+      needs it; the witness's clearance is MuJoCo's ``mj_geomDistance`` (v2: ``mj_collision`` with a contact
+      margin) and its own contacts are checked once per witness.
     * v2: the dynamic plant feeds the nominal model's inverse dynamics forward (gravity included, within the
       effort limits) and its servo reference moves within each control period; kwargs ``feedback``,
       ``mass_scale``, ``servo_gain_scale``. Kinematic-plant rollouts are unchanged (the golden rollouts replay).
@@ -124,11 +131,14 @@ class ObstacleLineEnv(RandomLineEnv):
     def _make_task(self) -> Task:
         for _ in range(MAX_TASK_DRAWS):
             self.world.clear()  # the start configuration is drawn collision-free without the last episode's
-            task = super()._make_task()
-            placed = self._sampler.sample(task, self.np_random)  # in the model already
-            if placed is not None:
+            line = self._draw_line()
+            if line is None:
+                continue
+            caps = np.array([c for a, c in zip(line.axes, line.caps, strict=True) if a in ("x", "y", "z")])
+            placed = self._sampler.sample(line.q0, line.start, line.end, line.quat, caps, self.np_random)
+            if placed is not None:  # in the model already
                 self._witness = placed[1]
-                return task
+                return self._task_of(line)
         raise ConfigurationError(f"no task with an obstacle found in {MAX_TASK_DRAWS} draws")
 
     # -- observation and info --------------------------------------------------------------------------

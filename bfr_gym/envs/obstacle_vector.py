@@ -1,4 +1,4 @@
-"""``bfr_gym/ObstacleLine-v2``'s native vector env: the compiled step of :class:`~bfr_gym.envs.vector.NativeVectorEnv`,
+"""``bfr_gym/ObstacleLine-v3``'s native vector env: the compiled step of :class:`~bfr_gym.envs.vector.NativeVectorEnv`,
 then each sub-env's own obstacle check.
 
 Every sub-env has its own obstacles in its own MuJoCo model, so the contact check runs per sub-env (on its model,
@@ -47,7 +47,7 @@ class ObstacleVectorEnv(NativeVectorEnv):
 
 
 def obstacle_line(num_envs: int, **kwargs: Any) -> ObstacleVectorEnv:
-    """``bfr_gym/ObstacleLine-v2``'s vector entry point."""
+    """``bfr_gym/ObstacleLine-v3``'s vector entry point."""
     return ObstacleVectorEnv("bfr_gym.envs.obstacle_line:ObstacleLineEnv", num_envs, **kwargs)
 
 

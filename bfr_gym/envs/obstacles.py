@@ -10,13 +10,14 @@ here but the sampling of shapes.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Final, Literal
+from typing import Any, Final, Literal
 
 import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from bfr_gym.envs.mujoco_calls import add_contact_count
+from bfr_gym.core.jit import jit
+from bfr_gym.envs.mujoco_calls import add_contact_count, geometry_calls
 
 FloatArray = NDArray[np.float64]
 ObstacleKind = Literal["sphere", "capsule", "box"]
@@ -38,6 +39,11 @@ _GEOM_TYPES: Final = {
     "capsule": mujoco.mjtGeom.mjGEOM_CAPSULE,
     "box": mujoco.mjtGeom.mjGEOM_BOX,
 }
+
+
+def geom_type(kind: ObstacleKind) -> int:
+    """MuJoCo's geom type of an obstacle kind."""
+    return int(_GEOM_TYPES[kind])
 
 
 @dataclass(frozen=True)
@@ -105,12 +111,14 @@ class ObstacleWorld:
 
     def __init__(self, model: mujoco.MjModel) -> None:
         self.model = model
-        self.slots = np.array([model.geom(f"{SLOT_PREFIX}{k}").id for k in range(MAX_OBSTACLES)])
+        self.slots = np.array([model.geom(f"{SLOT_PREFIX}{k}").id for k in range(MAX_OBSTACLES)], dtype=np.int64)
         self.region = int(model.geom(REGION_GEOM).id)
         #: Geoms of the moving bodies (the arm's links and tool), in model order: one observation row each.
-        self.arm_geoms = np.array([g for g in range(model.ngeom) if model.geom_bodyid[g] != 0])
+        self.arm_geoms = np.array([g for g in range(model.ngeom) if model.geom_bodyid[g] != 0], dtype=np.int64)
         first = int(self.arm_geoms[0])
         self._contype, self._conaffinity = int(model.geom_contype[first]), int(model.geom_conaffinity[first])
+        #: The placed slots' ``(contype, conaffinity)``.
+        self.obstacle_filter = (self._contype, self._conaffinity)
         self.obstacles: tuple[Obstacle, ...] = ()
         self._fromto = np.zeros(6)
         self.clear()
@@ -169,13 +177,11 @@ class ObstacleWorld:
         distance = np.full(n, DETECTION_DISTANCE)
         direction = np.zeros((n, 3))
         points = np.zeros((n, 6))
-        fromto = self._fromto
-        for i, g in enumerate(self.arm_geoms.tolist()):
-            for k in range(len(self.obstacles)):
-                d = mujoco.mj_geomDistance(self.model, data, g, int(self.slots[k]), DETECTION_DISTANCE, fromto)
-                if d < distance[i]:
-                    distance[i] = d
-                    points[i] = fromto
+        used = self.slots[: len(self.obstacles)]
+        nearest_obstacles(
+            geometry_calls().geom_distance, self.model._address, data._address, self.arm_geoms, used,
+            DETECTION_DISTANCE, self._fromto, distance, points,
+        )  # fmt: skip
         gap = points[:, 3:] - points[:, :3]
         length = np.linalg.norm(gap, axis=1)
         seen = (distance < DETECTION_DISTANCE) & (length > 1e-12)
@@ -198,6 +204,23 @@ class ObstacleWorld:
         used = self.slots[: len(self.obstacles)]
         contacts = data.contact.geom[: data.ncon]
         return bool(np.isin(contacts, used).any())
+
+
+@jit
+def nearest_obstacles(
+    geom_distance: Any, model: int, data: int, arm_geoms: NDArray[np.int64], slots: NDArray[np.int64],
+    cap: float, fromto: FloatArray, distance: FloatArray, points: FloatArray,
+) -> None:  # fmt: skip
+    """Per arm geom, the smallest ``mj_geomDistance`` (``geom_distance``, :func:`~bfr_gym.envs.mujoco_calls.
+    geometry_calls`, on the ``mjModel*`` and ``mjData*`` addresses) to the obstacles in ``slots`` below what
+    ``distance`` (n,) holds [m], with its ``(from, to)`` points into ``points`` (n, 6); ``cap`` is the queries'
+    ``distmax`` [m] and ``fromto`` (6,) their scratch."""
+    for i in range(arm_geoms.shape[0]):
+        for k in range(slots.shape[0]):
+            d = geom_distance(model, data, arm_geoms[i], slots[k], cap, fromto.ctypes.data)
+            if d < distance[i]:
+                distance[i] = d
+                points[i] = fromto
 
 
 def _half_extent(obstacle: Obstacle) -> FloatArray:

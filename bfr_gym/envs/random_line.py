@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Any, Final
+from typing import Any, Final, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -40,6 +40,21 @@ START_CANDIDATES: Final = 64
 GOAL_CANDIDATES: Final = 8
 IK_ITERATIONS: Final = 60
 MAX_ATTEMPTS: Final = 2000  # a start and its goals in each; about two in three give a task (LWR4+)
+
+
+class LineDraw(NamedTuple):
+    """A RandomLine task's draws: the start configuration ``q0`` [rad] (7,), its TCP position ``start`` [m] (3,),
+    rotation (3, 3) and quaternion ``quat`` (4,), the goal ``end`` [m] (3,), the speed [m/s], the free axes and
+    their caps [m, rad]."""
+
+    q0: FloatArray
+    start: FloatArray
+    rotation: FloatArray
+    quat: FloatArray
+    end: FloatArray
+    speed: float
+    axes: tuple[str, ...]
+    caps: FloatArray
 
 
 def uniform_from(u: Any, low: Any, high: Any) -> Any:
@@ -166,19 +181,31 @@ class RandomLineEnv(BoundedRedundancyEnv):
         self._limits = line_limits(self)
 
     def _make_task(self) -> Task:
-        rng, q0, end = self.np_random, np.empty(7), np.empty(3)
         for _ in range(MAX_ATTEMPTS):
-            if not draw_start(rng, self._chain, self._limits, self._collision_free, q0):
-                continue
-            start, rotation, _, _ = forward_kinematics(q0, self._chain)
-            quat = quat_from_matrix(rotation)
-            goal_draws = rng.random((GOAL_CANDIDATES, 4))
-            if first_goal(goal_draws, start, rotation, quat, q0, self._chain, self._limits, IK_ITERATIONS, end) < 0:
-                continue
-            # The speed and the free axes, drawn as ``uniform(*SPEED_RANGE)`` and ``uniform(size=6)`` would.
-            v = rng.random(7)
-            speed = float(uniform_from(v[0], *SPEED_RANGE))
-            axes, caps = free_axes_and_caps(v[1:], rng)
-            timing = PathTiming(LinePath(start, end.copy(), quat), speed)
-            return Task(timing, make_region(axes, caps, timing, shrink_to_goal=True, frame=rotation), q0)
+            line = self._draw_line()
+            if line is not None:
+                return self._task_of(line)
         raise ConfigurationError(f"no feasible random task found in {MAX_ATTEMPTS} draws")
+
+    def _draw_line(self) -> LineDraw | None:
+        """One attempt at a task's draws from ``np_random``: a start and, from it, a goal, the speed and the free
+        axes; None where the start or the goal fails its tests."""
+        rng, q0, end = self.np_random, np.empty(7), np.empty(3)
+        if not draw_start(rng, self._chain, self._limits, self._collision_free, q0):
+            return None
+        start, rotation, _, _ = forward_kinematics(q0, self._chain)
+        quat = quat_from_matrix(rotation)
+        goal_draws = rng.random((GOAL_CANDIDATES, 4))
+        if first_goal(goal_draws, start, rotation, quat, q0, self._chain, self._limits, IK_ITERATIONS, end) < 0:
+            return None
+        # The speed and the free axes, drawn as ``uniform(*SPEED_RANGE)`` and ``uniform(size=6)`` would.
+        v = rng.random(7)
+        speed = float(uniform_from(v[0], *SPEED_RANGE))
+        axes, caps = free_axes_and_caps(v[1:], rng)
+        return LineDraw(q0, start, rotation, quat, end, speed, axes, caps)
+
+    @staticmethod
+    def _task_of(line: LineDraw) -> Task:
+        timing = PathTiming(LinePath(line.start, line.end.copy(), line.quat), line.speed)
+        region = make_region(line.axes, line.caps, timing, shrink_to_goal=True, frame=line.rotation)
+        return Task(timing, region, line.q0)

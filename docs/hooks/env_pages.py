@@ -5,7 +5,7 @@ and these markers, which this hook replaces with tables built from the code:
 
 * ``<!-- env-glance: ID -->``: Gymnasium's summary box (spaces, episode length, render modes, vector env, import);
 * ``<!-- env-obstacle-entries: ID -->``: the observation entries after the common 62, index by index, with the
-  arm geom each one belongs to (ObstacleLine-v2);
+  arm geom each one belongs to (ObstacleLine-v3);
 * ``<!-- env-arguments: ID -->``: every keyword argument with its default (from the signatures) and what
   ``gymnasium.make`` answers to a wrong value (the env's own check, so the accepted range is the code's).
 

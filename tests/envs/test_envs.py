@@ -35,7 +35,7 @@ def test_env_ids_are_read_from_the_registry():
         "bfr_gym/LineTracking-v2",
         "bfr_gym/RandomLine-v3",
         "bfr_gym/RandomPath-v2",
-        "bfr_gym/ObstacleLine-v2",
+        "bfr_gym/ObstacleLine-v3",
     )
     assert bfr_gym.ENV_IDS == bfr_gym.NATIVE_VECTOR_IDS
     assert set(bfr_gym.ENV_IDS) == {env_id for env_id in gym.registry if env_id.startswith("bfr_gym/")}

@@ -1,4 +1,4 @@
-"""``bfr_gym/ObstacleLine-v2``: where its obstacles lie, what it measures of them, and how a collision ends."""
+"""``bfr_gym/ObstacleLine-v3``: where its obstacles lie, what it measures of them, and how a collision ends."""
 
 import gymnasium as gym
 import mujoco
@@ -9,11 +9,11 @@ from hypothesis import strategies as st
 
 import bfr_gym  # noqa: F401
 from bfr_gym.core.rotations import matrix_from_quat
-from bfr_gym.envs.obstacle_sampler import RAMP, START_CLEARANCE, TOOL_MARGIN, WITNESS_CLEARANCE, WITNESS_MARGIN
+from bfr_gym.envs.obstacle_draws import RAMP, START_CLEARANCE, TOOL_MARGIN, WITNESS_CLEARANCE, WITNESS_MARGIN
 from bfr_gym.envs.obstacles import DETECTION_DISTANCE, MAX_OBSTACLES, Obstacle, ObstacleKind, ObstacleWorld
 from bfr_gym.robot.kinematics import Kinematics
 
-ID = "bfr_gym/ObstacleLine-v2"
+ID = "bfr_gym/ObstacleLine-v3"
 
 
 @pytest.fixture(scope="module")

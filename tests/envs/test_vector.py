@@ -63,7 +63,7 @@ def test_native_vector_env_equals_single_envs(env_id):
     ("env_id", "kwargs", "threads"),
     [
         ("bfr_gym/RandomLine-v3", {}, None),
-        ("bfr_gym/ObstacleLine-v2", {}, 1),
+        ("bfr_gym/ObstacleLine-v3", {}, 1),
         (
             "bfr_gym/LineTracking-v2",
             {"feedback": "measured", "mass_scale": (0.8, 1.2), "servo_gain_scale": (0.9, 1.1)},

@@ -211,7 +211,7 @@ def test_obstacle_policies_and_the_obstacles_in_the_recording(tmp_path, capsys):
     """On ObstacleLine: the repulsion and witness rows, every task's outcome, the obstacles and the clearance in 3-D."""
     module = load_module()
     out = tmp_path / "out"
-    assert module.main(["--env", "bfr_gym/ObstacleLine-v2", "--policies", "baseline,repulsion,witness", "--episodes",
+    assert module.main(["--env", "bfr_gym/ObstacleLine-v3", "--policies", "baseline,repulsion,witness", "--episodes",
                         "2", "--workers", "1", "--record", "1", "--out", str(out)]) == 0  # fmt: skip
     summary = json.loads((out / "summary.json").read_text())
     assert set(summary["tasks"]) == {"baseline", "repulsion", "witness"}

@@ -363,7 +363,7 @@ def test_the_swivel_trains_on_the_native_obstacle_envs_and_evaluate_py_plays_it(
     saved model plays through scripts/evaluate.py (whose space check knows its one action)."""
     out = tmp_path / "run"
     completed = run_script(
-        "--env", "bfr_gym/ObstacleLine-v2", "--out", str(out), "--timesteps", "64", "--n-envs", "2",
+        "--env", "bfr_gym/ObstacleLine-v3", "--out", str(out), "--timesteps", "64", "--n-envs", "2",
         "--eval-every", "64", "--eval-episodes", "1", "--checkpoint-every", "0",
         "--hyperparams", '{"policy": "swivel", "residual_scale": 0.3, "n_steps": 32, "batch_size": 32, "n_epochs": 1}',
     )  # fmt: skip
@@ -374,7 +374,7 @@ def test_the_swivel_trains_on_the_native_obstacle_envs_and_evaluate_py_plays_it(
     assert spec is not None and spec.loader is not None
     evaluate = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(evaluate)
-    assert evaluate.main(["--env", "bfr_gym/ObstacleLine-v2", "--policies", "repulsion,ppo", "--model",
+    assert evaluate.main(["--env", "bfr_gym/ObstacleLine-v3", "--policies", "repulsion,ppo", "--model",
                           str(out / "model.zip"), "--episodes", "1", "--record", "0", "--workers", "1",
                           "--out", str(tmp_path / "eval")]) == 0  # fmt: skip
     paired = json.loads((tmp_path / "eval" / "summary.json").read_text())["learned_vs_hand_coded"]

@@ -21,7 +21,7 @@ def _near_obstacle(env, policy, seed=0):
 
 
 def test_far_from_obstacles_it_is_its_prior():
-    env = gym.make("bfr_gym/ObstacleLine-v2")
+    env = gym.make("bfr_gym/ObstacleLine-v3")
     obs, info = env.reset(seed=0)
     assert info["clearance"] > 0.01
     for prior, expected in (("eq13", JointLimitAvoidancePolicy.for_env(env)), ("lookahead", LookaheadPolicy(env))):
@@ -30,7 +30,7 @@ def test_far_from_obstacles_it_is_its_prior():
 
 
 def test_near_an_obstacle_its_self_motion_raises_the_clearance():
-    env = gym.make("bfr_gym/ObstacleLine-v2")
+    env = gym.make("bfr_gym/ObstacleLine-v3")
     policy = ObstacleRepulsionPolicy(env, RepulsionConfig(influence=0.1, prior="eq13"))
     obs, _ = _near_obstacle(env, policy)
     base = env.unwrapped

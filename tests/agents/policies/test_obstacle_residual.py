@@ -8,7 +8,7 @@ from agents.policies.learned import learned_policy
 from agents.policies.obstacle_avoidance import ObstacleRepulsionPolicy
 from agents.policies.obstacle_residual import RepulsionResidualEnv, RepulsionResidualPolicy, augmented_space
 
-ID = "bfr_gym/ObstacleLine-v2"
+ID = "bfr_gym/ObstacleLine-v3"
 
 
 class _Constant:

@@ -19,7 +19,7 @@ from bfr_gym.envs.observation import joint_positions
 from bfr_gym.robot.chain import compiled_robot, tcp_jacobian
 from bfr_gym.robot.chain import forward_kinematics as fk
 
-ID = "bfr_gym/ObstacleLine-v2"
+ID = "bfr_gym/ObstacleLine-v3"
 
 
 class _Swing:

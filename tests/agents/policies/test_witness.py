@@ -12,7 +12,7 @@ from bfr_gym.errors import ConfigurationError
 @pytest.mark.parametrize("robot", ["lwr4plus", "iiwa14", "panda"])
 def test_tracking_the_witness_solves_most_tasks(robot):
     """Most, not all: the witness is checked at 25 rows of the exact path, the servo lags it during the swing."""
-    env = gym.make("bfr_gym/ObstacleLine-v2", robot=robot)
+    env = gym.make("bfr_gym/ObstacleLine-v3", robot=robot)
     policy = WitnessPolicy(env)
     solved = 0
     for seed in range(5):
@@ -29,4 +29,4 @@ def test_needs_an_obstacle_env_after_reset():
     with pytest.raises(ConfigurationError, match="obstacle env"):
         WitnessPolicy(gym.make("bfr_gym/RandomLine-v3"))
     with pytest.raises(ConfigurationError, match="after reset"):
-        WitnessPolicy(gym.make("bfr_gym/ObstacleLine-v2")).predict(np.zeros(94, np.float32))
+        WitnessPolicy(gym.make("bfr_gym/ObstacleLine-v3")).predict(np.zeros(94, np.float32))

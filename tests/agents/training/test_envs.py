@@ -47,6 +47,6 @@ def test_the_validation_env_is_the_residual_policy_s_without_its_training_terms(
     wrapped = validation_env(env, PPOConfig(policy="lookahead", hard_fraction=0.5, residual_cost=0.1))
     assert isinstance(wrapped, LookaheadResidualEnv) and wrapped.env is env
     assert wrapped.replay.fraction == 0.0 and wrapped.residual_cost == 0.0  # no replay, no penalty
-    obstacle = gym.make("bfr_gym/ObstacleLine-v2")
+    obstacle = gym.make("bfr_gym/ObstacleLine-v3")
     repulsion = validation_env(obstacle, PPOConfig(policy="repulsion", residual_scale=0.25))
     assert isinstance(repulsion, RepulsionResidualEnv) and repulsion.scale == 0.25

@@ -8,13 +8,13 @@ from agents.training.envs import make_vec_env
 from agents.training.ppo_config import PPOConfig
 from agents.training.repulsion_vec import RepulsionResidualVecEnv, SwivelResidualVecEnv
 
-ID = "bfr_gym/ObstacleLine-v2"
+ID = "bfr_gym/ObstacleLine-v3"
 
 
 @pytest.mark.parametrize(
     ("config", "wrapper", "action_size", "seed", "steps"),
-    [(PPOConfig(policy="repulsion"), RepulsionResidualVecEnv, 7, 21, 120),
-     (PPOConfig(policy="swivel", residual_scale=0.3), SwivelResidualVecEnv, 1, 5, 150)],
+    [(PPOConfig(policy="repulsion"), RepulsionResidualVecEnv, 7, 8, 120),
+     (PPOConfig(policy="swivel", residual_scale=0.3), SwivelResidualVecEnv, 1, 8, 150)],
     ids=["repulsion", "swivel"],
 )  # fmt: skip
 def test_the_native_wrapper_equals_the_single_wrappers(config, wrapper, action_size, seed, steps):
