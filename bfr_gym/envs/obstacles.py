@@ -116,9 +116,8 @@ class ObstacleWorld:
         #: Geoms of the moving bodies (the arm's links and tool), in model order: one observation row each.
         self.arm_geoms = np.array([g for g in range(model.ngeom) if model.geom_bodyid[g] != 0], dtype=np.int64)
         first = int(self.arm_geoms[0])
-        self._contype, self._conaffinity = int(model.geom_contype[first]), int(model.geom_conaffinity[first])
-        #: The placed slots' ``(contype, conaffinity)``.
-        self.obstacle_filter = (self._contype, self._conaffinity)
+        #: The placed slots' ``(contype, conaffinity)``: the file's first moving geom's.
+        self.obstacle_filter = (int(model.geom_contype[first]), int(model.geom_conaffinity[first]))
         self.obstacles: tuple[Obstacle, ...] = ()
         self._fromto = np.zeros(6)
         self.clear()
@@ -156,7 +155,7 @@ class ObstacleWorld:
         m.geom_rbound[g] = obstacle.bounding_radius
         m.geom_aabb[g, 3:] = _half_extent(obstacle)
         m.geom_aabb[g, :3] = 0.0
-        m.geom_contype[g], m.geom_conaffinity[g] = self._contype, self._conaffinity
+        m.geom_contype[g], m.geom_conaffinity[g] = self.obstacle_filter
         m.geom_rgba[g] = OBSTACLE_RGBA
 
     def set_region(self, centre: FloatArray, quat: FloatArray, radius: float, half_length: float) -> None:
