@@ -19,7 +19,7 @@ from numpy.typing import NDArray
 
 from bfr_gym.core.jit import jit
 from bfr_gym.envs.mujoco_calls import GeometryCalls
-from bfr_gym.envs.obstacles import MAX_OBSTACLES
+from bfr_gym.envs.obstacles import MAX_OBSTACLES, GeomFields, write_shape
 from bfr_gym.robot.ik import IK_WORK_SIZE, solve_ik_into
 from bfr_gym.robot.self_motion import walk_self_motion
 
@@ -61,7 +61,6 @@ RAMP: Final = 0.15
 POINT_DRAWS: Final = 64
 PLACEMENT_TRIES: Final = 30
 NEWTON_STEPS: Final = 8
-SPHERE: Final = int(mujoco.mjtGeom.mjGEOM_SPHERE)
 CAPSULE: Final = int(mujoco.mjtGeom.mjGEOM_CAPSULE)
 BOX: Final = int(mujoco.mjtGeom.mjGEOM_BOX)
 #: Uniform numbers per candidate link point (:func:`draw_obstacles`' ``points``): the row, the geom, the place
@@ -79,7 +78,7 @@ class Probe(NamedTuple):
         calls: :class:`~bfr_gym.envs.mujoco_calls.GeometryCalls`. model, data: The addresses.
         qpos: The probe's joints [rad] (nq,). geom_xpos, geom_xmat: Its geom poses (ngeom, 3), (ngeom, 9).
         site_xpos: Its site positions (nsite, 3). sensordata: Its sensor values (the contact count).
-        geom_type, geom_size, geom_pos, geom_quat, geom_rbound, geom_aabb: The model's geom fields, written for the
+        geoms: The model's geom fields (:class:`~bfr_gym.envs.obstacles.GeomFields`), written for the
             obstacle slots and the tool region.
         fromto, matrix: Scratch for ``mj_geomDistance`` (6,) and ``mju_quat2Mat`` (9,).
     """
@@ -92,12 +91,7 @@ class Probe(NamedTuple):
     geom_xmat: FloatArray
     site_xpos: FloatArray
     sensordata: FloatArray
-    geom_type: NDArray[np.int32]
-    geom_size: FloatArray
-    geom_pos: FloatArray
-    geom_quat: FloatArray
-    geom_rbound: FloatArray
-    geom_aabb: FloatArray
+    geoms: GeomFields
     fromto: FloatArray
     matrix: FloatArray
 
@@ -163,13 +157,13 @@ def _store_arm(probe: Probe, scene: Scene, xpos: FloatArray, xmat: FloatArray) -
 def _clear(probe: Probe, scene: Scene, xpos: FloatArray, xmat: FloatArray, geom: int, margin: float) -> bool:
     """Whether every arm geom that can touch ``geom``, posed as in ``xpos``, ``xmat`` (:func:`_store_arm`), is at
     least ``margin`` [m] from it (``mj_geomDistance``)."""
-    fromto, centre, reach = probe.fromto.ctypes.data, probe.geom_xpos[geom], probe.geom_rbound[geom] + margin
+    fromto, centre, reach = probe.fromto.ctypes.data, probe.geom_xpos[geom], probe.geoms.rbound[geom] + margin
     for i in range(scene.arm_geoms.shape[0]):
         if not scene.collides[i]:
             continue
         g = scene.arm_geoms[i]
         d0, d1, d2 = xpos[i, 0] - centre[0], xpos[i, 1] - centre[1], xpos[i, 2] - centre[2]
-        if math.sqrt(d0 * d0 + d1 * d1 + d2 * d2) >= reach + probe.geom_rbound[g]:
+        if math.sqrt(d0 * d0 + d1 * d1 + d2 * d2) >= reach + probe.geoms.rbound[g]:
             continue  # the bounding spheres are that far apart already
         probe.geom_xpos[g] = xpos[i]
         probe.geom_xmat[g] = xmat[i]
@@ -180,27 +174,11 @@ def _clear(probe: Probe, scene: Scene, xpos: FloatArray, xmat: FloatArray, geom:
 
 @jit
 def _put(probe: Probe, geom: int, geom_type: int, size: FloatArray, centre: FloatArray, quat: FloatArray) -> None:
-    """Write a sphere, capsule or box into ``geom`` of the model and its pose into the probe (``mj_kinematics``
-    would compute the same), with MuJoCo's bounding sphere and box."""
-    probe.geom_type[geom] = geom_type
-    probe.geom_size[geom] = size
-    probe.geom_pos[geom] = centre
-    probe.geom_quat[geom] = quat
-    r, h = size[0], size[1]
-    if geom_type == SPHERE:
-        probe.geom_rbound[geom] = r
-        half = (r, r, r)
-    elif geom_type == CAPSULE:
-        probe.geom_rbound[geom] = r + h
-        half = (r, r, r + h)
-    else:  # BOX
-        probe.geom_rbound[geom] = math.sqrt(size[0] ** 2 + size[1] ** 2 + size[2] ** 2)
-        half = (size[0], size[1], size[2])
-    for i in range(3):
-        probe.geom_aabb[geom, i] = 0.0
-        probe.geom_aabb[geom, 3 + i] = half[i]
+    """Write a sphere, capsule or box into ``geom`` of the model (:func:`~bfr_gym.envs.obstacles.write_shape`) and
+    its pose into the probe (``mj_kinematics`` would compute the same)."""
+    write_shape(probe.geoms, geom, geom_type, size, centre, quat)
     probe.geom_xpos[geom] = centre
-    probe.calls.quat_to_matrix(probe.matrix.ctypes.data, probe.geom_quat[geom].ctypes.data)
+    probe.calls.quat_to_matrix(probe.matrix.ctypes.data, probe.geoms.quat[geom].ctypes.data)
     probe.geom_xmat[geom] = probe.matrix
 
 

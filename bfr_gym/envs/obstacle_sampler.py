@@ -28,7 +28,7 @@ from bfr_gym.envs.obstacle_draws import (
     Scene,
     draw_obstacles,
 )
-from bfr_gym.envs.obstacles import KINDS, MAX_OBSTACLES, Obstacle, ObstacleWorld, geom_type
+from bfr_gym.envs.obstacles import KINDS, MAX_OBSTACLES, Obstacle, ObstacleWorld, geom_fields, geom_type
 
 FloatArray = NDArray[np.float64]
 
@@ -38,8 +38,8 @@ class Witness:
     """A joint path that clears every obstacle by 3 cm (``obstacle_draws.WITNESS_CLEARANCE``) at each row, with the
     TCP on the path (once the swing is over), within the joint limits less 5 % of each half range
     (``obstacle_draws.WITNESS_MARGIN``), touching nothing: the sampler's evidence that self-motion can avoid the
-    obstacles. Privileged: a planner or a demonstration may use it, a
-    policy that reads only the observation cannot.
+    obstacles. Privileged: a planner or a demonstration may use it, a policy that reads only the observation
+    cannot.
 
     Attributes:
         progress: Path parameter ``s`` of each row, (ROWS,).
@@ -91,8 +91,8 @@ class ObstacleSampler:
         margin = WITNESS_MARGIN * 0.5 * (upper - lower)
         self._scene = Scene(
             chain, lower, upper, lower + margin, upper - margin, np.asarray(shoulder, dtype=float),
-            geoms.astype(np.int64), collides, np.where(spherical, 0.0, m.geom_size[geoms, 1]),
-            world.slots.astype(np.int64), np.array([geom_type(kind) for kind in KINDS], dtype=np.int64),
+            geoms, collides, np.where(spherical, 0.0, m.geom_size[geoms, 1]),
+            world.slots, np.array([geom_type(kind) for kind in KINDS], dtype=np.int64),
             world.region, tcp_site, contact_count_index(m),
         )  # fmt: skip
         self._bind()
@@ -107,7 +107,7 @@ class ObstacleSampler:
         m, d = self.model, self.data
         self._probe = Probe(
             geometry_calls(), m._address, d._address, d.qpos, d.geom_xpos, d.geom_xmat, d.site_xpos, d.sensordata,
-            m.geom_type, m.geom_size, m.geom_pos, m.geom_quat, m.geom_rbound, m.geom_aabb, np.zeros(6), np.zeros(9),
+            geom_fields(m), np.zeros(6), np.zeros(9),
         )  # fmt: skip
 
     def __getstate__(self) -> dict[str, object]:

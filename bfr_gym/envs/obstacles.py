@@ -4,13 +4,14 @@ A model gets :data:`MAX_OBSTACLES` geom slots on the world body (:func:`with_obs
 some of them (:meth:`ObstacleWorld.place`) and hides the rest (no contacts, fully transparent, far away). They are
 real geoms, so MuJoCo's contact check (the plants' ``mj_collision``) and its renderer see them, and every
 distance is MuJoCo's own ``mj_geomDistance`` between an arm geom and an obstacle geom: no geometry is written
-here but the sampling of shapes.
+here but a shape's bounding sphere and box (:func:`write_shape`, which the sampler's compiled draws call too).
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
-from typing import Any, Final, Literal
+from typing import Any, Final, Literal, NamedTuple
 
 import mujoco
 import numpy as np
@@ -34,11 +35,57 @@ SLOT_PREFIX: Final = "obstacle"
 #: A hidden capsule (never in contacts, never drawn) that the sampler sets to the tool region about the path, so
 #: that MuJoCo measures an obstacle's distance from it.
 REGION_GEOM: Final = "tool_region"
+_SPHERE: Final = int(mujoco.mjtGeom.mjGEOM_SPHERE)
+_CAPSULE: Final = int(mujoco.mjtGeom.mjGEOM_CAPSULE)
 _GEOM_TYPES: Final = {
     "sphere": mujoco.mjtGeom.mjGEOM_SPHERE,
     "capsule": mujoco.mjtGeom.mjGEOM_CAPSULE,
     "box": mujoco.mjtGeom.mjGEOM_BOX,
 }
+
+
+class GeomFields(NamedTuple):
+    """Numpy views of a model's geom fields that an obstacle's shape sets: ``geom_type``, ``geom_size``,
+    ``geom_pos``, ``geom_quat``, ``geom_rbound`` and ``geom_aabb`` (written in place)."""
+
+    type: NDArray[np.int32]
+    size: FloatArray
+    pos: FloatArray
+    quat: FloatArray
+    rbound: FloatArray
+    aabb: FloatArray
+
+
+def geom_fields(model: mujoco.MjModel) -> GeomFields:
+    """:class:`GeomFields` of ``model``."""
+    m = model
+    return GeomFields(m.geom_type, m.geom_size, m.geom_pos, m.geom_quat, m.geom_rbound, m.geom_aabb)
+
+
+@jit
+def write_shape(
+    fields: GeomFields, geom: int, geom_type: int, size: FloatArray, centre: FloatArray, quat: FloatArray
+) -> None:
+    """Write a sphere, capsule or box (MuJoCo's ``geom_type``, ``geom_size`` [m], centre [m] (3,), orientation
+    (w, x, y, z) (4,)) into geom ``geom``, with MuJoCo's bounding sphere and box, which the compiler computes only
+    for the geoms a file declares."""
+    fields.type[geom] = geom_type
+    fields.size[geom] = size
+    fields.pos[geom] = centre
+    fields.quat[geom] = quat
+    r, h = size[0], size[1]
+    if geom_type == _SPHERE:
+        fields.rbound[geom] = r
+        half = (r, r, r)
+    elif geom_type == _CAPSULE:
+        fields.rbound[geom] = r + h
+        half = (r, r, r + h)
+    else:  # a box
+        fields.rbound[geom] = math.sqrt(size[0] ** 2 + size[1] ** 2 + size[2] ** 2)
+        half = (size[0], size[1], size[2])
+    for i in range(3):
+        fields.aabb[geom, i] = 0.0
+        fields.aabb[geom, 3 + i] = half[i]
 
 
 def geom_type(kind: ObstacleKind) -> int:
@@ -61,16 +108,6 @@ class Obstacle:
     position: FloatArray
     quat: FloatArray
     size: FloatArray
-
-    @property
-    def bounding_radius(self) -> float:
-        """Radius of the smallest sphere about :attr:`position` holding the obstacle [m] (MuJoCo's ``rbound``)."""
-        r, h, _ = self.size
-        if self.kind == "sphere":
-            return float(r)
-        if self.kind == "capsule":
-            return float(r + h)
-        return float(np.linalg.norm(self.size))
 
 
 def with_obstacle_slots(mjcf: str) -> mujoco.MjModel:
@@ -148,24 +185,9 @@ class ObstacleWorld:
             m.geom_contype[g] = m.geom_conaffinity[g] = 0
             m.geom_rgba[g] = (*OBSTACLE_RGBA[:3], 0.0)
             return
-        m.geom_type[g] = _GEOM_TYPES[obstacle.kind]
-        m.geom_size[g] = obstacle.size
-        m.geom_pos[g] = obstacle.position
-        m.geom_quat[g] = obstacle.quat
-        m.geom_rbound[g] = obstacle.bounding_radius
-        m.geom_aabb[g, 3:] = _half_extent(obstacle)
-        m.geom_aabb[g, :3] = 0.0
+        write_shape(geom_fields(m), g, geom_type(obstacle.kind), obstacle.size, obstacle.position, obstacle.quat)
         m.geom_contype[g], m.geom_conaffinity[g] = self.obstacle_filter
         m.geom_rgba[g] = OBSTACLE_RGBA
-
-    def set_region(self, centre: FloatArray, quat: FloatArray, radius: float, half_length: float) -> None:
-        """Write the hidden capsule :data:`REGION_GEOM`: centre [m] (3,), orientation (w, x, y, z) (4,; its axis is
-        the local z), radius and half length [m]. Takes effect at the next ``mj_kinematics``."""
-        m, g = self.model, self.region
-        m.geom_pos[g], m.geom_quat[g] = centre, quat
-        m.geom_size[g] = (radius, half_length, 0.0)
-        m.geom_rbound[g] = radius + half_length
-        m.geom_aabb[g] = (0.0, 0.0, 0.0, radius, radius, radius + half_length)
 
     def distances(self, data: mujoco.MjData) -> tuple[FloatArray, FloatArray, FloatArray]:
         """Per arm geom, MuJoCo's signed distance to the nearest obstacle [m] (capped at
@@ -220,35 +242,3 @@ def nearest_obstacles(
             if d < distance[i]:
                 distance[i] = d
                 points[i] = fromto
-
-
-def _half_extent(obstacle: Obstacle) -> FloatArray:
-    """Half sizes of the obstacle's box in its own frame [m] (MuJoCo's ``geom_aabb`` second half)."""
-    r, h, _ = obstacle.size
-    if obstacle.kind == "sphere":
-        return np.array([r, r, r])
-    if obstacle.kind == "capsule":
-        return np.array([r, r, r + h])
-    return np.array(obstacle.size, dtype=float)
-
-
-def random_quat(rng: np.random.Generator) -> FloatArray:
-    """A uniformly random rotation as a unit quaternion (w, x, y, z) (4,) from ``rng``: a normalised 4-D Gaussian
-    (uniform on the unit sphere, so on the rotations, which it covers twice)."""
-    q = rng.normal(size=4)
-    return np.asarray(q / np.linalg.norm(q), dtype=float)
-
-
-def draw_shape(
-    rng: np.random.Generator, kind: ObstacleKind, scale: tuple[float, float]
-) -> tuple[FloatArray, FloatArray]:
-    """A random size and orientation (a quaternion, :func:`random_quat`) of ``kind``, with its characteristic radius
-    uniform in ``scale`` [m]: the sphere's radius, the capsule's radius (its half length 1-3 times that), the box's
-    smallest half size (the others up to twice that)."""
-    r = float(rng.uniform(*scale))
-    quat = random_quat(rng)
-    if kind == "sphere":
-        return np.array([r, 0.0, 0.0]), quat
-    if kind == "capsule":
-        return np.array([r, r * rng.uniform(1.0, 3.0), 0.0]), quat
-    return r * np.concatenate([[1.0], rng.uniform(1.0, 2.0, size=2)]), quat

@@ -20,11 +20,16 @@ from bfr_gym.envs.obstacle_draws import (
     _put,
     _store_arm,
 )
-from bfr_gym.envs.obstacles import random_quat
 from bfr_gym.robot.ik import follow_poses_kernel
 from bfr_gym.robot.self_motion import walk_self_motion
 
 ID = "bfr_gym/ObstacleLine-v3"
+
+
+def random_quat(rng):
+    """A uniformly random unit quaternion (w, x, y, z): a normalised 4-D Gaussian."""
+    q = rng.normal(size=4)
+    return q / np.linalg.norm(q)
 
 
 @pytest.fixture(scope="module")
