@@ -129,8 +129,10 @@ class ObstacleLineEnv(RandomLineEnv):
     # -- the task ------------------------------------------------------------------------------------
 
     def _make_task(self) -> Task:
+        # The start configuration is drawn collision-free without the last episode's obstacles; a draw that places
+        # none hides the slots again.
+        self.world.clear()
         for _ in range(MAX_TASK_DRAWS):
-            self.world.clear()  # the start configuration is drawn collision-free without the last episode's
             line = self._draw_line()
             if line is None:
                 continue

@@ -128,7 +128,8 @@ class ObstacleSampler:
     ) -> tuple[tuple[Obstacle, ...], Witness] | None:
         """Obstacles for the line ``start``-``end`` [m] (3,; ``start`` the TCP at ``q0`` [rad] (7,)) held at ``quat``
         (4,), with free position bounds of ``position_caps`` [m], and a witness clearing them all, drawn from ``rng``;
-        None where no obstacle fits (the caller draws another task). The slots hold the obstacles afterwards.
+        None where no obstacle fits (the caller draws another task), with every slot hidden; otherwise the slots hold
+        the obstacles.
 
         The tool region is the capsule about the line whose radius is the tool's reach in any orientation plus the
         norm of the widest free position bounds (the caps, which the bounds reach on every line: they shrink
