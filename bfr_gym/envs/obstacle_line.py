@@ -9,6 +9,7 @@ import numpy as np
 from gymnasium import spaces
 from numpy.typing import NDArray
 
+from bfr_gym.core.jit import jit
 from bfr_gym.envs import observation, overlay
 from bfr_gym.envs.obstacle_draws import START_CLEARANCE
 from bfr_gym.envs.obstacle_sampler import ObstacleSampler, Witness
@@ -23,6 +24,19 @@ FloatArray = NDArray[np.float64]
 MAX_TASK_DRAWS: Final = 200
 CLEARANCE_RGBA: Final = (1.0, 0.55, 0.0, 1.0)
 CLOSE_RGBA: Final = (1.0, 0.0, 0.0, 1.0)
+
+
+@jit
+def obstacle_features(distance: FloatArray, direction: FloatArray, cap: float) -> NDArray[np.float32]:
+    """The observation's obstacle entries (4 n,): each arm geom's distance (n,) [m] over the detection distance
+    ``cap`` [m], within [-1, 1], then its direction (n, 3), row by row."""
+    n = distance.shape[0]
+    features = np.empty(4 * n, dtype=np.float32)
+    for i in range(n):
+        features[i] = min(max(distance[i] / cap, -1.0), 1.0)
+        for j in range(3):
+            features[n + 3 * i + j] = direction[i, j]
+    return features
 
 
 class ObstacleLineEnv(RandomLineEnv):
@@ -159,8 +173,8 @@ class ObstacleLineEnv(RandomLineEnv):
         """The observation's obstacle entries (4 n,), the clearance [m] and whether an obstacle is touched, from the
         MuJoCo data's current kinematics and contacts (the native vector env calls this for each sub-env)."""
         distance, direction, _ = self.world.distances(self.data)
-        features = np.concatenate([np.clip(distance / DETECTION_DISTANCE, -1.0, 1.0), direction.ravel()])
-        return features.astype(np.float32), float(distance.min()), self.world.touching(self.data)
+        features = obstacle_features(distance, direction, DETECTION_DISTANCE)
+        return features, float(distance.min()), self.world.touching(self.data)
 
     def _draw_path(self) -> list[overlay.Shape]:
         """RandomLine's drawing, and the clearance: a line between the nearest points of the arm and an obstacle

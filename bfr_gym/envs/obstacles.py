@@ -195,20 +195,11 @@ class ObstacleWorld:
         to the obstacle's in the world (zero beyond the detection distance or at a touch), and the two points
         (n, 6) ``(from, to)`` [m]. ``data`` must hold the current kinematics (``mj_kinematics``)."""
         n = self.arm_geoms.size
-        distance = np.full(n, DETECTION_DISTANCE)
-        direction = np.zeros((n, 3))
-        points = np.zeros((n, 6))
-        used = self.slots[: len(self.obstacles)]
-        nearest_obstacles(
-            geometry_calls().geom_distance, self.model._address, data._address, self.arm_geoms, used,
-            DETECTION_DISTANCE, self._fromto, distance, points,
+        distance, direction, points = np.empty(n), np.empty((n, 3)), np.empty((n, 6))
+        measure_obstacles(
+            geometry_calls().geom_distance, self.model._address, data._address, self.arm_geoms,
+            self.slots[: len(self.obstacles)], DETECTION_DISTANCE, self._fromto, distance, direction, points,
         )  # fmt: skip
-        gap = points[:, 3:] - points[:, :3]
-        length = np.linalg.norm(gap, axis=1)
-        seen = (distance < DETECTION_DISTANCE) & (length > 1e-12)
-        direction[seen] = gap[seen] / length[seen, None]
-        # Penetrating geoms: MuJoCo's points swap sides, so the direction to the obstacle is the opposite one.
-        direction[distance < 0.0] *= -1.0
         return distance, direction, points
 
     def nearest(self, data: mujoco.MjData) -> tuple[float, FloatArray | None]:
@@ -228,17 +219,27 @@ class ObstacleWorld:
 
 
 @jit
-def nearest_obstacles(
+def measure_obstacles(
     geom_distance: Any, model: int, data: int, arm_geoms: NDArray[np.int64], slots: NDArray[np.int64],
-    cap: float, fromto: FloatArray, distance: FloatArray, points: FloatArray,
+    cap: float, fromto: FloatArray, distance: FloatArray, direction: FloatArray, points: FloatArray,
 ) -> None:  # fmt: skip
-    """Per arm geom, the smallest ``mj_geomDistance`` (``geom_distance``, :func:`~bfr_gym.envs.mujoco_calls.
-    geometry_calls`, on the ``mjModel*`` and ``mjData*`` addresses) to the obstacles in ``slots`` below what
-    ``distance`` (n,) holds [m], with its ``(from, to)`` points into ``points`` (n, 6); ``cap`` is the queries'
-    ``distmax`` [m] and ``fromto`` (6,) their scratch."""
+    """:meth:`ObstacleWorld.distances` into ``distance`` (n,), ``direction`` (n, 3) and ``points`` (n, 6): per arm
+    geom the smallest ``mj_geomDistance`` (``geom_distance``, :func:`~bfr_gym.envs.mujoco_calls.geometry_calls`,
+    on the ``mjModel*`` and ``mjData*`` addresses) to the obstacles in ``slots``, below ``cap`` (the queries'
+    ``distmax``) [m], its ``(from, to)`` points and the unit direction between them; ``fromto`` (6,) is scratch."""
     for i in range(arm_geoms.shape[0]):
+        distance[i] = cap
+        points[i] = 0.0
+        direction[i] = 0.0
         for k in range(slots.shape[0]):
             d = geom_distance(model, data, arm_geoms[i], slots[k], cap, fromto.ctypes.data)
             if d < distance[i]:
                 distance[i] = d
                 points[i] = fromto
+        g0, g1, g2 = points[i, 3] - points[i, 0], points[i, 4] - points[i, 1], points[i, 5] - points[i, 2]
+        length = math.sqrt(g0 * g0 + g1 * g1 + g2 * g2)
+        if distance[i] < cap and length > 1e-12:
+            # Penetrating geoms: MuJoCo's points swap sides, so the direction to the obstacle is the opposite one.
+            sign = -1.0 if distance[i] < 0.0 else 1.0
+            direction[i, 0], direction[i, 1] = sign * g0 / length, sign * g1 / length
+            direction[i, 2] = sign * g2 / length
