@@ -163,6 +163,27 @@ def test_a_placed_obstacle_touching_a_link_is_a_contact():
     assert not world.touching(base.data)
 
 
+@pytest.mark.parametrize("offset", [0.12, 0.09, 0.05])
+def test_the_direction_points_at_the_obstacle_whether_clear_or_penetrating(offset):
+    """A sphere of 3 cm beside link4 (a 6.5 cm capsule), clear of it at 12 cm and sunk into it at 9 and 5 cm: the
+    link's distance is MuJoCo's signed one and its direction points from the link towards the sphere."""
+    base = gym.make(ID).unwrapped
+    base.reset(seed=0)
+    link = base.model.geom("link4").id
+    axis = base.data.geom_xmat[link].reshape(3, 3)[:, 2]
+    side = np.cross(axis, [0.0, 0.0, 1.0])
+    side /= np.linalg.norm(side)
+    sphere = Obstacle(
+        "sphere", base.data.geom_xpos[link] + offset * side, np.array([1.0, 0, 0, 0]), np.array([0.03, 0, 0])
+    )
+    base.world.place((sphere,))
+    mujoco.mj_kinematics(base.model, base.data)
+    distance, direction, _ = base.world.distances(base.data)
+    row = list(base.world.arm_geoms).index(link)
+    assert distance[row] == pytest.approx(offset - 0.065 - 0.03, abs=1e-9)
+    assert direction[row] @ side == pytest.approx(1.0, abs=1e-9)
+
+
 def test_bad_obstacle_counts_are_refused():
     world = gym.make(ID).unwrapped.world
     one = Obstacle("sphere", np.zeros(3), np.array([1.0, 0, 0, 0]), np.array([0.05, 0, 0]))
