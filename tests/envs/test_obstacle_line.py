@@ -180,7 +180,7 @@ def test_the_direction_points_at_the_obstacle_whether_clear_or_penetrating(offse
     mujoco.mj_kinematics(base.model, base.data)
     distance, direction, _ = base.world.distances(base.data)
     row = list(base.world.arm_geoms).index(link)
-    assert distance[row] == pytest.approx(offset - 0.065 - 0.03, abs=1e-9)
+    assert distance[row] == pytest.approx(offset - base.model.geom_size[link, 0] - 0.03, abs=1e-9)
     assert direction[row] @ side == pytest.approx(1.0, abs=1e-9)
 
 
